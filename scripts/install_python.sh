@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# Creates .venv at the repository root and installs gflab editable with its dev extras.
+# torch is pinned to the local CPU wheel (2.13.0). sapien depends on opencv-python, whose cv2 would
+# shadow opencv-python-headless; we remove it and reinstall the headless build last, so `import cv2`
+# is the headless one.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PY:-python3}
+[ -x .venv/bin/python ] || $PY -m venv .venv
+.venv/bin/python -m pip install -q --upgrade pip >/dev/null
+.venv/bin/python -m pip install -q "torch==2.13.0"
+.venv/bin/python -m pip install -q -e ".[dev]"
+if .venv/bin/python -m pip show opencv-python >/dev/null 2>&1; then
+  .venv/bin/python -m pip uninstall -q -y opencv-python
+fi
+.venv/bin/python -m pip install -q --force-reinstall --no-deps opencv-python-headless
+.venv/bin/python -c "import cv2, torch, open3d, sapien, pinocchio, toppra, rerun; print('[gflab] python stack ok: torch', torch.__version__, 'cv2', cv2.__version__)"
