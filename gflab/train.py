@@ -1,0 +1,290 @@
+"""Training of grasp detectors: `gflab train`.
+
+Defaults follow the paper's recipe: smooth-L1 on the four maps (summed), AdamW with lr 1e-4 halved every 25 epochs,
+100 epochs of 200 batches of 32 images at 224×224. Batches are drawn at random (with replacement) from the training
+items each epoch, so an "epoch" is ``batches_per_epoch`` batches whatever the dataset size, as in the paper.
+
+Splits: the test split is held out first (image-wise or object-wise, seeded) and never touched here; a validation
+split is carved from the remaining training items only, and picks ``best.pt``. For gflab's synthetic data, a root
+holding ``train/`` and ``test/`` folders is split object-wise by the generator: training and validation use
+``train/`` only.
+
+Outputs in the run folder: ``last.pt`` (every epoch, with optimizer/scheduler state for ``--resume``),
+``best.pt`` (best validation accuracy), ``metrics.csv`` (one row per epoch) and ``config.json``.
+
+Runs unchanged under ``torchrun`` (DistributedDataParallel; gloo on CPU, nccl on GPUs): each rank draws its own
+batches, gradients are averaged, rank 0 validates and writes.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import random
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gflab.errors import DatasetError, GflabError
+from gflab.grasp.maps import DEFAULT_WIDTH_NORM, MAP_KEYS
+
+
+@dataclass
+class TrainConfig:
+    """All knobs of a training run (JSON-able; stored in every checkpoint)."""
+
+    model: str = "graspformer_s"
+    dataset: str = "synth"
+    root: str = ""
+    out: str = "runs/train"
+    epochs: int = 100
+    batches_per_epoch: int = 200
+    batch_size: int = 32
+    lr: float = 1e-4
+    lr_step: int = 25
+    weight_decay: float = 1e-2
+    split: str = "object"
+    size: int = 224
+    depth: str = "perfect"
+    seed: int = 0
+    workers: int = 0
+    threads: int = 0
+    max_minutes: float = 0.0
+    width_norm: float = DEFAULT_WIDTH_NORM
+    val_fraction: float = 0.1
+    test_fraction: float = 0.1
+    max_val_items: int = 300
+    augment: bool = True
+    model_kwargs: dict[str, Any] = field(default_factory=dict)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# data
+
+def open_dataset(kind: str, root: str | Path, depth: str = "perfect"):
+    """The base dataset (items with rgb, depth, grasps) for ``kind`` in {"jacquard", "synth", "cornell"}."""
+    root = Path(root)
+    if not root.exists():
+        raise DatasetError(f"{root}: dataset root does not exist")
+    if kind in ("jacquard", "synth"):
+        from gflab.data.jacquard import JacquardDataset
+
+        return JacquardDataset(root, depth=depth)
+    if kind == "cornell":
+        from gflab.data.cornell import CornellDataset
+
+        return CornellDataset(root)
+    raise GflabError(f"unknown dataset {kind!r}; use jacquard, cornell or synth")
+
+
+def synth_roots(root: str | Path) -> tuple[Path, Path] | None:
+    """(train_root, test_root) when ``root`` holds gflab synthetic ``train/`` and ``test/`` folders, else None."""
+    root = Path(root)
+    if (root / "train").is_dir() and (root / "test").is_dir():
+        return root / "train", root / "test"
+    return None
+
+
+def split_indices(base, split: str, test_fraction: float, seed: int) -> tuple[list[int], list[int]]:
+    """(train, test) indices of a base dataset, image-wise or object-wise, seeded; ``split='all'`` → ([], all)."""
+    from gflab.data.splits import image_split, object_split
+
+    n = len(base)
+    if split == "all":
+        return [], list(range(n))
+    if split == "image":
+        tr, te = image_split(n, test_fraction=test_fraction, seed=seed)
+    elif split == "object":
+        tr, te = object_split([oid for oid, _ in base.items], test_fraction=test_fraction, seed=seed)
+    else:
+        raise GflabError(f"unknown split {split!r}; use object, image or all")
+    return list(tr), list(te)
+
+
+def training_items(cfg: TrainConfig):
+    """(base dataset, train indices, validation indices) for a config; the test split is excluded here."""
+    from gflab.data.splits import validation_split
+
+    roots = synth_roots(cfg.root) if cfg.dataset == "synth" else None
+    if roots is not None:
+        base = open_dataset(cfg.dataset, roots[0], cfg.depth)
+        train_idx = list(range(len(base)))
+    else:
+        base = open_dataset(cfg.dataset, cfg.root, cfg.depth)
+        train_idx, _ = split_indices(base, cfg.split, cfg.test_fraction, cfg.seed)
+    if len(train_idx) < 2:
+        raise DatasetError(f"{cfg.root}: only {len(train_idx)} training images; need at least 2")
+    tr, va = validation_split(train_idx, fraction=cfg.val_fraction, seed=cfg.seed)
+    va = list(va)[: cfg.max_val_items]
+    return base, list(tr), va
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# distributed helpers
+
+def _dist_info() -> tuple[int, int, int]:
+    """(rank, world_size, local_rank) from torchrun's environment (1 process when absent)."""
+    return int(os.environ.get("RANK", 0)), int(os.environ.get("WORLD_SIZE", 1)), int(os.environ.get("LOCAL_RANK", 0))
+
+
+def map_loss(pred: dict, target: dict):
+    """Sum over the four maps of the mean smooth-L1 loss; returns (total, per-map dict of floats)."""
+    import torch.nn.functional as F
+
+    parts = {k: F.smooth_l1_loss(pred[k], target[k]) for k in MAP_KEYS}
+    total = sum(parts.values())
+    return total, {k: float(v.detach()) for k, v in parts.items()}
+
+
+def model_config(cfg: TrainConfig, base_desc: str) -> dict[str, Any]:
+    """The JSON-able config stored in checkpoints: what the predictor needs to reproduce training's input."""
+    from gflab.grasp.preprocess import INPUT_NORM
+
+    return {
+        "model": cfg.model, "in_chans": 4, "model_kwargs": dict(cfg.model_kwargs), "width_norm": cfg.width_norm,
+        "input_norm": INPUT_NORM, "size": cfg.size,
+        "dataset": {"kind": cfg.dataset, "root": str(cfg.root), "split": cfg.split, "depth": cfg.depth,
+                    "seed": cfg.seed, "description": base_desc},
+        "train": asdict(cfg),
+    }
+
+
+def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
+    """Run (or resume) a training run; returns the final summary (best validation accuracy, epochs done, paths)."""
+    import torch
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+    from torch.utils.data import DataLoader, RandomSampler
+
+    from gflab.data.dataset import GraspMapDataset
+    from gflab.eval import evaluate_model
+    from gflab.grasp.checkpoint import save_checkpoint
+    from gflab.grasp.registry import create_model
+
+    rank, world, local_rank = _dist_info()
+    distributed = world > 1
+    if distributed:
+        import torch.distributed as dist
+
+        backend = "nccl" if torch.cuda.is_available() else "gloo"
+        dist.init_process_group(backend)
+    device = torch.device(f"cuda:{local_rank}" if torch.cuda.is_available() else "cpu")
+    if cfg.threads > 0:
+        torch.set_num_threads(cfg.threads)
+    seed = cfg.seed + 1000 * rank
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    base, tr_idx, va_idx = training_items(cfg)
+    desc = f"{cfg.dataset}:{cfg.root} ({len(tr_idx)} train / {len(va_idx)} val images)"
+    mcfg = model_config(cfg, desc)
+
+    model = create_model(cfg.model, in_chans=4, **cfg.model_kwargs).to(device)
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=max(cfg.lr_step, 1), gamma=0.5)
+    start_epoch, best_acc, history = 0, -1.0, []
+    last_path, best_path = out / "last.pt", out / "best.pt"
+    if resume and last_path.exists():
+        ck = torch.load(last_path, map_location="cpu", weights_only=True)
+        model.load_state_dict(ck["state_dict"])
+        ex = ck.get("extra") or {}
+        if "optimizer" in ex:
+            opt.load_state_dict(ex["optimizer"])
+        if "scheduler" in ex:
+            sched.load_state_dict(ex["scheduler"])
+        start_epoch = int(ex.get("epoch", -1)) + 1
+        best_acc = float(ex.get("best_acc", -1.0))
+        if rank == 0:
+            print(f"[gflab] resuming {last_path} at epoch {start_epoch} (best val acc {best_acc:.3f})")
+    elif resume and rank == 0:
+        print(f"[gflab] --resume: {last_path} not found, starting fresh")
+    if rank == 0:
+        (out / "config.json").write_text(json.dumps(mcfg, indent=2))
+
+    train_ds = GraspMapDataset(base, tr_idx, size=cfg.size, train=True, width_norm=cfg.width_norm,
+                               seed=seed, augment=cfg.augment)
+    net = model
+    if distributed:
+        net = torch.nn.parallel.DistributedDataParallel(model, device_ids=[local_rank] if device.type == "cuda" else None)
+
+    t_start = time.time()
+    deadline = t_start + cfg.max_minutes * 60 if cfg.max_minutes > 0 else math.inf
+    metrics_path = out / "metrics.csv"
+    stopped_early = False
+    for epoch in range(start_epoch, cfg.epochs):
+        gen = torch.Generator().manual_seed(seed * 100003 + epoch)
+        sampler = RandomSampler(train_ds, replacement=True, num_samples=cfg.batches_per_epoch * cfg.batch_size,
+                                generator=gen)
+        loader = DataLoader(train_ds, batch_size=cfg.batch_size, sampler=sampler, num_workers=cfg.workers,
+                            drop_last=True, persistent_workers=False)
+        net.train()
+        sums, n_b, t_ep = {k: 0.0 for k in ("loss", *MAP_KEYS)}, 0, time.time()
+        with Progress(TextColumn("[bold]epoch {task.fields[ep]}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                      TextColumn("loss {task.fields[loss]:.4f}"), TextColumn("{task.fields[speed]:.1f} img/s"),
+                      TimeRemainingColumn(), disable=rank != 0 or not _tty_progress()) as prog:
+            task = prog.add_task("train", total=cfg.batches_per_epoch, ep=epoch, loss=0.0, speed=0.0)
+            for x, y, _ in loader:
+                x = x.to(device)
+                y = {k: v.to(device) for k, v in y.items()}
+                pred = net(x)
+                loss, parts = map_loss(pred, y)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                n_b += 1
+                sums["loss"] += float(loss.detach())
+                for k, v in parts.items():
+                    sums[k] += v
+                prog.update(task, advance=1, loss=sums["loss"] / n_b,
+                            speed=n_b * cfg.batch_size / max(time.time() - t_ep, 1e-6))
+                if time.time() > deadline:
+                    stopped_early = True
+                    break
+        sched.step()
+        row: dict[str, Any] = {"epoch": epoch, "lr": opt.param_groups[0]["lr"], "batches": n_b,
+                               "seconds": round(time.time() - t_ep, 2)}
+        row.update({f"train_{k}": round(v / max(n_b, 1), 6) for k, v in sums.items()})
+        if rank == 0:
+            val = evaluate_model(model, mcfg, base, va_idx, progress=False) if va_idx else {"accuracy": float("nan")}
+            row["val_acc"] = round(float(val["accuracy"]), 4)
+            is_best = row["val_acc"] > best_acc
+            best_acc = max(best_acc, row["val_acc"])
+            ck_cfg = dict(mcfg, epoch=epoch, metrics={"val_acc": row["val_acc"], "train_loss": row["train_loss"]})
+            extra = {"optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "epoch": epoch,
+                     "best_acc": best_acc, "partial_epoch": stopped_early}
+            save_checkpoint(last_path, model, ck_cfg, extra=extra)
+            if is_best:
+                save_checkpoint(best_path, model, ck_cfg)
+            new = not metrics_path.exists()
+            with metrics_path.open("a", newline="") as f:
+                wr = csv.DictWriter(f, fieldnames=list(row))
+                if new:
+                    wr.writeheader()
+                wr.writerow(row)
+            history.append(row)
+            print(f"[gflab] epoch {epoch}: loss {row['train_loss']:.4f} val_acc {row['val_acc']:.3f} "
+                  f"({row['seconds']:.0f}s){' *best' if is_best else ''}", flush=True)
+        if stopped_early:
+            if rank == 0:
+                print(f"[gflab] --max-minutes {cfg.max_minutes} reached; resume with --resume", flush=True)
+            break
+    if distributed:
+        import torch.distributed as dist
+
+        dist.destroy_process_group()
+    return {"best_val_acc": best_acc, "epochs": history, "last": str(last_path), "best": str(best_path),
+            "seconds": time.time() - t_start, "stopped_early": stopped_early}
+
+
+def _tty_progress() -> bool:
+    """Progress bars only on an interactive terminal (logs of background jobs stay readable)."""
+    import sys
+
+    return sys.stdout.isatty() and os.environ.get("GFLAB_NO_PROGRESS") is None

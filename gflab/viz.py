@@ -1,0 +1,57 @@
+"""Pictures: grasp rectangles drawn on images, heat maps (OpenCV; RGB in, RGB out)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gflab.types import Grasp2D
+
+
+def draw_rectangle(img: np.ndarray, g: Grasp2D, color: tuple[int, int, int], thickness: int = 2,
+                   label: str | None = None) -> None:
+    """Draw one grasp rectangle in place on an H×W×3 uint8 RGB image: jaw sides thick, opening sides thin."""
+    import cv2
+
+    k = np.round(g.corners()).astype(np.int32)
+    # corners 0-1 and 2-3 run along the opening axis; 1-2 and 3-0 are the jaws (where the fingers are)
+    cv2.line(img, tuple(map(int, k[0])), tuple(map(int, k[1])), color, max(thickness - 1, 1), cv2.LINE_AA)
+    cv2.line(img, tuple(map(int, k[2])), tuple(map(int, k[3])), color, max(thickness - 1, 1), cv2.LINE_AA)
+    cv2.line(img, tuple(map(int, k[1])), tuple(map(int, k[2])), color, thickness + 1, cv2.LINE_AA)
+    cv2.line(img, tuple(map(int, k[3])), tuple(map(int, k[0])), color, thickness + 1, cv2.LINE_AA)
+    c = tuple(int(round(v)) for v in g.center)
+    cv2.circle(img, c, max(thickness, 2), color, -1, cv2.LINE_AA)
+    if label:
+        cv2.putText(img, label, (c[0] + 6, c[1] - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 3, cv2.LINE_AA)
+        cv2.putText(img, label, (c[0] + 6, c[1] - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.45, color, 1, cv2.LINE_AA)
+
+
+def draw_grasps(rgb: np.ndarray, pred: list[Grasp2D] | None = None, gt: list[Grasp2D] | None = None,
+                correct: bool | None = None, max_gt: int = 30, labels: bool = True) -> np.ndarray:
+    """A copy of ``rgb`` with ground truth (thin green, up to ``max_gt``) and predictions (ranked, coloured).
+
+    The best prediction is drawn in blue, or green/red when ``correct`` is given; others in orange with rank labels.
+    """
+    img = np.ascontiguousarray(rgb.copy())
+    scale = max(1, int(round(max(img.shape[:2]) / 400)))
+    for g in (gt or [])[:max_gt]:
+        draw_rectangle(img, g, (80, 200, 80), thickness=scale)
+    for i, g in enumerate(reversed(pred or [])):
+        rank = len(pred) - i
+        if rank == 1:
+            col = (40, 120, 255) if correct is None else ((0, 200, 0) if correct else (230, 30, 30))
+        else:
+            col = (255, 160, 0)
+        draw_rectangle(img, g, col, thickness=scale + (1 if rank == 1 else 0),
+                       label=f"#{rank} {g.quality:.2f}" if labels else None)
+    return img
+
+
+def heatmap(m: np.ndarray, vmin: float | None = None, vmax: float | None = None) -> np.ndarray:
+    """An H×W map as an H×W×3 uint8 RGB image with the 'turbo' colormap."""
+    import cv2
+
+    m = np.asarray(m, np.float32)
+    lo = float(np.nanmin(m)) if vmin is None else vmin
+    hi = float(np.nanmax(m)) if vmax is None else vmax
+    u8 = np.clip((m - lo) / max(hi - lo, 1e-9) * 255, 0, 255).astype(np.uint8)
+    return cv2.applyColorMap(u8, cv2.COLORMAP_TURBO)[..., ::-1].copy()
