@@ -119,7 +119,9 @@ def training_items(cfg: TrainConfig):
         train_idx, _ = split_indices(base, cfg.split, cfg.test_fraction, cfg.seed)
     if len(train_idx) < 2:
         raise DatasetError(f"{cfg.root}: only {len(train_idx)} training images; need at least 2")
-    tr, va = validation_split(train_idx, fraction=cfg.val_fraction, seed=cfg.seed)
+    by_object = roots is not None or cfg.split == "object"
+    tr, va = validation_split(train_idx, fraction=cfg.val_fraction, seed=cfg.seed,
+                              object_ids_per_item=base.object_ids if by_object else None)
     va = list(va)[: cfg.max_val_items]
     return base, list(tr), va
 
