@@ -1,0 +1,136 @@
+"""gflab checkpoints: one ``torch.save`` file holding the model's config, weights and optional extras.
+
+File content (a dict, loadable with ``torch.load(weights_only=True)``)::
+
+    {"format": "gflab-checkpoint", "version": 1,
+     "config": {"model": "graspformer_s", "in_chans": 4, "model_kwargs": {...},      # needed to rebuild
+                "width_norm": 150.0, "input_norm": "...", "size": 224,              # preprocessing contract
+                "dataset": {...}, "epoch": 37, "metrics": {...}, ...},               # provenance (free form)
+     "state_dict": {name: tensor},      # float32, or float16 when saved with half=True
+     "dtype": "float32" | "float16",
+     "extra": {...} | None}             # e.g. optimizer state; tensors/containers/primitives only
+
+``config`` must be JSON-serialisable (it is checked with ``json.dumps`` when saving). Files are written to a
+temporary file in the same folder and renamed, so a crash never leaves a half-written checkpoint under the
+final name.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from gflab.errors import CheckpointError
+
+FORMAT = "gflab-checkpoint"
+VERSION = 1
+
+
+def save_checkpoint(path: str | Path, model: nn.Module, config: dict, extra: dict | None = None,
+                    half: bool = False) -> Path:
+    """Write ``model``'s weights with ``config`` (and ``extra``) to ``path`` atomically.
+
+    Args:
+        path: destination file (parent folders are created).
+        model: the network; its ``state_dict()`` is stored (moved to CPU).
+        config: JSON-serialisable dict; must contain ``"model"`` (a registered name) and ``"in_chans"``.
+        extra: optional dict of tensors/containers/primitives (e.g. ``{"optimizer": opt.state_dict()}``).
+        half: store floating-point tensors as float16 (about half the size); loading converts back to float32.
+
+    Returns: the path written.
+    Raises: CheckpointError if ``config`` lacks ``model``/``in_chans`` or is not JSON-serialisable.
+    """
+    path = Path(path)
+    if not isinstance(config, dict) or "model" not in config or "in_chans" not in config:
+        raise CheckpointError(f"{path}: config must be a dict with 'model' and 'in_chans' keys")
+    try:
+        config = json.loads(json.dumps(config))  # a plain-JSON copy (tuples → lists)
+    except (TypeError, ValueError) as exc:
+        raise CheckpointError(f"{path}: config is not JSON-serialisable: {exc}") from exc
+    state = {}
+    for k, v in model.state_dict().items():
+        v = v.detach().cpu()
+        if half and v.is_floating_point():
+            v = v.half()
+        state[k] = v.clone()
+    payload = {"format": FORMAT, "version": VERSION, "config": config, "state_dict": state,
+               "dtype": "float16" if half else "float32", "extra": extra}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            torch.save(payload, fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
+    """Read and validate a checkpoint file; returns the payload dict with a float32 ``state_dict``.
+
+    Raises: CheckpointError (missing, unreadable/truncated, not a gflab checkpoint, unsupported version).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: checkpoint file not found")
+    try:
+        payload = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as exc:  # truncated zip, pickle errors, disallowed globals ...
+        raise CheckpointError(f"{path}: cannot read checkpoint (truncated or corrupt?): {exc}") from exc
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise CheckpointError(f"{path}: not a gflab checkpoint (no 'format': '{FORMAT}' entry)")
+    if payload.get("version") != VERSION:
+        raise CheckpointError(f"{path}: unsupported checkpoint version {payload.get('version')!r} (expected {VERSION})")
+    config, state = payload.get("config"), payload.get("state_dict")
+    if not isinstance(config, dict) or "model" not in config or not isinstance(state, dict):
+        raise CheckpointError(f"{path}: checkpoint lacks a config with 'model' or a state_dict")
+    payload["state_dict"] = {k: (v.float() if torch.is_tensor(v) and v.is_floating_point() else v)
+                             for k, v in state.items()}
+    return payload
+
+
+def load_state_into(model: nn.Module, state_dict: dict, path: str | Path) -> None:
+    """``model.load_state_dict(state_dict, strict=True)``, raising CheckpointError naming ``path`` on mismatch."""
+    try:
+        model.load_state_dict(state_dict, strict=True)
+    except RuntimeError as exc:
+        msg = str(exc).split("\n")
+        detail = "; ".join(m.strip() for m in msg[1:4] if m.strip())
+        raise CheckpointError(f"{path}: weights do not match the model: {detail or msg[0]}") from exc
+
+
+def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> tuple[nn.Module, dict]:
+    """Rebuild the model stored in ``path`` and load its weights.
+
+    The model is ``create_model(config["model"], in_chans=config["in_chans"], **config.get("model_kwargs", {}))``.
+
+    Returns: (model in eval mode, float32 on ``map_location``; the config dict). ``extra`` is available via
+        :func:`read_checkpoint`.
+    Raises: CheckpointError for a missing/corrupt/foreign file, an unknown model name or mismatching weights.
+    """
+    from gflab.grasp.registry import UnknownModelError, create_model
+
+    payload = read_checkpoint(path, map_location=map_location)
+    config = payload["config"]
+    try:
+        model = create_model(config["model"], in_chans=int(config.get("in_chans", 4)),
+                             **dict(config.get("model_kwargs") or {}))
+    except UnknownModelError as exc:
+        raise CheckpointError(f"{path}: {exc}") from exc
+    except TypeError as exc:
+        raise CheckpointError(f"{path}: model_kwargs do not fit model {config['model']!r}: {exc}") from exc
+    load_state_into(model, payload["state_dict"], path)
+    model.to(map_location)
+    model.eval()
+    return model, config

@@ -1,0 +1,362 @@
+"""Run-time grasp detection on a full capture, in the style of segment-anything's ``SamPredictor``.
+
+Numpy in, numpy out::
+
+    predictor = GraspPredictor.from_checkpoint("runs/a/best.pt")   # or GraspPredictor(model, config)
+    predictor.set_capture(capture, cloud)       # crop/resize, normalise, run the network once
+    result = predictor.predict(top_k=5)         # decode peaks; grasps in ORIGINAL pixels
+    result.grasps[0], result.transform, result.maps_original()
+
+Crop/resize policy (``policy``):
+
+- ``"workspace"`` (default): a square around the objects on the table — the union of the object clusters' pixel
+  boxes (:class:`gflab.pointcloud.SceneCloud`), grown by ``pad`` (fraction of its larger side, each side) and made
+  square, at least ``min_side_frac`` × min(H, W) and at most max(H, W) pixels; shifted to lie inside the image
+  where it fits, padded otherwise. The crop is resized to ``config["size"]`` (224): the model was trained on 224²
+  top-down-ish crops where objects fill a good share of the image. Without objects it falls back to ``"center"``.
+- ``"center"``: the centred min(H, W) square, resized to ``size``.
+- ``"full"``: the whole frame at its own resolution, padded at the right/bottom to a multiple of 32 (HIGSA is
+  linear in the number of pixels).
+
+The crop is resized with OpenCV's ``INTER_AREA`` (colour) and a hole-aware area average (depth: mean of the valid
+source pixels, holes where there are none), then :func:`gflab.grasp.preprocess.normalize_rgbd` inpaints and
+normalises exactly as in training. Outside-image padding is black colour and invalid depth (inpainted).
+
+One :class:`ImageTransform` (isotropic ``scale`` + ``offset``, OpenCV's pixel-centre convention) maps model
+pixels back to original pixels exactly; decoded grasps whose centre falls outside the original image (in the
+padding) are dropped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+
+from gflab.types import Capture, Grasp2D
+
+if TYPE_CHECKING:  # pragma: no cover
+    import torch
+
+    from gflab.pointcloud.scene import SceneCloud
+
+Policy = Literal["workspace", "center", "full"]
+MAP_KEYS = ("quality", "cos", "sin", "width")
+
+
+@dataclass(frozen=True)
+class ImageTransform:
+    """Original image pixels ↔ model-input pixels: ``p_model = scale · p_orig + offset`` (x and y alike).
+
+    Pixel coordinates are OpenCV's (integer = pixel centre). For a crop starting at (x0, y0) of side S resized to
+    N (``cv2.resize``), ``scale = N / S`` and ``offset = scale · (0.5 − (x0, y0)) − 0.5``.
+
+    Attributes:
+        scale: model pixels per original pixel.
+        offset: (tx, ty) model pixels.
+        original_size: (H, W) of the original image.
+        model_size: (H, W) of the model input.
+        crop_box: (x0, y0, x1, y1) the original-pixel box (exclusive end) the model sees; may exceed the image.
+    """
+
+    scale: float
+    offset: tuple[float, float]
+    original_size: tuple[int, int]
+    model_size: tuple[int, int]
+    crop_box: tuple[int, int, int, int]
+
+    @classmethod
+    def for_crop(cls, x0: int, y0: int, side: int, size: int, original_size: tuple[int, int]) -> "ImageTransform":
+        """Transform of a square crop ``[x0, x0+side) × [y0, y0+side)`` resized to ``size × size``."""
+        s = float(size) / float(side)
+        return cls(s, (s * (0.5 - x0) - 0.5, s * (0.5 - y0) - 0.5), tuple(original_size), (size, size),
+                   (int(x0), int(y0), int(x0 + side), int(y0 + side)))
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """2×3 affine matrix original → model (for ``cv2.warpAffine``)."""
+        return np.array([[self.scale, 0.0, self.offset[0]], [0.0, self.scale, self.offset[1]]])
+
+    def to_model_points(self, uv: np.ndarray) -> np.ndarray:
+        """Original pixels (..., 2) of (x, y) → model pixels."""
+        uv = np.asarray(uv, float)
+        return uv * self.scale + np.asarray(self.offset)
+
+    def to_original_points(self, uv: np.ndarray) -> np.ndarray:
+        """Model pixels (..., 2) of (x, y) → original pixels."""
+        uv = np.asarray(uv, float)
+        return (uv - np.asarray(self.offset)) / self.scale
+
+    def to_original(self, grasp: Grasp2D) -> Grasp2D:
+        """A grasp in model pixels → the same grasp in original pixels (angle unchanged: the scale is isotropic)."""
+        return grasp.scaled(1.0 / self.scale, (-self.offset[0] / self.scale, -self.offset[1] / self.scale))
+
+    def to_model(self, grasp: Grasp2D) -> Grasp2D:
+        """A grasp in original pixels → model pixels."""
+        return grasp.scaled(self.scale, self.offset)
+
+    def map_to_original(self, m: np.ndarray, fill: float = 0.0, nearest: bool = False) -> np.ndarray:
+        """Warp a model-resolution map (h×w) onto the original H×W grid (outside the crop: ``fill``)."""
+        import cv2
+
+        H, W = self.original_size
+        flags = (cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR) | cv2.WARP_INVERSE_MAP
+        return cv2.warpAffine(np.asarray(m, np.float32), self.matrix, (W, H), flags=flags,
+                              borderMode=cv2.BORDER_CONSTANT, borderValue=float(fill))
+
+    def contains_original(self, uv: np.ndarray) -> np.ndarray:
+        """Bool (...,): original pixels (x, y) inside the original image."""
+        uv = np.asarray(uv, float)
+        H, W = self.original_size
+        return (uv[..., 0] >= -0.5) & (uv[..., 0] < W - 0.5) & (uv[..., 1] >= -0.5) & (uv[..., 1] < H - 0.5)
+
+
+@dataclass(frozen=True, eq=False)
+class PredictionResult:
+    """Output of :meth:`GraspPredictor.predict`.
+
+    Attributes:
+        grasps: ranked grasps (best first) in ORIGINAL image pixels.
+        maps: model-resolution maps (h×w float32): raw ``quality``, ``cos``, ``sin``, ``width`` (normalised) and
+            derived ``angle`` (rad) and ``width_px`` (original pixels).
+        transform: original ↔ model pixels.
+        model_grasps: the same grasps in model-input pixels.
+    """
+
+    grasps: list[Grasp2D]
+    maps: dict[str, np.ndarray]
+    transform: ImageTransform
+    model_grasps: list[Grasp2D] = field(default_factory=list)
+
+    def maps_original(self, keys: tuple[str, ...] = ("quality", "angle", "width_px")) -> dict[str, np.ndarray]:
+        """The chosen maps warped to the original H×W (NaN outside the crop; angle resampled nearest)."""
+        return {k: self.transform.map_to_original(self.maps[k], fill=np.nan, nearest=(k == "angle")) for k in keys}
+
+
+def workspace_roi(cloud: "SceneCloud", min_pixels: int = 50) -> tuple[int, int, int, int] | None:
+    """Union (u0, v0, u1, v1, inclusive) of the pixel boxes of the clusters with ≥ ``min_pixels`` pixels, or None."""
+    boxes = [c.bbox_px for c in cloud.clusters if c.n_pixels >= min_pixels and c.bbox_px[0] >= 0]
+    if not boxes:
+        return None
+    b = np.array(boxes)
+    return int(b[:, 0].min()), int(b[:, 1].min()), int(b[:, 2].max()), int(b[:, 3].max())
+
+
+def square_crop(roi: tuple[int, int, int, int] | None, shape: tuple[int, int], pad: float = 0.15,
+                min_side_frac: float = 0.5) -> tuple[int, int, int]:
+    """Square crop (x0, y0, side) covering an inclusive pixel box ``roi`` (see the module's policy).
+
+    ``roi=None`` gives the centred min(H, W) square.
+    """
+    H, W = int(shape[0]), int(shape[1])
+    if roi is None:
+        side = min(H, W)
+        return (W - side) // 2, (H - side) // 2, side
+    u0, v0, u1, v1 = roi
+    w, h = u1 - u0 + 1, v1 - v0 + 1
+    side = max(w, h) * (1.0 + 2.0 * pad)
+    side = int(round(min(max(side, min_side_frac * min(H, W)), max(H, W))))
+    cx, cy = (u0 + u1 + 1) / 2.0, (v0 + v1 + 1) / 2.0
+    x0, y0 = int(round(cx - side / 2.0)), int(round(cy - side / 2.0))
+    if side <= W:
+        x0 = min(max(x0, 0), W - side)
+    if side <= H:
+        y0 = min(max(y0, 0), H - side)
+    return x0, y0, side
+
+
+def _crop_padded(img: np.ndarray, x0: int, y0: int, w: int, h: int) -> np.ndarray:
+    """Crop ``[y0, y0+h) × [x0, x0+w)``; pixels outside the image are 0."""
+    H, W = img.shape[:2]
+    out = np.zeros((h, w) + img.shape[2:], img.dtype)
+    sx0, sy0, sx1, sy1 = max(x0, 0), max(y0, 0), min(x0 + w, W), min(y0 + h, H)
+    if sx1 > sx0 and sy1 > sy0:
+        out[sy0 - y0:sy1 - y0, sx0 - x0:sx1 - x0] = img[sy0:sy1, sx0:sx1]
+    return out
+
+
+def _resize_depth(depth: np.ndarray, size: int) -> np.ndarray:
+    """Hole-aware area resize: each output pixel is the mean of the valid source pixels it covers (0 if none)."""
+    import cv2
+
+    d = np.asarray(depth, np.float32)
+    valid = (np.isfinite(d) & (d > 0)).astype(np.float32)
+    num = cv2.resize(np.where(valid > 0, d, 0.0).astype(np.float32), (size, size), interpolation=cv2.INTER_AREA)
+    den = cv2.resize(valid, (size, size), interpolation=cv2.INTER_AREA)
+    return np.where(den > 1e-3, num / np.maximum(den, 1e-6), 0.0).astype(np.float32)
+
+
+def _outputs_to_maps(out: Any) -> dict[str, np.ndarray]:
+    """Model output (dict of B×1×h×w, or a B×4×h×w tensor / 4-sequence in MAP_KEYS order) → 4 h×w numpy maps."""
+    if isinstance(out, dict):
+        missing = [k for k in MAP_KEYS if k not in out]
+        if missing:
+            raise ValueError(f"model output lacks maps {missing}; got keys {sorted(out)}")
+        maps = [out[k] for k in MAP_KEYS]
+    elif isinstance(out, (list, tuple)):
+        maps = list(out)
+    else:
+        maps = [out[:, i] for i in range(out.shape[1])]
+    if len(maps) != 4:
+        raise ValueError(f"model must output 4 maps {MAP_KEYS}, got {len(maps)}")
+    res = {}
+    for k, m in zip(MAP_KEYS, maps):
+        a = m.detach().float().cpu().numpy() if hasattr(m, "detach") else np.asarray(m, np.float32)
+        res[k] = np.asarray(a, np.float32).reshape(a.shape[-2:])
+    return res
+
+
+class GraspPredictor:
+    """Full RGB-D image → ranked :class:`Grasp2D` in original pixels.
+
+    Args:
+        model: a gflab grasp network (B×C×h×w → dict of four B×1×h×w maps, see :mod:`gflab.grasp.registry`).
+        config: the checkpoint's config: ``"width_norm"`` (px of the model input, required by decoding),
+            ``"size"`` (model input side for the crop policies, default 224), ``"input_norm"`` (must equal
+            :data:`gflab.grasp.preprocess.INPUT_NORM` when present), ``"in_chans"`` (4 = D,R,G,B; 1 = depth;
+            3 = RGB; default 4).
+        device: torch device for inference.
+        policy: default crop/resize policy (see the module docstring).
+        pad: ROI padding, fraction of its larger side on each side.
+        min_side_frac: smallest workspace crop, as a fraction of min(H, W).
+    """
+
+    def __init__(self, model: "torch.nn.Module", config: dict | None = None, device: str = "cpu",
+                 policy: Policy = "workspace", pad: float = 0.15, min_side_frac: float = 0.5) -> None:
+        from gflab.errors import CheckpointError
+        from gflab.grasp.maps import DEFAULT_WIDTH_NORM
+        from gflab.grasp.preprocess import INPUT_NORM
+
+        cfg = dict(config or {})
+        norm = cfg.get("input_norm")
+        if norm is not None and norm != INPUT_NORM:
+            raise CheckpointError(f"model was trained with input normalisation {norm!r}, but this gflab prepares "
+                                  f"inputs as {INPUT_NORM!r}; retrain or use a matching gflab version")
+        self.width_norm = float(cfg.get("width_norm", DEFAULT_WIDTH_NORM))
+        self.size = int(cfg.get("size", 224))
+        self.in_chans = int(cfg.get("in_chans", 4))
+        if self.in_chans not in (1, 3, 4):
+            raise ValueError(f"in_chans must be 1, 3 or 4, got {self.in_chans}")
+        if self.size % 32:
+            raise ValueError(f"model input size must be a multiple of 32, got {self.size}")
+        self.config = cfg
+        self.device = device
+        self.model = model.to(device).eval()
+        self.policy: Policy = policy
+        self.pad = float(pad)
+        self.min_side_frac = float(min_side_frac)
+        self.reset_image()
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, device: str = "cpu", **kwargs) -> "GraspPredictor":
+        """Build the predictor from a gflab checkpoint (model + its config)."""
+        from gflab.grasp.checkpoint import load_checkpoint
+
+        model, config = load_checkpoint(path, map_location=device)
+        return cls(model, config, device=device, **kwargs)
+
+    # ------------------------------------------------------------------------------------------------------
+    def reset_image(self) -> None:
+        """Forget the current image."""
+        self._maps: dict[str, np.ndarray] | None = None
+        self._transform: ImageTransform | None = None
+        self.input: np.ndarray | None = None
+
+    @property
+    def transform(self) -> ImageTransform:
+        """The current original ↔ model pixel transform (after :meth:`set_image`)."""
+        if self._transform is None:
+            raise RuntimeError("call set_image or set_capture first")
+        return self._transform
+
+    def set_capture(self, capture: Capture, cloud: "SceneCloud | None" = None, policy: Policy | None = None) -> None:
+        """Set a capture; for the ``"workspace"`` policy the objects' pixel box comes from ``cloud``
+        (computed with :func:`gflab.pointcloud.build_scene_cloud` when not given)."""
+        policy = policy or self.policy
+        roi = None
+        if policy == "workspace":
+            if cloud is None:
+                from gflab.pointcloud import build_scene_cloud
+
+                cloud = build_scene_cloud(capture)
+            roi = workspace_roi(cloud)
+        self.set_image(capture.color, capture.depth, roi=roi, policy=policy)
+
+    def crop_for(self, shape: tuple[int, int], roi: tuple[int, int, int, int] | None, policy: Policy
+                 ) -> ImageTransform:
+        """The transform a policy gives for an image of ``shape`` (H, W) and an object box ``roi`` (or None)."""
+        H, W = int(shape[0]), int(shape[1])
+        if policy == "full":
+            Hp, Wp = -(-H // 32) * 32, -(-W // 32) * 32
+            return ImageTransform(1.0, (0.0, 0.0), (H, W), (Hp, Wp), (0, 0, Wp, Hp))
+        if policy not in ("workspace", "center"):
+            raise ValueError(f"policy must be 'workspace', 'center' or 'full', got {policy!r}")
+        x0, y0, side = square_crop(roi if policy == "workspace" else None, (H, W), self.pad, self.min_side_frac)
+        return ImageTransform.for_crop(x0, y0, side, self.size, (H, W))
+
+    def set_image(self, rgb: np.ndarray, depth: np.ndarray, roi: tuple[int, int, int, int] | None = None,
+                  policy: Policy | None = None) -> None:
+        """Prepare the model input from an H×W×3 uint8 RGB image and H×W depth (metres, 0/NaN invalid), run the
+        network, and keep its maps.
+
+        Args:
+            roi: inclusive (u0, v0, u1, v1) pixel box the crop must cover (``"workspace"`` policy); None → centre.
+            policy: overrides the predictor's default policy.
+        """
+        import cv2
+        import torch
+
+        from gflab.grasp.preprocess import normalize_rgbd
+
+        rgb = np.asarray(rgb)
+        depth = np.asarray(depth, np.float32)
+        if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+            raise ValueError(f"rgb must be H×W×3 uint8, got {rgb.dtype} {rgb.shape}")
+        if depth.shape != rgb.shape[:2]:
+            raise ValueError(f"depth {depth.shape} and rgb {rgb.shape[:2]} differ in size")
+        policy = policy or self.policy
+        tf = self.crop_for(depth.shape, roi, policy)
+        x0, y0, x1, y1 = tf.crop_box
+        c = _crop_padded(rgb, x0, y0, x1 - x0, y1 - y0)
+        d = _crop_padded(depth, x0, y0, x1 - x0, y1 - y0)
+        if policy != "full":
+            c = cv2.resize(c, (self.size, self.size), interpolation=cv2.INTER_AREA)
+            d = _resize_depth(d, self.size)
+        x = normalize_rgbd(c, d)
+        x = {4: x, 1: x[:1], 3: x[1:]}[self.in_chans]
+        self.input = x
+        with torch.inference_mode():
+            out = self.model(torch.from_numpy(np.ascontiguousarray(x))[None].to(self.device))
+        self._maps = _outputs_to_maps(out)
+        self._transform = tf
+
+    def predict(self, top_k: int = 5, threshold: float = 0.1, min_distance: int = 5, sigma: float = 2.0
+                ) -> PredictionResult:
+        """Decode the current maps into ranked grasps (see :func:`gflab.grasp.maps.decode_maps`).
+
+        Args:
+            top_k: maximum number of grasps.
+            threshold: minimum smoothed quality (0 = always return the best pixel).
+            min_distance: minimum distance between grasps, model pixels.
+            sigma: smoothing of the quality/angle maps, model pixels.
+
+        Returns:
+            :class:`PredictionResult` with grasps in original pixels (centres outside the image dropped).
+        """
+        from gflab.grasp.maps import decode_maps, maps_to_angle
+
+        if self._maps is None or self._transform is None:
+            raise RuntimeError("call set_image or set_capture before predict")
+        m, tf = self._maps, self._transform
+        # decode a few extra peaks so that dropping those in the padding still leaves top_k
+        model_grasps = decode_maps(m["quality"], m["cos"], m["sin"], m["width"], width_norm=self.width_norm,
+                                   top_k=int(top_k) * 2 + 2, threshold=float(threshold),
+                                   min_distance=int(min_distance), sigma=float(sigma))
+        keep = [g for g in model_grasps if bool(tf.contains_original(tf.to_original_points(g.center)))]
+        keep = keep[:int(top_k)]
+        maps = dict(m)
+        maps["angle"] = maps_to_angle(m["cos"], m["sin"]).astype(np.float32)
+        maps["width_px"] = (np.clip(m["width"], 0.0, None) * self.width_norm / tf.scale).astype(np.float32)
+        return PredictionResult([tf.to_original(g) for g in keep], maps, tf, keep)
