@@ -157,7 +157,8 @@ def try_lift_grasp(grasp: Grasp2D, capture: Capture, cloud: "SceneCloud | None" 
     if width < 1e-9:
         return None, "grasp width is zero"
     if width > stroke:
-        return None, f"grasp needs a {width * 1000:.1f} mm opening, more than the gripper's {stroke * 1000:.1f} mm stroke"
+        return None, (f"grasp needs a {width * 1000:.1f} mm opening, more than the gripper's "
+                      f"{stroke * 1000:.1f} mm stroke")
     x = dx / width
     y = np.cross(approach, x)
     R = np.stack([x, y, approach], axis=1)
@@ -203,6 +204,19 @@ def grasp_heights_above_table(poses: Sequence[GraspPose], plane: "TablePlane",
     else:
         pts = np.array([p.T_camera_tcp[:3, 3] for p in poses]).reshape(-1, 3)
     return plane.height(pts) if len(pts) else np.zeros(0)
+
+
+def pose_to_dict(pose: GraspPose, rank: int, has_base: bool = True) -> dict:
+    """JSON-ready record of a lifted grasp (the ``gflab detect`` schema): rank, quality, pixel [u, v], angle_rad,
+    width_px, width_m, and ``T_base_tcp`` (when ``has_base``) or ``T_camera_tcp`` as a 4×4 nested list."""
+    g = pose.grasp2d
+    rec = {"rank": int(rank), "quality": float(pose.quality), "pixel": [float(g.center[0]), float(g.center[1])],
+           "angle_rad": float(g.angle), "width_px": float(g.width), "width_m": float(pose.width_m)}
+    if has_base:
+        rec["T_base_tcp"] = np.asarray(pose.T_base_tcp, float).tolist()
+    else:
+        rec["T_camera_tcp"] = np.asarray(pose.T_camera_tcp, float).tolist()
+    return rec
 
 
 def angle_between_axes(a: np.ndarray, b: np.ndarray) -> float:

@@ -1,0 +1,169 @@
+"""The table (support) plane: Open3D RANSAC, least-squares refinement, the table's extent.
+
+A :class:`TablePlane` is stored in the camera frame as ``n · p + d = 0`` with the unit normal ``n`` oriented
+towards the camera, so ``d > 0`` is the camera's distance to the plane and ``n · p + d`` is a point's height
+above the table (positive on the camera's side).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True, eq=False)
+class TablePlane:
+    """A support plane ``normal · p + offset = 0`` (camera frame unless :meth:`transformed`).
+
+    Attributes:
+        normal: (3,) unit normal pointing out of the table, towards the camera.
+        offset: ``d`` of the plane equation, metres (the camera's distance to the plane in the camera frame).
+        inliers: indices of the RANSAC inliers in the cloud the plane was fitted to (the downsampled
+            ``SceneCloud.points``).
+        inlier_fraction: ``len(inliers) / n_points`` of that cloud.
+        origin: (3,) a point on the plane (the inliers' centroid projected onto it).
+        axes: (2, 3) orthonormal in-plane basis (u, v); with ``normal`` a right-handed frame.
+        hull: (M, 2) convex hull of the table's largest connected inlier region in (u, v) plane
+            coordinates relative to ``origin`` (metres); empty when unknown.
+    """
+
+    normal: np.ndarray
+    offset: float
+    inliers: np.ndarray
+    inlier_fraction: float
+    origin: np.ndarray
+    axes: np.ndarray
+    hull: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+
+    @property
+    def coefficients(self) -> np.ndarray:
+        """(4,) ``[a, b, c, d]`` with ``a x + b y + c z + d = 0``."""
+        return np.concatenate([self.normal, [self.offset]])
+
+    def height(self, points: np.ndarray) -> np.ndarray:
+        """Signed height (metres) of points (..., 3) above the plane (positive on the normal's side)."""
+        return np.asarray(points, float) @ self.normal + self.offset
+
+    signed_distance = height
+
+    def project(self, points: np.ndarray) -> np.ndarray:
+        """Orthogonal projection of points (..., 3) onto the plane."""
+        p = np.asarray(points, float)
+        return p - self.height(p)[..., None] * self.normal
+
+    def to_plane_coords(self, points: np.ndarray) -> np.ndarray:
+        """(..., 2) in-plane coordinates (u, v) of points, metres, relative to ``origin``."""
+        return (np.asarray(points, float) - self.origin) @ self.axes.T
+
+    def contains(self, points: np.ndarray, margin: float = 0.0) -> np.ndarray:
+        """Bool (N,): whether each point projects inside the table's hull grown by ``margin`` metres
+        (all True when the hull is unknown)."""
+        p = np.asarray(points, float).reshape(-1, 3)
+        if len(self.hull) < 3:
+            return np.ones(len(p), bool)
+        uv = self.to_plane_coords(p)
+        h = self.hull
+        if margin:
+            c = h.mean(axis=0)
+            r = np.linalg.norm(h - c, axis=1, keepdims=True)
+            h = c + (h - c) * (1.0 + margin / np.maximum(r, 1e-9))
+        # inside a convex polygon (counter-clockwise vertices): left of every edge
+        e0, e1 = h, np.roll(h, -1, axis=0)
+        cross = ((e1[:, 0] - e0[:, 0])[None] * (uv[:, 1:2] - e0[:, 1][None])
+                 - (e1[:, 1] - e0[:, 1])[None] * (uv[:, 0:1] - e0[:, 0][None]))
+        return np.all(cross >= -1e-12, axis=1)
+
+    def transformed(self, T_a_camera: np.ndarray) -> "TablePlane":
+        """The same plane expressed in frame a (``p_a = T_a_camera @ p``); hull coordinates are unchanged."""
+        T = np.asarray(T_a_camera, float)
+        R, t = T[:3, :3], T[:3, 3]
+        n = R @ self.normal
+        return TablePlane(n, float(self.offset - n @ t), self.inliers, self.inlier_fraction,
+                          R @ self.origin + t, self.axes @ R.T, self.hull)
+
+
+def _plane_basis(n: np.ndarray) -> np.ndarray:
+    ref = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = ref - (ref @ n) * n
+    u /= np.linalg.norm(u)
+    v = np.cross(n, u)
+    return np.stack([u, v])
+
+
+def _table_hull(uv: np.ndarray, cell: float) -> np.ndarray:
+    """Convex hull (CCW, (M, 2)) of the largest 8-connected occupied region of a ``cell``-metre grid of points."""
+    from scipy import ndimage
+    from scipy.spatial import ConvexHull, QhullError
+
+    if len(uv) < 3:
+        return np.zeros((0, 2))
+    lo = uv.min(axis=0)
+    ij = np.floor((uv - lo) / cell).astype(np.int64)
+    shape = ij.max(axis=0) + 1
+    grid = np.zeros(shape, bool)
+    grid[ij[:, 0], ij[:, 1]] = True
+    lab, n = ndimage.label(grid, structure=np.ones((3, 3), bool))
+    if n == 0:
+        return np.zeros((0, 2))
+    sizes = ndimage.sum(grid, lab, index=np.arange(1, n + 1))
+    keep = lab[ij[:, 0], ij[:, 1]] == (int(np.argmax(sizes)) + 1)
+    pts = uv[keep]
+    try:
+        hull = ConvexHull(pts)
+    except (QhullError, ValueError):
+        return np.zeros((0, 2))
+    return pts[hull.vertices]  # scipy returns 2-D hull vertices counter-clockwise
+
+
+def segment_table_plane(points: np.ndarray, distance_threshold: float = 0.01, ransac_n: int = 3,
+                        num_iterations: int = 1000, seed: int | None = 0, refine: bool = True,
+                        hull_cell: float = 0.02, camera_location: np.ndarray | None = None) -> TablePlane | None:
+    """Find the dominant plane with Open3D's RANSAC (``PointCloud.segment_plane``).
+
+    Args:
+        points: (N, 3) cloud (metres), usually voxel-downsampled, in the camera frame.
+        distance_threshold: RANSAC inlier distance, metres.
+        ransac_n: points per RANSAC hypothesis.
+        num_iterations: RANSAC iterations.
+        seed: Open3D's global random seed (set for reproducible planes; None leaves it).
+        refine: refit the plane by least squares (SVD) to the RANSAC inliers.
+        hull_cell: grid cell (m) used to find the table's largest connected region for :attr:`TablePlane.hull`.
+        camera_location: the camera centre in the points' frame (default: origin); the normal faces it.
+
+    Returns:
+        the plane, or None when fewer than ``ransac_n`` points are given.
+    """
+    import open3d as o3d
+
+    from gflab.pointcloud.convert import to_open3d
+
+    P = np.asarray(points, np.float64).reshape(-1, 3)
+    if len(P) < max(ransac_n, 3):
+        return None
+    if seed is not None:
+        o3d.utility.random.seed(int(seed))
+    model, inl = to_open3d(P).segment_plane(float(distance_threshold), int(ransac_n), int(num_iterations))
+    inl = np.asarray(inl, np.int64)
+    n = np.asarray(model[:3], float)
+    d = float(model[3])
+    s = np.linalg.norm(n)
+    n, d = n / s, d / s
+    if refine and len(inl) >= 3:
+        Q = P[inl]
+        c = Q.mean(axis=0)
+        _, _, Vt = np.linalg.svd(Q - c, full_matrices=False)
+        n2 = Vt[2]
+        if n2 @ n < 0:
+            n2 = -n2
+        n, d = n2, float(-n2 @ c)
+        inl = np.nonzero(np.abs(P @ n + d) <= distance_threshold)[0]
+    cam = np.zeros(3) if camera_location is None else np.asarray(camera_location, float)
+    if n @ cam + d < 0:
+        n, d = -n, -d
+    Q = P[inl]
+    origin = Q.mean(axis=0)
+    origin = origin - (origin @ n + d) * n
+    axes = _plane_basis(n)
+    hull = _table_hull((Q - origin) @ axes.T, hull_cell)
+    return TablePlane(n, d, inl, float(len(inl) / len(P)), origin, axes, hull)

@@ -1,0 +1,189 @@
+"""GraspPredictor: the one ImageTransform maps model pixels back to original pixels exactly (fake models with known
+peaks), crop policies, the preprocessing contract, and output shapes of a real (tiny, random) model."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from gflab.errors import CheckpointError
+from gflab.grasp.predictor import GraspPredictor, ImageTransform, square_crop
+from gflab.types import Grasp2D
+
+CONFIG = {"width_norm": 100.0, "size": 224}
+
+
+def gaussian(h: int, w: int, x: float, y: float, sigma: float) -> torch.Tensor:
+    yy, xx = torch.meshgrid(torch.arange(h, dtype=torch.float32), torch.arange(w, dtype=torch.float32),
+                            indexing="ij")
+    return torch.exp(-((xx - x) ** 2 + (yy - y) ** 2) / (2 * sigma ** 2))
+
+
+class PeakModel(nn.Module):
+    """Outputs a Gaussian quality peak at a fixed model pixel with a fixed angle and normalised width."""
+
+    def __init__(self, x: float, y: float, angle: float, width: float, sigma: float = 4.0) -> None:
+        super().__init__()
+        self.x, self.y, self.angle, self.width, self.sigma = x, y, angle, width, sigma
+        self.seen: list[tuple[int, ...]] = []
+
+    def forward(self, inp: torch.Tensor) -> dict[str, torch.Tensor]:
+        self.seen.append(tuple(inp.shape))
+        B, _, h, w = inp.shape
+        q = gaussian(h, w, self.x, self.y, self.sigma)[None, None].repeat(B, 1, 1, 1)
+        one = torch.ones_like(q)
+        return {"quality": q, "cos": one * math.cos(2 * self.angle), "sin": one * math.sin(2 * self.angle),
+                "width": one * self.width}
+
+
+class MarkerModel(nn.Module):
+    """Finds the depth bump in its input (channel 0, normalised depth) and puts the quality peak on its centroid."""
+
+    def forward(self, inp: torch.Tensor) -> dict[str, torch.Tensor]:
+        d = inp[0, 0]
+        wts = torch.clamp(d.median() - d, min=0.0)
+        wts = torch.where(wts > 0.2 * wts.max(), wts, torch.zeros_like(wts))
+        h, w = d.shape
+        yy, xx = torch.meshgrid(torch.arange(h, dtype=torch.float32), torch.arange(w, dtype=torch.float32),
+                                indexing="ij")
+        cx, cy = float((wts * xx).sum() / wts.sum()), float((wts * yy).sum() / wts.sum())
+        q = gaussian(h, w, cx, cy, 8.0)[None, None]
+        z = torch.zeros_like(q)
+        return {"quality": q, "cos": z + 1.0, "sin": z, "width": z + 0.3}
+
+
+def marker_image(H: int, W: int, u: float, v: float) -> tuple[np.ndarray, np.ndarray]:
+    rgb = np.full((H, W, 3), 120, np.uint8)
+    vv, uu = np.mgrid[0:H, 0:W]
+    depth = (0.8 - 0.05 * np.exp(-((uu - u) ** 2 + (vv - v) ** 2) / (2 * 6.0 ** 2))).astype(np.float32)
+    depth[5:9, 5:40] = 0.0  # a hole: inpainted by the preprocessing
+    return rgb, depth
+
+
+def test_transform_round_trip_and_cv2_convention() -> None:
+    tf = ImageTransform.for_crop(100, 37, 300, 224, (480, 640))
+    uv = np.array([[0.0, 0.0], [123.4, 456.7], [639.0, 479.0]])
+    np.testing.assert_allclose(tf.to_original_points(tf.to_model_points(uv)), uv, atol=1e-9)
+    g = Grasp2D((250.3, 180.9), 0.7, 40.0, 20.0, 0.9)
+    g2 = tf.to_original(tf.to_model(g))
+    np.testing.assert_allclose(g2.center, g.center, atol=1e-9)
+    assert math.isclose(g2.width, g.width) and math.isclose(g2.angle, g.angle) and g2.quality == 0.9
+    # cv2.resize's pixel-centre convention: a smooth blob's centroid lands where the transform says
+    import cv2
+
+    vv, uu = np.mgrid[0:480, 0:640]
+    img = np.exp(-((uu - 190.3) ** 2 + (vv - 187.6) ** 2) / (2 * 5.0 ** 2)).astype(np.float32)
+    crop = img[37:337, 100:400]
+    small = cv2.resize(crop, (224, 224), interpolation=cv2.INTER_AREA)
+    yy, xx = np.mgrid[0:224, 0:224]
+    centroid = np.array([(small * xx).sum(), (small * yy).sum()]) / small.sum()
+    np.testing.assert_allclose(tf.to_original_points(centroid), [190.3, 187.6], atol=0.02)
+
+
+@pytest.mark.parametrize("roi, policy", [((200, 150, 330, 260), "workspace"), (None, "center"),
+                                         ((500, 380, 639, 479), "workspace"), (None, "full")])
+def test_known_model_peak_maps_back(roi, policy) -> None:
+    """A fake model's peak at a known model pixel comes back at the expected original pixel (≤ 0.5 px)."""
+    x_m, y_m, angle, wn = 150.0, 80.0, 0.4, 0.35
+    model = PeakModel(x_m, y_m, angle, wn)
+    pred = GraspPredictor(model, CONFIG)
+    rgb, depth = marker_image(480, 640, 320.0, 240.0)
+    pred.set_image(rgb, depth, roi=roi, policy=policy)
+    tf = pred.transform
+    x0, y0, x1, y1 = tf.crop_box
+    if policy == "full":
+        assert model.seen[-1] == (1, 4, 480, 640) and tf.scale == 1.0
+        expected = np.array([x_m, y_m])
+    else:
+        assert model.seen[-1] == (1, 4, 224, 224)
+        side = x1 - x0
+        s = 224 / side
+        expected = (np.array([x_m, y_m]) + 0.5) / s - 0.5 + np.array([x0, y0])  # cv2.resize convention
+    res = pred.predict(top_k=3, threshold=0.1)
+    assert len(res.grasps) == 1
+    g = res.grasps[0]
+    assert np.linalg.norm(np.array(g.center) - expected) <= 0.5
+    assert abs(g.angle - angle) < 1e-3
+    assert math.isclose(g.width, wn * CONFIG["width_norm"] / tf.scale, rel_tol=1e-3)
+    assert res.maps["quality"].shape == tf.model_size
+    full = res.maps_original()
+    assert full["quality"].shape == (480, 640)
+    iy, ix = np.unravel_index(np.nanargmax(full["quality"]), (480, 640))
+    assert abs(ix - expected[0]) <= 1.0 and abs(iy - expected[1]) <= 1.0
+    assert abs(np.nanmedian(full["width_px"]) - g.width) < 1e-2
+
+
+@pytest.mark.parametrize("u, v, policy, roi", [(321.3, 207.6, "workspace", (280, 170, 360, 250)),
+                                               (101.7, 402.2, "workspace", (40, 350, 160, 470)),
+                                               (101.7, 402.2, "workspace", (0, 0, 639, 479)),  # padded crop
+                                               (300.2, 250.9, "center", None),
+                                               (211.4, 133.3, "full", None)])
+def test_marker_found_in_original_pixels(u: float, v: float, policy: str, roi) -> None:
+    """End to end: a depth bump drawn at a sub-pixel original position is found there (≤ 0.5 px), through crop,
+    resize, inpainting, normalisation, the model and decoding."""
+    pred = GraspPredictor(MarkerModel(), CONFIG)
+    rgb, depth = marker_image(480, 640, u, v)
+    pred.set_image(rgb, depth, roi=roi, policy=policy)
+    res = pred.predict(top_k=1, threshold=0.0)
+    assert np.linalg.norm(np.array(res.grasps[0].center) - [u, v]) <= 0.5
+
+
+def test_full_policy_pads_to_multiple_of_32() -> None:
+    model = PeakModel(10.0, 10.0, 0.0, 0.2)
+    pred = GraspPredictor(model, CONFIG, policy="full")
+    rgb, depth = marker_image(200, 300, 150.0, 100.0)
+    pred.set_image(rgb, depth)
+    assert model.seen[-1] == (1, 4, 224, 320)
+    # a peak in the padding (outside the 300×200 image) is dropped
+    model.x, model.y = 310.0, 215.0
+    pred.set_image(rgb, depth)
+    assert pred.predict(threshold=0.1).grasps == []
+
+
+def test_square_crop_policy() -> None:
+    # small ROI: at least half the short side, centred on the ROI, inside the image
+    x0, y0, side = square_crop((300, 200, 340, 240), (480, 640))
+    assert side == 240 and 0 <= x0 <= 640 - side and 0 <= y0 <= 480 - side
+    assert x0 <= 300 and x0 + side >= 341 and y0 <= 200 and y0 + side >= 241
+    # large ROI: grown by the padding, capped at the long side, may extend beyond the short side
+    x0, y0, side = square_crop((0, 0, 639, 479), (480, 640))
+    assert side == 640 and x0 == 0 and y0 < 0
+    assert square_crop(None, (480, 640)) == (80, 0, 480)
+
+
+def test_preprocessing_contract() -> None:
+    from gflab.grasp.preprocess import INPUT_NORM
+
+    with pytest.raises(CheckpointError, match="normalisation"):
+        GraspPredictor(PeakModel(1, 1, 0, 0.1), {**CONFIG, "input_norm": "depth-minus-median"})
+    GraspPredictor(PeakModel(1, 1, 0, 0.1), {**CONFIG, "input_norm": INPUT_NORM})
+    # depth-only models get the depth channel only
+    model = PeakModel(100.0, 100.0, 0.0, 0.2)
+    pred = GraspPredictor(model, {**CONFIG, "in_chans": 1})
+    rgb, depth = marker_image(480, 640, 320.0, 240.0)
+    pred.set_image(rgb, depth)
+    assert model.seen[-1] == (1, 1, 224, 224)
+    assert np.all(np.isfinite(pred.input))  # holes were inpainted
+
+
+def test_tiny_real_model_shapes() -> None:
+    registry = pytest.importorskip("gflab.grasp.registry")
+    torch.manual_seed(0)
+    net = registry.create_model("graspformer_test")
+    pred = GraspPredictor(net, CONFIG)
+    rgb, depth = marker_image(480, 640, 320.0, 240.0)
+    pred.set_image(rgb, depth, roi=(250, 180, 400, 300))
+    res = pred.predict(top_k=5, threshold=0.0)
+    assert 1 <= len(res.grasps) <= 5
+    for k in ("quality", "cos", "sin", "width", "angle", "width_px"):
+        assert res.maps[k].shape == (224, 224) and res.maps[k].dtype == np.float32
+    for g in res.grasps:
+        assert -0.5 <= g.center[0] < 639.5 and -0.5 <= g.center[1] < 479.5
+    q = [g.quality for g in res.grasps]
+    assert q == sorted(q, reverse=True)
+    pred.set_image(rgb, depth, policy="full")
+    assert pred.predict(threshold=0.0).maps["quality"].shape == (480, 640)
