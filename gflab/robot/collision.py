@@ -1,0 +1,264 @@
+"""Collision checks of the RM65-B + gripper with coal through Pinocchio's ``GeometryModel``.
+
+What is checked
+    * self-collision between the robot's primitives, except the :func:`disabled_link_pairs` (links
+      adjacent in the kinematic tree, the two finger pads, and pairs already in contact at ``Q_HOME``);
+    * the robot against the table: a 4 × 4 × 0.2 m box whose top face is the table plane (the robot's
+      ``base_link``, standing on it, is exempt);
+    * the robot against object proxies: convex hulls (``coal.Convex``) of point clusters or box corners,
+      all given in the base frame.
+
+Modes (which robot–target pairs count) follow the grasp recipe:
+    ``"free"`` every pair; ``"grasp"`` the finger pads may touch the target (approach and close);
+    ``"carry"`` the target is held and ignored entirely (lift, hold, retreat).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+
+from gflab.errors import PlanningError
+from gflab.robot import description as desc
+from gflab.robot.kinematics import RobotModel, get_robot
+
+TABLE_SIZE_M = (4.0, 4.0, 0.2)
+MODES = ("free", "grasp", "carry")
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """An object proxy: the convex hull of ``vertices`` (N, 3), metres, base frame."""
+
+    name: str
+    vertices: np.ndarray
+
+    @staticmethod
+    def box(name: str, center: np.ndarray, size: np.ndarray, R: np.ndarray | None = None) -> "Obstacle":
+        """A box obstacle: centre (3,) m and full sizes (3,) m in the base frame, rotated by R (3×3)."""
+        half = np.asarray(size, float) / 2.0
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
+        R = np.eye(3) if R is None else np.asarray(R, float)
+        return Obstacle(name, corners @ R.T + np.asarray(center, float))
+
+
+@dataclass(frozen=True)
+class PlanningScene:
+    """What the planner must avoid, in the robot base frame.
+
+    Attributes:
+        table_normal: (3,) unit normal of the table plane, pointing up (to the robot's side); None = no table.
+        table_offset: plane offset in metres: points p on the table satisfy ``table_normal · p = table_offset``.
+        obstacles: object proxies (convex hulls of their vertices).
+        target: name of the obstacle being grasped: the finger pads may touch it during the approach and
+            the close, and it is ignored once held (lift, hold, retreat).
+    """
+
+    table_normal: np.ndarray | None = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    table_offset: float = 0.0
+    obstacles: tuple[Obstacle, ...] | list[Obstacle] = ()
+    target: str | None = None
+
+    def __post_init__(self) -> None:
+        obs = tuple(o if isinstance(o, Obstacle) else Obstacle(str(o[0]), np.asarray(o[1], float))
+                    for o in self.obstacles)
+        for o in obs:
+            v = np.asarray(o.vertices, float)
+            if v.ndim != 2 or v.shape[1] != 3 or len(v) < 1 or not np.all(np.isfinite(v)):
+                raise PlanningError(f"obstacle {o.name!r}: vertices must be a finite (N, 3) array, got "
+                                    f"shape {v.shape}", reason="collision")
+        object.__setattr__(self, "obstacles", obs)
+        names = [o.name for o in obs]
+        if len(set(names)) != len(names):
+            raise PlanningError(f"obstacle names must be unique, got {names}", reason="collision")
+        if self.target is not None and self.target not in names:
+            raise PlanningError(f"target {self.target!r} is not one of the obstacles {names}", reason="collision")
+        if self.table_normal is not None:
+            n = np.asarray(self.table_normal, float)
+            norm = float(np.linalg.norm(n))
+            if not np.isfinite(norm) or norm < 1e-9:
+                raise PlanningError(f"table normal {self.table_normal} is not a direction", reason="collision")
+            object.__setattr__(self, "table_normal", n / norm)
+
+
+def _convex_from_points(points: np.ndarray):
+    """``coal.Convex`` hull of (N, 3) points; flat or tiny clusters are thickened by 1 mm first."""
+    import coal
+
+    p = np.asarray(points, float).reshape(-1, 3)
+    c = p.mean(axis=0)
+    _, s, vt = np.linalg.svd(p - c, full_matrices=True) if len(p) > 1 else (None, np.zeros(3), np.eye(3))
+    s = np.concatenate([s, np.zeros(3 - len(s))])
+    extent = 2.0 * np.abs((p - c) @ vt.T).max(axis=0) if len(p) > 1 else np.zeros(3)
+    pad = [vt[k] * 5e-4 for k in range(3) if extent[k] < 1e-3]
+    for d in pad:  # thicken degenerate directions so qhull gets a full-dimensional set
+        p = np.vstack([p + d, p - d])
+    v = coal.StdVec_Vec3s()
+    v.extend(list(p))
+    return coal.Convex.convexHull(v, False, "")
+
+
+def _link_tree_parents() -> dict[str, str]:
+    return {j.child: j.parent for j in desc.joint_specs()}
+
+
+@lru_cache(maxsize=1)
+def disabled_link_pairs() -> frozenset[frozenset[str]]:
+    """Link pairs never checked for self-collision.
+
+    Adjacent links (joined by one joint, fixed joints followed through: e.g. ``link6``–``gripper_base``),
+    the two fingers (their pads touch when closed), and any pair in contact at ``Q_HOME`` with the
+    gripper closed or fully open.
+    """
+    import pinocchio as pin
+
+    robot = get_robot()
+    parents = _link_tree_parents()
+    geom_links = {robot.model.frames[g.parentFrame].name for g in robot.collision_model.geometryObjects}
+
+    def solid_parent(link: str) -> str | None:
+        p = parents.get(link)
+        while p is not None and p not in geom_links:
+            p = parents.get(p)
+        return p
+
+    pairs = {frozenset((link, solid_parent(link))) for link in geom_links if solid_parent(link)}
+    pairs.add(frozenset(desc.FINGER_LINKS))
+    gm = robot.collision_model.copy()
+    gm.addAllCollisionPairs()
+    gd = pin.GeometryData(gm)
+    for opening in (0.0, desc.GRIPPER_STROKE_M):
+        pin.computeCollisions(robot.model, robot.data, gm, gd, robot.full_q(desc.Q_HOME, opening), False)
+        for k, cp in enumerate(gm.collisionPairs):
+            if gd.collisionResults[k].isCollision():
+                a = robot.model.frames[gm.geometryObjects[cp.first].parentFrame].name
+                b = robot.model.frames[gm.geometryObjects[cp.second].parentFrame].name
+                if a != b:
+                    pairs.add(frozenset((a, b)))
+    return frozenset(pairs)
+
+
+class CollisionChecker:
+    """Collision queries of the robot in one :class:`PlanningScene`.
+
+    Build once per scene (about a millisecond), then call :meth:`collides` / :meth:`first_collision` with
+    arm configurations (6,) rad and a jaw opening in metres.
+    """
+
+    def __init__(self, scene: PlanningScene | None = None, robot: RobotModel | None = None) -> None:
+        import coal  # noqa: F401  (coal geometry types)
+        import pinocchio as pin
+
+        self.robot = robot or get_robot()
+        self.scene = scene or PlanningScene()
+        gm = self.robot.collision_model.copy()
+        n_robot = gm.ngeoms
+        self.link_of = [self.robot.model.frames[g.parentFrame].name for g in gm.geometryObjects]
+        env: list[str] = []
+        if self.scene.table_normal is not None:
+            import coal
+
+            n = self.scene.table_normal
+            R = _frame_with_z(n)
+            centre = n * (self.scene.table_offset - TABLE_SIZE_M[2] / 2.0)
+            gm.addGeometryObject(pin.GeometryObject("table", 0, 0, pin.SE3(R, centre), coal.Box(*TABLE_SIZE_M)))
+            env.append("table")
+        for o in self.scene.obstacles:
+            gm.addGeometryObject(pin.GeometryObject(o.name, 0, 0, pin.SE3.Identity(), _convex_from_points(o.vertices)))
+            env.append(o.name)
+        disabled = disabled_link_pairs()
+        pairs: list[tuple[int, int]] = []
+        for i in range(n_robot):
+            for j in range(i + 1, n_robot):
+                a, b = self.link_of[i], self.link_of[j]
+                if a != b and frozenset((a, b)) not in disabled:
+                    pairs.append((i, j))
+        for k, name in enumerate(env):
+            e = n_robot + k
+            for i in range(n_robot):
+                if name == "table" and self.link_of[i] == "base_link":
+                    continue  # the base stands on the table
+                pairs.append((i, e))
+            self.link_of.append(name)
+        for i, j in pairs:
+            gm.addCollisionPair(pin.CollisionPair(i, j))
+        self.geom_model = gm
+        self.geom_data = pin.GeometryData(gm)
+        self.data = self.robot.model.createData()
+        target_idx = n_robot + env.index(self.scene.target) if self.scene.target else None
+        self._target_pairs: list[int] = []
+        self._target_finger_pairs: list[int] = []
+        for k, cp in enumerate(gm.collisionPairs):
+            if target_idx is not None and target_idx in (cp.first, cp.second):
+                self._target_pairs.append(k)
+                other = cp.first if cp.second == target_idx else cp.second
+                if self.link_of[other] in desc.FINGER_LINKS:
+                    self._target_finger_pairs.append(k)
+        self._mode = "free"
+
+    # --- modes -----------------------------------------------------------------------------------
+    def set_mode(self, mode: str) -> None:
+        """Select which robot–target pairs count: "free", "grasp" (pads may touch) or "carry" (target ignored)."""
+        if mode not in MODES:
+            raise ValueError(f"collision mode must be one of {MODES}, got {mode!r}")
+        for k in self._target_pairs:
+            self.geom_data.activateCollisionPair(k)
+        if mode == "grasp":
+            for k in self._target_finger_pairs:
+                self.geom_data.deactivateCollisionPair(k)
+        elif mode == "carry":
+            for k in self._target_pairs:
+                self.geom_data.deactivateCollisionPair(k)
+        self._mode = mode
+
+    @property
+    def mode(self) -> str:
+        """The current mode."""
+        return self._mode
+
+    @property
+    def n_pairs(self) -> int:
+        """Number of collision pairs in the model (self + environment)."""
+        return len(self.geom_model.collisionPairs)
+
+    # --- queries ---------------------------------------------------------------------------------
+    def collides(self, q: np.ndarray, opening_m: float = 0.0) -> bool:
+        """True when the (6,) arm configuration with this jaw opening (m) is in collision (current mode)."""
+        import pinocchio as pin
+
+        return bool(pin.computeCollisions(self.robot.model, self.data, self.geom_model, self.geom_data,
+                                          self.robot.full_q(q, opening_m), True))
+
+    def first_collision(self, q: np.ndarray, opening_m: float = 0.0) -> tuple[str, str] | None:
+        """The (link or obstacle, link or obstacle) names of the first colliding pair, or None."""
+        import pinocchio as pin
+
+        hit = pin.computeCollisions(self.robot.model, self.data, self.geom_model, self.geom_data,
+                                    self.robot.full_q(q, opening_m), True)
+        if not hit:
+            return None
+        active = self.geom_data.activeCollisionPairs
+        for k, cp in enumerate(self.geom_model.collisionPairs):
+            if active[k] and self.geom_data.collisionResults[k].isCollision():
+                return self.link_of[cp.first], self.link_of[cp.second]
+        return ("?", "?")
+
+    def path_collision(self, qs: np.ndarray, openings: np.ndarray | float = 0.0) -> tuple[int, tuple[str, str]] | None:
+        """First colliding configuration along a sequence (M, 6): (index, names), or None when all are free."""
+        qs = np.asarray(qs, float).reshape(-1, 6)
+        op = np.broadcast_to(np.asarray(openings, float), (len(qs),))
+        for i, (q, o) in enumerate(zip(qs, op)):
+            if self.collides(q, float(o)):
+                return i, self.first_collision(q, float(o)) or ("?", "?")
+        return None
+
+
+def _frame_with_z(n: np.ndarray) -> np.ndarray:
+    """A rotation whose z column is the unit vector n."""
+    n = np.asarray(n, float) / np.linalg.norm(n)
+    a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(a, n)
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(n, x), n], axis=1)

@@ -1,0 +1,70 @@
+"""Virtual robot mounting for captures without a calibrated ``T_base_camera``.
+
+The rule (documented in the README/DESIGN as gflab's convention):
+
+* the robot base stands **on the detected table plane**: its origin lies in the plane and its z axis is
+  the table normal, oriented towards the camera's side of the table (up);
+* the base stands **beyond the objects as seen from the camera** – along the image's "up" direction
+  (``-y`` of the OpenCV camera frame) projected onto the table, or along ``camera_up_hint`` when given –
+  so an oblique camera looks at the robot from across the table and does not see it from behind;
+* its x axis **faces the objects**: it points from the base origin to the objects' centre projected on
+  the table, at :data:`MOUNT_DISTANCE_M` = 0.30 m, the middle of the RM65-B's top-down reach band
+  (0.20–0.42 m from the base axis with the 13 cm tool).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gflab.errors import PlanningError
+from gflab.geometry import inv_T, make_T
+
+#: Horizontal distance from the base axis to the objects' centre, metres.
+MOUNT_DISTANCE_M = 0.30
+
+
+def virtual_mounting(
+    table_normal_cam: np.ndarray,
+    table_point_cam: np.ndarray,
+    objects_center_cam: np.ndarray,
+    camera_up_hint: np.ndarray | None = None,
+    distance_m: float = MOUNT_DISTANCE_M,
+) -> np.ndarray:
+    """``T_base_camera`` (4×4) of a virtual RM65-B mounting, all inputs in the camera frame (metres).
+
+    Args:
+        table_normal_cam: (3,) normal of the table plane (either sign; it is turned to face the camera).
+        table_point_cam: (3,) any point on the table plane.
+        objects_center_cam: (3,) centre of the objects to grasp (need not lie on the plane).
+        camera_up_hint: (3,) direction, in the camera frame, from the objects towards where the robot should
+            stand (projected onto the table); default ``(0, -1, 0)``, the image's up direction.
+        distance_m: horizontal distance between the base axis and the objects' centre.
+
+    Raises:
+        PlanningError (reason "reach"): degenerate inputs (zero normal, hint along the normal).
+    """
+    n = np.asarray(table_normal_cam, float).reshape(3)
+    p0 = np.asarray(table_point_cam, float).reshape(3)
+    c = np.asarray(objects_center_cam, float).reshape(3)
+    if not (np.all(np.isfinite(n)) and np.all(np.isfinite(p0)) and np.all(np.isfinite(c))):
+        raise PlanningError("virtual mounting: non-finite table plane or objects centre", reason="reach")
+    nn = float(np.linalg.norm(n))
+    if nn < 1e-9:
+        raise PlanningError("virtual mounting: the table normal is zero", reason="reach")
+    n = n / nn
+    if float(n @ (np.zeros(3) - p0)) < 0.0:  # the camera (origin) must be on the +n side
+        n = -n
+    c_plane = c - float(n @ (c - p0)) * n
+    hint = np.array([0.0, -1.0, 0.0]) if camera_up_hint is None else np.asarray(camera_up_hint, float).reshape(3)
+    u = hint - float(hint @ n) * n
+    if np.linalg.norm(u) < 1e-6:
+        # camera looking along the hint: fall back to the direction away from the camera on the plane
+        u = c_plane - float(c_plane @ n) * n
+        if np.linalg.norm(u) < 1e-6:
+            raise PlanningError("virtual mounting: camera_up_hint is parallel to the table normal", reason="reach")
+    u /= np.linalg.norm(u)
+    p_base = c_plane + distance_m * u
+    x = -u  # facing the objects
+    y = np.cross(n, x)
+    T_camera_base = make_T(np.stack([x, y, n], axis=1), p_base)
+    return inv_T(T_camera_base)

@@ -1,0 +1,83 @@
+"""Self, table and object-proxy collisions through Pinocchio + coal."""
+
+import math
+
+import numpy as np
+import pytest
+
+from gflab.errors import PlanningError
+from gflab.geometry import make_T, rot_x
+from gflab.robot import description as desc
+from gflab.robot.collision import CollisionChecker, Obstacle, PlanningScene, disabled_link_pairs
+from gflab.robot.ik import solve_ik
+
+
+def test_disabled_pairs_are_adjacent_links_and_fingers():
+    pairs = {tuple(sorted(p)) for p in disabled_link_pairs()}
+    for a, b in [("base_link", "link1"), ("link1", "link2"), ("link5", "link6"), ("gripper_base", "link6"),
+                 ("finger_left", "finger_right"), ("finger_left", "gripper_base")]:
+        assert tuple(sorted((a, b))) in pairs
+    assert ("base_link", "link2") not in pairs and ("gripper_base", "link4") not in pairs
+
+
+def test_home_is_free_and_self_collision_detected():
+    c = CollisionChecker(PlanningScene())
+    assert not c.collides(desc.Q_HOME, 0.0) and not c.collides(desc.Q_HOME, desc.GRIPPER_STROKE_M)
+    # elbow folded fully with the wrist bent back: the gripper hits the upper arm / shoulder
+    q = np.array([0.0, 0.0, 2.356, 0.0, 2.234, 0.0])
+    hit = c.first_collision(q)
+    assert hit is not None and "table" not in hit
+
+
+def test_table_and_obstacles():
+    T_low = make_T(rot_x(math.pi), [0.3, 0.0, 0.015])  # pads reach 5 mm below the table plane
+    T_ok = make_T(rot_x(math.pi), [0.3, 0.0, 0.03])
+    q_low, q_ok = solve_ik(T_low), solve_ik(T_ok)
+    c = CollisionChecker(PlanningScene())
+    assert c.first_collision(q_low, 0.04)[1] == "table"
+    assert not c.collides(q_ok, 0.04)
+    # a raised table plane (offset) and a tilted normal are honoured
+    assert CollisionChecker(PlanningScene(table_offset=0.02)).collides(q_ok, 0.04)
+    assert not CollisionChecker(PlanningScene(table_normal=None)).collides(q_low, 0.04)
+    # an object between the open fingers: touching pads is allowed only for the target in "grasp" mode
+    box = Obstacle.box("box", [0.3, 0.0, 0.03], [0.05, 0.02, 0.04])  # 5 cm along the closing axis
+    scene = PlanningScene(obstacles=[box], target="box")
+    c = CollisionChecker(scene)
+    assert c.first_collision(q_ok, 0.04) in (("finger_left", "box"), ("finger_right", "box"))
+    assert not c.collides(q_ok, 0.06)  # opened wider than the box
+    c.set_mode("grasp")
+    assert not c.collides(q_ok, 0.04)
+    c.set_mode("free")
+    assert c.collides(q_ok, 0.04)
+    # a box under the gripper housing collides with the housing even in grasp mode; carry ignores it
+    tall = PlanningScene(obstacles=[Obstacle.box("tall", [0.3, 0.0, 0.1], [0.03, 0.03, 0.2])], target="tall")
+    c = CollisionChecker(tall)
+    c.set_mode("grasp")
+    assert c.first_collision(q_ok, 0.06)[0] not in desc.FINGER_LINKS
+    c.set_mode("carry")
+    assert not c.collides(q_ok, 0.06)
+
+
+def test_point_cluster_hull_and_flat_clusters():
+    rng = np.random.default_rng(0)
+    pts = rng.normal([0.3, 0.0, 0.1], 0.01, size=(200, 3))
+    T = make_T(rot_x(math.pi), [0.3, 0.0, 0.1])
+    q = solve_ik(T)
+    c = CollisionChecker(PlanningScene(obstacles=[Obstacle("blob", pts)]))
+    assert c.collides(q, 0.0)  # closed pads inside the blob
+    # points on one plane: thickened internally before the hull
+    flat = np.c_[rng.uniform(0.25, 0.35, 50), rng.uniform(-0.05, 0.05, 50), np.full(50, 0.1)]
+    c = CollisionChecker(PlanningScene(table_normal=None, obstacles=[Obstacle("sheet", flat)]))
+    assert c.collides(q, 0.0)
+    assert not c.collides(desc.Q_HOME, 0.0)
+
+
+def test_scene_validation():
+    with pytest.raises(PlanningError):
+        PlanningScene(obstacles=[Obstacle("a", np.zeros((3, 2)))])
+    with pytest.raises(PlanningError):
+        PlanningScene(obstacles=[Obstacle.box("a", [0, 0, 0], [1, 1, 1])], target="b")
+    with pytest.raises(PlanningError):
+        PlanningScene(table_normal=np.zeros(3))
+    s = PlanningScene(table_normal=np.array([0, 0, 2.0]), obstacles=[("tuple", np.eye(3))])
+    assert np.allclose(s.table_normal, [0, 0, 1]) and s.obstacles[0].name == "tuple"
