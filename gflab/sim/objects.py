@@ -1,0 +1,236 @@
+"""Objects for the physics replay: what to put on the table, from ground truth or from point clouds.
+
+A :class:`SimObject` is a rigid body given either by vertices in its own frame or by a mesh file, placed
+at ``T_base_object`` in the robot base frame (the table top is the plane z = 0 of the base frame, unless
+told otherwise). Its collision shape is made of PhysX convex meshes: by default (``collision="auto"``)
+one per convex connected component of the mesh and a CoACD decomposition of each concave component
+(optional ``coacd`` package; its hull without it); ``"hull"`` gives one convex hull (always the case for
+objects given by vertices only, e.g. point-cloud clusters); ``"coacd"`` decomposes the whole mesh.
+
+Only numpy is imported at module level (trimesh/scipy are imported inside functions).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from gflab.errors import CaptureError, GflabError
+
+log = logging.getLogger(__name__)
+
+DEFAULT_DENSITY = 500.0
+"""kg/m³: a light, wood-like density giving sensible masses (a 4 cm cube weighs 32 g)."""
+
+DEFAULT_FRICTION = 0.8
+"""Equal static and dynamic friction of objects (PhysX averages it with the other material's)."""
+
+
+@dataclass(frozen=True)
+class SimObject:
+    """A rigid object to simulate.
+
+    Attributes:
+        name: unique id (the scene.json object id, or ``cluster_<i>``).
+        T_base_object: 4×4 pose of the object frame in the robot base frame.
+        vertices: (N, 3) float vertices in the object frame, metres (None when ``mesh_path`` is given).
+        mesh_path: a mesh file (OBJ/STL/PLY/...) whose vertices are in the object frame, metres.
+        faces: optional (F, 3) triangle indices into ``vertices`` (only used for rendering; the convex
+            hull is rendered when absent).
+        density: kg/m³, used when ``mass`` is None.
+        mass: kg; when given, the density is set so that the collision volume weighs this much.
+        friction: static = dynamic friction coefficient.
+        is_target: mark this object as the one to grasp (otherwise the object nearest the grasp pose).
+        collision: "auto" (convex parts of the mesh; CoACD for concave parts when installed), "hull"
+            (one convex hull) or "coacd" (CoACD on the whole mesh); see :func:`gflab.sim.scene.convex_pieces`.
+        scale: (3,) scale applied to the mesh vertices (object frame).
+    """
+
+    name: str
+    T_base_object: np.ndarray
+    vertices: np.ndarray | None = None
+    mesh_path: str | None = None
+    faces: np.ndarray | None = None
+    density: float = DEFAULT_DENSITY
+    mass: float | None = None
+    friction: float = DEFAULT_FRICTION
+    is_target: bool = False
+    collision: Literal["auto", "hull", "coacd"] = "auto"
+    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        T = np.asarray(self.T_base_object, dtype=np.float64)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise GflabError(f"object {self.name!r}: T_base_object must be a finite 4x4 matrix, got shape {T.shape}")
+        object.__setattr__(self, "T_base_object", T)
+        if (self.vertices is None) == (self.mesh_path is None):
+            raise GflabError(f"object {self.name!r}: give exactly one of vertices or mesh_path")
+        if self.vertices is not None:
+            v = np.asarray(self.vertices, dtype=np.float64)
+            if v.ndim != 2 or v.shape[1] != 3 or len(v) < 4 or not np.all(np.isfinite(v)):
+                raise GflabError(f"object {self.name!r}: vertices must be a finite (N>=4, 3) array, got {v.shape}")
+            object.__setattr__(self, "vertices", v)
+        if self.mass is not None and not self.mass > 0:
+            raise GflabError(f"object {self.name!r}: mass must be > 0 kg, got {self.mass}")
+        if not self.density > 0:
+            raise GflabError(f"object {self.name!r}: density must be > 0 kg/m³, got {self.density}")
+
+    def load_mesh(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """The object's (scaled) vertices (N, 3) and faces (F, 3) or None, in the object frame, metres."""
+        if self.vertices is not None:
+            v, f = self.vertices, self.faces
+        else:
+            import trimesh
+
+            path = Path(self.mesh_path)  # type: ignore[arg-type]
+            if not path.is_file():
+                raise CaptureError(f"{path}: object {self.name!r} mesh file is missing")
+            try:
+                mesh = trimesh.load(path, force="mesh", process=False)
+            except Exception as e:  # noqa: BLE001 - trimesh raises many types
+                raise CaptureError(f"{path}: cannot read the mesh of object {self.name!r}: {e}") from e
+            v = np.asarray(mesh.vertices, dtype=np.float64)
+            f = np.asarray(mesh.faces, dtype=np.int64) if len(mesh.faces) else None
+            if len(v) < 4 or not np.all(np.isfinite(v)):
+                raise CaptureError(f"{path}: object {self.name!r} mesh has {len(v)} vertices (needs >= 4 finite)")
+        return v * np.asarray(self.scale, dtype=np.float64), f
+
+    def hull(self) -> tuple[np.ndarray, np.ndarray]:
+        """Convex hull of the object: vertices (H, 3) and outward triangles (T, 3), object frame."""
+        import trimesh
+
+        v, _ = self.load_mesh()
+        try:
+            h = trimesh.convex.convex_hull(v)
+        except Exception as e:  # noqa: BLE001 - qhull errors on flat input
+            raise GflabError(f"object {self.name!r}: degenerate (flat) geometry, no convex hull: {e}") from e
+        if not h.volume > 1e-9:
+            raise GflabError(f"object {self.name!r}: convex hull has no volume ({h.volume:.3g} m³)")
+        return np.asarray(h.vertices, float), np.asarray(h.faces, np.int64)
+
+    def vertices_base(self) -> np.ndarray:
+        """Hull vertices (H, 3) in the base frame, metres."""
+        from gflab.geometry import transform_points
+
+        return transform_points(self.T_base_object, self.hull()[0])
+
+
+def _get(d: dict[str, Any], *keys: str, default: Any = None) -> Any:
+    for k in keys:
+        if k in d:
+            return d[k]
+    return default
+
+
+def objects_from_scene_json(capture_dir: str | Path, *, density: float = DEFAULT_DENSITY,
+                            friction: float = DEFAULT_FRICTION) -> list[SimObject]:
+    """Read the true objects of a synthetic capture (``<capture_dir>/scene.json``).
+
+    Accepted layout (tolerant of a few key aliases)::
+
+        {"objects": [{"id": "obj0", "mesh": "meshes/obj0.obj", "T_base_object": [[...4x4...]],
+                      "mass_kg": 0.05, "target": false}, ...]}
+
+    (as written by :mod:`gflab.data.synth.captures`). ``objects`` may also be a dict id -> record. The
+    mesh defaults to ``meshes/<id>.obj`` inside the capture folder; its vertices are in the object frame,
+    metres, already scaled (a record's ``scale`` is informative and NOT applied; an explicit
+    ``mesh_scale`` is); ``T_base_object`` (alias ``pose``, ``T``) is in the robot base frame whose z = 0
+    plane is the table top. ``mass_kg`` (alias ``mass``) is optional (else ``density``);
+    ``target``/``is_target`` marks the object to grasp.
+
+    Raises:
+        CaptureError: missing/invalid scene.json, mesh or pose (the message names the file).
+    """
+    capture_dir = Path(capture_dir)
+    path = capture_dir / "scene.json"
+    if not path.is_file():
+        raise CaptureError(f"{path}: no scene.json (only synthetic captures carry true object meshes)")
+    try:
+        scene = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise CaptureError(f"{path}: cannot parse scene.json: {e}") from e
+    raw = scene.get("objects") if isinstance(scene, dict) else None
+    if isinstance(raw, dict):
+        raw = [dict(v, id=v.get("id", k)) for k, v in raw.items()]
+    if not isinstance(raw, list) or not raw:
+        raise CaptureError(f"{path}: expected a non-empty 'objects' list")
+    out: list[SimObject] = []
+    for i, rec in enumerate(raw):
+        if not isinstance(rec, dict):
+            raise CaptureError(f"{path}: objects[{i}] is not an object")
+        oid = str(_get(rec, "id", "name", "object_id", default=f"obj{i}"))
+        mesh_rel = _get(rec, "mesh", "mesh_path", "mesh_file", default=f"meshes/{oid}.obj")
+        mesh_path = Path(mesh_rel)
+        if not mesh_path.is_absolute():
+            mesh_path = capture_dir / mesh_path
+        if not mesh_path.is_file():
+            raise CaptureError(f"{mesh_path}: mesh of object {oid!r} listed in {path} is missing")
+        T = _get(rec, "T_base_object", "pose", "T")
+        try:
+            T = np.asarray(T, dtype=np.float64)
+        except (TypeError, ValueError):
+            T = np.zeros(0)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise CaptureError(f"{path}: object {oid!r} needs a finite 4x4 'T_base_object', got {T.shape}")
+        scale = _get(rec, "mesh_scale", default=1.0)  # gflab's synth meshes are already scaled ("scale" is info)
+        scale = tuple(float(s) for s in np.broadcast_to(np.asarray(scale, float), (3,)))
+        mass = _get(rec, "mass_kg", "mass")
+        out.append(SimObject(
+            name=oid, T_base_object=T, mesh_path=str(mesh_path),
+            density=float(_get(rec, "density", default=density)),
+            mass=float(mass) if mass is not None else None, friction=friction,
+            is_target=bool(_get(rec, "target", "is_target", default=False)), scale=scale,  # type: ignore[arg-type]
+        ))
+    return out
+
+
+def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float = 0.0, *,
+                          density: float = DEFAULT_DENSITY, friction: float = DEFAULT_FRICTION,
+                          min_height: float = 0.005, names: list[str] | None = None) -> list[SimObject]:
+    """Objects reconstructed from point-cloud clusters (real captures).
+
+    Each cluster (M, 3) of base-frame points (the visible surface of one object) becomes the convex hull
+    of its points together with their projections onto the table plane ``z = table_z``: the object is
+    assumed to stand on the table with vertical sides below what the camera saw. Points below the table
+    are clipped to it; a cluster lower than ``min_height`` is extended up to ``min_height``.
+
+    The object frame is axis-aligned with the base frame, origin at the cluster's centroid in xy and on
+    the table in z.
+
+    Raises:
+        GflabError: a cluster with fewer than 3 finite points or no extent in xy.
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    out: list[SimObject] = []
+    for i, pts in enumerate(cluster_points_base):
+        name = names[i] if names is not None else f"cluster_{i}"
+        p = np.asarray(pts, dtype=np.float64).reshape(-1, 3)
+        p = p[np.all(np.isfinite(p), axis=1)]
+        if len(p) < 3:
+            raise GflabError(f"cluster {name!r}: needs at least 3 finite points, got {len(p)}")
+        p[:, 2] = np.maximum(p[:, 2], table_z)
+        if p[:, 2].max() - table_z < min_height:
+            top = p.copy()
+            top[:, 2] = table_z + min_height
+            p = np.concatenate([p, top])
+        foot = p.copy()
+        foot[:, 2] = table_z
+        allp = np.concatenate([p, foot])
+        try:
+            hull = ConvexHull(allp)
+        except QhullError as e:
+            raise GflabError(f"cluster {name!r}: points have no extent on the table (flat/collinear): {e}") from e
+        v = allp[hull.vertices]
+        origin = np.array([v[:, 0].mean(), v[:, 1].mean(), table_z])
+        T = np.eye(4)
+        T[:3, 3] = origin
+        out.append(SimObject(name=name, T_base_object=T, vertices=v - origin, density=density,
+                             friction=friction, meta={"source": "cluster", "n_points": int(len(pts))}))
+    return out

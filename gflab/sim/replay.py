@@ -1,0 +1,352 @@
+"""Replay a :class:`gflab.types.GraspPlan` in a headless SAPIEN scene and judge the grasp.
+
+The recipe (one fresh scene per trial, so a replay is deterministic):
+
+1. build the scene (table plane z = 0, robot at the trajectory's first sample, objects), let the objects
+   settle for ``settle_s`` with the robot held still;
+2. track the trajectory up to the end of its ``lift`` phase: every physics step the arm drives get the
+   position AND velocity targets interpolated at the sim time, plus gravity/Coriolis compensation through
+   ``qf``; the gripper leader gets ``opening / 2`` (the follower is a ``<mimic>``); closing on an object
+   saturates at the leader's force limit;
+3. hold the last lift configuration for ``hold_s``;
+4. success = the target rose at least ``min_lift_m`` AND both fingers still touch it.
+
+The retreat after the lift is not simulated (the verdict is taken at the end of the hold).
+
+Reasons (checked in this order): ``"unstable"`` (non-finite state); ``"ok"``; ``"wrong object"`` (at the end
+of the close both fingers touch another object, not the target); ``"missed"`` (the two fingers are not
+both on the target at the end of the close: closed on nothing, or pushed it away); ``"slipped"`` (gripped
+and raised at least ``min_lift_m`` at some time, then dropped or lost by the end of the hold); ``"not
+lifted"`` (gripped but never raised ``min_lift_m``: too heavy for the grip, slid out).
+
+The target is the object flagged ``is_target``, else the object whose convex hull is nearest the plan's
+grasp pose ``plan.T_base_tcp``.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from gflab.errors import GflabError
+from gflab.geometry import make_T, pq_wxyz_to_T, quat_wxyz_to_R
+from gflab.sim.objects import SimObject
+from gflab.sim.scene import SimRobot, SimScene, build_scene, vulkan_available
+from gflab.types import GraspPlan, JointTrajectory, ReplayResult
+
+MIN_LIFT_M = 0.05
+"""Minimum height gain (m) of the target for a success."""
+CONTACT_SEPARATION_M = 1e-3
+"""A contact point closer than this (m) counts as touching."""
+
+
+def _phase(traj: JointTrajectory, *keys: str) -> tuple[float, float] | None:
+    """The first phase whose name contains one of ``keys`` (names starting with "pre" excluded)."""
+    for name, span in traj.phases.items():
+        low = name.lower()
+        if not low.startswith("pre") and any(k in low for k in keys):
+            return float(span[0]), float(span[1])
+    return None
+
+
+def plan_times(traj: JointTrajectory) -> tuple[float, float]:
+    """(t_close_end, t_lift_end) in trajectory seconds.
+
+    From the phases named like ``close``/``grip``/``grasp`` (not ``pregrasp``) and ``lift``; without a
+    close phase, the close ends when the gripper command first reaches its minimum (or when the lift
+    starts, if later); without a lift phase, the lift ends with the trajectory.
+    """
+    lift = _phase(traj, "lift")
+    t_lift_end = lift[1] if lift else traj.duration
+    close = _phase(traj, "close", "grip", "grasp")
+    if close:
+        t_close_end = close[1]
+    else:
+        g = np.asarray(traj.gripper, float)
+        i_min = int(np.flatnonzero(g <= g.min() + 1e-6)[0]) if len(g) else 0
+        t_close_end = float(traj.t[i_min]) if len(g) else 0.0
+        if lift:
+            t_close_end = max(t_close_end, lift[0])
+    if lift and close and lift[0] < t_close_end:
+        t_close_end = lift[0]
+    return t_close_end, min(t_lift_end, traj.duration)
+
+
+def _signed_distance_to_hull(p: np.ndarray, pts: np.ndarray) -> float:
+    """Signed distance (m, < 0 inside; outside: a lower bound via the hull facets' planes) of p to conv(pts)."""
+    from scipy.spatial import ConvexHull
+
+    h = ConvexHull(pts)
+    return float(np.max(h.equations[:, :3] @ p + h.equations[:, 3]))
+
+
+def pick_target(objects: list[SimObject], T_base_tcp: np.ndarray) -> int:
+    """Index of the object to grasp: the one flagged ``is_target``, else the one whose convex hull is nearest
+    the grasp tcp position (``T_base_tcp[:3, 3]``, base frame)."""
+    flagged = [i for i, o in enumerate(objects) if o.is_target]
+    if flagged:
+        return flagged[0]
+    p = np.asarray(T_base_tcp, float)[:3, 3]
+    d = [_signed_distance_to_hull(p, o.vertices_base()) for o in objects]
+    return int(np.argmin(d))
+
+
+def _finger_contacts(sim: SimScene) -> dict[str, set[str]]:
+    """Entity name -> the finger links touching it now (contact points within ``CONTACT_SEPARATION_M``)."""
+    fingers = {lk.name for lk in sim.finger_links}
+    out: dict[str, set[str]] = {}
+    for c in sim.scene.get_contacts():
+        a, b = c.bodies[0].entity.name, c.bodies[1].entity.name
+        if (a in fingers) == (b in fingers):
+            continue
+        finger, other = (a, b) if a in fingers else (b, a)
+        if any(pt.separation < CONTACT_SEPARATION_M for pt in c.points):
+            out.setdefault(other, set()).add(finger)
+    return out
+
+
+def _finger_gap(sim: SimScene, qpos: np.ndarray) -> float:
+    """Jaw opening (m): the sum of both fingers' travel (2× the leader when there is no follower)."""
+    gl = float(qpos[sim.joint_names.index(sim.gripper_joint.name)])
+    gr = float(qpos[sim.joint_names.index(sim.follower_joint.name)]) if sim.follower_joint is not None else gl
+    return gl + gr
+
+
+def _interp(t_query: np.ndarray, t: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Linear interpolation of samples y (N,) or (N, k) at t_query (S,), clamped at the ends."""
+    y = np.asarray(y, float)
+    if y.ndim == 1:
+        return np.interp(t_query, t, y)
+    return np.stack([np.interp(t_query, t, y[:, k]) for k in range(y.shape[1])], axis=1)
+
+
+def replay_plan(plan: GraspPlan, objects: list[SimObject], *, seed: int = 0, timestep: float = 1 / 500,
+                hold_s: float = 1.0, render: bool = False, record_every: int = 5,
+                robot: SimRobot | None = None, min_lift_m: float = MIN_LIFT_M, settle_s: float = 0.2,
+                pose_noise_m: float = 0.0, grip_force_n: float | None = None, table_z: float = 0.0,
+                image_every: int = 10, image_size: tuple[int, int] = (160, 120)) -> ReplayResult:
+    """Simulate a grasp plan and say whether the object was lifted and held.
+
+    Args:
+        plan: the planned grasp; ``plan.trajectory`` (100 Hz samples, q (N, 6) rad, gripper (N,) opening m)
+            is tracked up to the end of its lift phase; ``plan.T_base_tcp`` picks the target object.
+        objects: bodies on the table (base frame; the table top is z = ``table_z``).
+        seed: seeds the object pose perturbation (only used when ``pose_noise_m`` > 0); the same seed
+            gives bit-identical results.
+        timestep: physics step, s.
+        hold_s: hold duration after the lift, s.
+        render: also render RGB frames (uint8, ``image_size``) every ``image_every`` records into
+            ``extra["images"]`` when a Vulkan device exists (``extra["render_error"]`` says why not).
+        record_every: physics steps between recorded frames.
+        robot: URDF and joint names (default: the project's RM65-B description).
+        min_lift_m: height gain needed for success, m.
+        settle_s: objects settle this long before the trajectory starts (not recorded), s.
+        pose_noise_m: std of a random xy shift of every object (yaw noise = pose_noise_m / 0.05 rad).
+        grip_force_n: gripper leader force limit, N (default: the URDF effort).
+
+    Returns:
+        ReplayResult: ``t`` (M,) trajectory time of the recorded frames (0 = trajectory start), the
+        target's centre-of-mass height gain ``object_height`` (M,) m, ``finger_gap`` (M,) m. ``extra``:
+        ``"frames"`` — a dict of arrays for the recording: ``t`` (M,) s, ``q`` (M, dof) rad (all active
+        joints), ``joint_names``, ``link_names``, ``link_T`` (M, L, 4, 4) ``T_base_link``,
+        ``object_names``, ``object_T`` (M, K, 4, 4) ``T_base_object``, ``tcp_T`` (M, 4, 4); plus
+        ``images`` (list of (H, W, 3) uint8) and ``image_t`` when rendered; scalars ``steps``,
+        ``wall_s``, ``steps_per_s``, ``max_lift_m``, ``gap_at_close_m``, ``touching_at_close``,
+        ``touching_at_end``, ``object_mass_kg``, ``grip_force_n``, ``arm_tracking_err_max_rad``,
+        ``tcp_err_at_grasp_m``, ``phase_t`` (t_close_end, t_lift_end).
+    """
+    if not objects:
+        raise GflabError("replay_plan needs at least one object")
+    if record_every < 1:
+        raise GflabError(f"record_every must be >= 1, got {record_every}")
+    traj = plan.trajectory
+    t_traj = np.asarray(traj.t, float)
+    q_traj = np.asarray(traj.q, float)
+    if t_traj.ndim != 1 or len(t_traj) < 2 or q_traj.shape != (len(t_traj), 6):
+        raise GflabError(f"trajectory must have t (N>=2,) and q (N, 6), got {t_traj.shape} and {q_traj.shape}")
+    if not (np.all(np.isfinite(q_traj)) and np.all(np.diff(t_traj) > 0)):
+        raise GflabError("trajectory has non-finite joint positions or non-increasing times")
+    qd_traj = np.asarray(traj.qd, float) if np.shape(traj.qd) == q_traj.shape else np.gradient(q_traj, t_traj, axis=0)
+    g_traj = np.asarray(traj.gripper, float)
+    if g_traj.shape != t_traj.shape:
+        raise GflabError(f"trajectory gripper must be (N,) = {t_traj.shape}, got {g_traj.shape}")
+    robot = robot or SimRobot.default()
+
+    wall0 = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    if pose_noise_m > 0:
+        noisy = []
+        for o in objects:
+            dx, dy = rng.normal(0.0, pose_noise_m, 2)
+            yaw = rng.normal(0.0, pose_noise_m / 0.05)
+            c, s = np.cos(yaw), np.sin(yaw)
+            D = make_T(np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]), [dx, dy, 0.0])
+            Tn = o.T_base_object.copy()
+            Tn[:3, :3] = D[:3, :3] @ Tn[:3, :3]
+            Tn[:3, 3] += D[:3, 3]
+            noisy.append(_replace_pose(o, Tn))
+        objects = noisy
+    i_target = pick_target(objects, plan.T_base_tcp)
+
+    render_error = None
+    if render and not vulkan_available():
+        render, render_error = False, "no Vulkan device"
+    sim = build_scene(objects, robot, q_traj[0], float(g_traj[0]), timestep=timestep, table_z=table_z,
+                      render=render, camera_target=np.asarray(plan.T_base_tcp)[:3, 3],
+                      image_size=image_size, grip_force_n=grip_force_n)
+    scene, art = sim.scene, sim.robot
+    target_body = sim.object_bodies[i_target]
+    target_name = objects[i_target].name
+
+    t_close_end, t_lift_end = plan_times(traj)
+    n_settle = int(round(settle_s / timestep))
+    n_track = int(np.floor(t_lift_end / timestep + 1e-9)) + 1
+    n_hold = int(round(hold_s / timestep))
+    t_steps = np.minimum(np.arange(n_track + n_hold) * timestep, t_lift_end)  # trajectory time per step
+    q_des = _interp(t_steps, t_traj, q_traj)
+    qd_des = _interp(t_steps, t_traj, qd_traj)
+    qd_des[n_track:] = 0.0
+    qd_des[t_steps >= t_traj[-1]] = 0.0
+    upper = sim.gripper_upper
+    g_des = np.clip(_interp(t_steps, t_traj, g_traj) / 2.0, 0.0, upper)
+    i_close = min(int(round(t_close_end / timestep)), len(t_steps) - 1)
+    i_grasp_tcp = i_close
+
+    arm = sim.arm_joints
+    grip = sim.gripper_joint
+    arm_idx = [sim.joint_names.index(j.name) for j in arm]
+
+    def drive(i: int) -> None:
+        for k, j in enumerate(arm):
+            j.set_drive_target(float(q_des[i, k]))
+            j.set_drive_velocity_target(float(qd_des[i, k]))
+        grip.set_drive_target(float(g_des[i]))
+        art.set_qf(art.compute_passive_force(gravity=True, coriolis_and_centrifugal=True))
+
+    # settle with the robot held at the first sample
+    for _ in range(n_settle):
+        drive(0)
+        scene.step()
+
+    def com_z() -> float:
+        return float((target_body.entity_pose * target_body.cmass_local_pose).p[2])
+
+    z0 = com_z()
+    n_rec = (len(t_steps) + record_every - 1) // record_every + 1
+    L, K = len(sim.links), len(sim.object_bodies)
+    rec_t = np.zeros(n_rec)
+    rec_q = np.zeros((n_rec, len(sim.joint_names)))
+    rec_lp = np.zeros((n_rec, L, 3))
+    rec_lq = np.zeros((n_rec, L, 4))
+    rec_op = np.zeros((n_rec, K, 3))
+    rec_oq = np.zeros((n_rec, K, 4))
+    rec_h = np.zeros(n_rec)
+    rec_gap = np.zeros(n_rec)
+    images: list[np.ndarray] = []
+    image_t: list[float] = []
+    max_err = 0.0
+    contacts_close: dict[str, set[str]] = {}
+    gap_close = float("nan")
+    T_tcp_grasp = None
+    unstable = False
+    r = 0
+    for i in range(len(t_steps)):
+        drive(i)
+        scene.step()
+        qpos = art.get_qpos()
+        if i == i_close:
+            contacts_close = _finger_contacts(sim)
+            gap_close = _finger_gap(sim, qpos)
+        if i == i_grasp_tcp:
+            T_tcp_grasp = pq_wxyz_to_T(sim.tcp_link.entity_pose.p, sim.tcp_link.entity_pose.q)
+        if i % record_every == 0 or i == len(t_steps) - 1:
+            rec_t[r] = i * timestep
+            rec_q[r] = qpos
+            for k, lk in enumerate(sim.links):
+                pose = lk.entity_pose
+                rec_lp[r, k], rec_lq[r, k] = pose.p, pose.q
+            for k, b in enumerate(sim.object_bodies):
+                pose = b.entity_pose
+                rec_op[r, k], rec_oq[r, k] = pose.p, pose.q
+            rec_h[r] = com_z() - z0
+            rec_gap[r] = _finger_gap(sim, qpos)
+            max_err = max(max_err, float(np.max(np.abs(qpos[arm_idx] - q_des[i]))))
+            if not np.isfinite(rec_h[r]) or not np.all(np.isfinite(qpos)):
+                unstable = True
+                r += 1
+                break
+            if render and sim.camera is not None and r % image_every == 0:
+                scene.update_render()
+                sim.camera.take_picture()
+                rgba = sim.camera.get_picture("Color")
+                images.append((np.clip(rgba[..., :3], 0, 1) * 255 + 0.5).astype(np.uint8))
+                image_t.append(i * timestep)
+            r += 1
+    n_steps_total = n_settle + i + 1
+    rec = slice(0, r)
+    touching_close = contacts_close.get(target_name, set())
+    touching_end = _finger_contacts(sim).get(target_name, set()) if not unstable else set()
+    gripped_other = sorted(n for n, f in contacts_close.items() if n != target_name and len(f) == 2
+                           and n in {o.name for o in objects})
+    lift = float(rec_h[r - 1]) if r else 0.0
+    max_lift = float(np.nanmax(rec_h[rec])) if r else 0.0
+
+    if unstable:
+        success, reason = False, "unstable"
+    elif lift >= min_lift_m and len(touching_end) == 2:
+        success, reason = True, "ok"
+    elif len(touching_close) < 2:
+        # the jaw did not close on the target: it closed on another object, or on nothing
+        success, reason = False, "wrong object" if gripped_other else "missed"
+    elif max_lift >= min_lift_m:
+        success, reason = False, "slipped"  # raised, then dropped or lost during the lift/hold
+    else:
+        success, reason = False, "not lifted"  # gripped, but it slid out / stayed on the table
+
+    wall = time.perf_counter() - wall0
+    link_T = _to_T(rec_lp[rec], rec_lq[rec])
+    tcp_k = sim.link_names.index(sim.tcp_link.name)
+    frames: dict[str, Any] = {
+        "t": rec_t[rec].copy(), "q": rec_q[rec].copy(), "joint_names": list(sim.joint_names),
+        "link_names": list(sim.link_names), "link_T": link_T,
+        "object_names": [o.name for o in objects], "object_T": _to_T(rec_op[rec], rec_oq[rec]),
+        "tcp_T": link_T[:, tcp_k].copy(),
+    }
+    tcp_err = (float(np.linalg.norm(T_tcp_grasp[:3, 3] - np.asarray(plan.T_base_tcp)[:3, 3]))
+               if T_tcp_grasp is not None else float("nan"))
+    extra: dict[str, Any] = {
+        "frames": frames, "steps": n_steps_total, "wall_s": wall, "steps_per_s": n_steps_total / max(wall, 1e-9),
+        "max_lift_m": max_lift, "gap_at_close_m": gap_close, "touching_at_close": sorted(touching_close),
+        "touching_at_end": sorted(touching_end), "gripped_other_at_close": gripped_other, "object_mass_kg": float(target_body.mass),
+        "grip_force_n": sim.grip_force_n, "arm_tracking_err_max_rad": max_err, "tcp_err_at_grasp_m": tcp_err,
+        "phase_t": (t_close_end, t_lift_end), "seed": seed, "timestep": timestep, "urdf": sim.info["urdf"],
+        "object_masses_kg": sim.info["object_masses_kg"],
+    }
+    if render:
+        extra["images"], extra["image_t"] = images, np.asarray(image_t)
+    if render_error:
+        extra["render_error"] = render_error
+    return ReplayResult(success=success, lift_height_m=lift, t=rec_t[rec].copy(), object_height=rec_h[rec].copy(),
+                        finger_gap=rec_gap[rec].copy(), reason=reason, object_id=target_name, extra=extra)
+
+
+def _to_T(p: np.ndarray, q_wxyz: np.ndarray) -> np.ndarray:
+    """(…, 3) positions and (…, 4) wxyz quaternions to (…, 4, 4) transforms."""
+    lead = p.shape[:-1]
+    T = np.zeros((*lead, 4, 4))
+    if p.size:
+        T[..., :3, :3] = quat_wxyz_to_R(q_wxyz.reshape(-1, 4)).reshape(*lead, 3, 3)
+    T[..., :3, 3] = p
+    T[..., 3, 3] = 1.0
+    return T
+
+
+def _replace_pose(o: SimObject, T: np.ndarray) -> SimObject:
+    from dataclasses import replace
+
+    return replace(o, T_base_object=T)
+
+
+__all__ = ["replay_plan", "pick_target", "plan_times", "MIN_LIFT_M"]

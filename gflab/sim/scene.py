@@ -1,0 +1,385 @@
+"""Build one headless SAPIEN scene: table plane, the robot (PD-driven, gravity-compensated) and the objects.
+
+A fresh scene is built for every trial (~10 ms), so reruns are bit-identical. Physics runs on the CPU
+(``sapien.physx.PhysxCpuSystem``) with no render device; a ``sapien.render.RenderSystem`` and one
+camera are added only when frames are requested and a Vulkan device exists.
+
+Frames: the SAPIEN world frame IS the robot base frame (the robot's root link is fixed at the identity);
+the table top is the plane ``z = table_z`` (0 by default).
+
+``sapien`` is imported inside functions only.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gflab.errors import GflabError
+from gflab.geometry import T_to_pq_wxyz, look_at, make_T
+from gflab.sim.objects import SimObject
+
+log = logging.getLogger(__name__)
+
+ARM_STIFFNESS = 1.0e4
+"""Arm PD stiffness (N·m/rad or N/m)."""
+ARM_DAMPING = 5.0e2
+"""Arm PD damping (N·m·s/rad or N·s/m)."""
+GRIPPER_STIFFNESS = 2.0e3
+"""Gripper leader PD stiffness, N/m: saturates at the force limit for any error > ~1-2 cm."""
+GRIPPER_DAMPING = 1.0e2
+"""Gripper leader PD damping, N·s/m."""
+DEFAULT_GRIP_FORCE = 40.0
+"""N, leader force limit when the URDF gives no effort."""
+ROBOT_FRICTION = 0.8
+"""Static = dynamic friction of every robot link (finger pads included)."""
+TABLE_FRICTION = 0.5
+"""Static = dynamic friction of the table plane."""
+
+
+@dataclass(frozen=True)
+class SimRobot:
+    """Which URDF to load and the names the replay needs.
+
+    Attributes:
+        urdf_path: physics-only URDF (no ``<visual>``), used when no frames are rendered.
+        arm_joints: the 6 arm joint names, in the order of ``JointTrajectory.q`` columns.
+        gripper_joint: the driven finger joint (leader); value = one finger's travel, opening = 2×value.
+        follower_joint: the ``<mimic>`` finger joint (not driven), or None.
+        finger_links: the two finger link names (contact checks).
+        tcp_link: the tool centre point link (z = approach, x = closing direction).
+        render_urdf_path: URDF with visuals for rendered replays (defaults to ``urdf_path``).
+        stroke_m: full opening (m) at the gripper's upper limit, or None to read it from the URDF.
+    """
+
+    urdf_path: str
+    arm_joints: tuple[str, ...]
+    gripper_joint: str
+    follower_joint: str | None
+    finger_links: tuple[str, str]
+    tcp_link: str
+    render_urdf_path: str | None = None
+    stroke_m: float | None = None
+
+    @classmethod
+    def default(cls) -> "SimRobot":
+        """The project's own RM65-B + gripper description (``gflab.robot.description``)."""
+        try:
+            from gflab.robot import description as d
+        except ImportError as e:  # pragma: no cover - only before the robot package exists
+            raise GflabError(f"gflab.robot.description is not available ({e}); pass robot=SimRobot(...)") from e
+        follower = getattr(d, "GRIPPER_MIMIC_JOINT", None) or "finger_right_joint"
+        fingers = tuple(getattr(d, "FINGER_LINKS", ("finger_left", "finger_right")))
+        return cls(
+            urdf_path=str(d.robot_urdf_path(visual=False)),
+            arm_joints=tuple(d.ARM_JOINTS),
+            gripper_joint=str(d.GRIPPER_JOINT),
+            follower_joint=follower,
+            finger_links=(str(fingers[0]), str(fingers[1])),
+            tcp_link=str(d.TCP_LINK),
+            render_urdf_path=str(d.robot_urdf_path(visual=True)),
+            stroke_m=float(getattr(d, "GRIPPER_STROKE_M", 0.0)) or None,
+        )
+
+
+def urdf_joint_limits(urdf_path: str | Path) -> dict[str, dict[str, float]]:
+    """``joint name -> {"lower", "upper", "effort", "velocity"}`` parsed from a URDF file (SAPIEN's
+    loader does not read ``effort``)."""
+    path = Path(urdf_path)
+    try:
+        root = ET.parse(path).getroot()
+    except (OSError, ET.ParseError) as e:
+        raise GflabError(f"{path}: cannot parse the URDF: {e}") from e
+    out: dict[str, dict[str, float]] = {}
+    for j in root.iter("joint"):
+        lim = j.find("limit")
+        if lim is None:
+            continue
+        out[j.get("name", "")] = {k: float(lim.get(k, "nan")) for k in ("lower", "upper", "effort", "velocity")}
+    return out
+
+
+@functools.lru_cache(maxsize=1)
+def vulkan_available() -> bool:
+    """Whether SAPIEN can create a render device (Vulkan, e.g. Mesa lavapipe on CPU); probed once per process."""
+    try:
+        import sapien
+
+        sapien.render.RenderSystem()
+        return True
+    except Exception:  # noqa: BLE001 - SAPIEN raises RuntimeError with varied messages
+        return False
+
+
+@dataclass
+class SimScene:
+    """A built scene and the handles the replay loop needs (valid for one trial only)."""
+
+    scene: Any
+    robot: Any
+    arm_joints: list[Any]
+    gripper_joint: Any
+    follower_joint: Any | None
+    joint_names: list[str]
+    link_names: list[str]
+    links: list[Any]
+    finger_links: list[Any]
+    tcp_link: Any
+    objects: list[SimObject]
+    object_bodies: list[Any]
+    grip_force_n: float
+    gripper_upper: float
+    camera: Any | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def _pose(T: np.ndarray) -> Any:
+    import sapien
+
+    p, q = T_to_pq_wxyz(T)
+    return sapien.Pose(p.astype(np.float32), q.astype(np.float32))
+
+
+_PIECES_CACHE: dict[str, list[np.ndarray]] = {}
+CONVEX_RATIO = 0.95
+"""A mesh component whose volume is at least this fraction of its hull's counts as convex."""
+
+
+def _coacd(v: np.ndarray, f: np.ndarray) -> list[np.ndarray]:
+    """CoACD pieces (vertex arrays) of one mesh; raises ImportError when coacd is not installed."""
+    import coacd  # type: ignore[import-not-found]
+
+    coacd.set_log_level("error")
+    parts = coacd.run_coacd(coacd.Mesh(np.asarray(v, float), np.asarray(f, np.int64)), threshold=0.05,
+                            max_convex_hull=16, seed=0)
+    return [np.asarray(p[0], float) for p in parts if len(p[0]) >= 4]
+
+
+def _auto_pieces(v: np.ndarray, f: np.ndarray, name: str) -> list[np.ndarray]:
+    """Split a mesh into connected components; convex ones become their hull, concave ones go to CoACD."""
+    import trimesh
+
+    mesh = trimesh.Trimesh(v, f, process=True)  # merge duplicated vertices so components connect
+    pieces: list[np.ndarray] = []
+    for comp in mesh.split(only_watertight=False):
+        if len(comp.vertices) < 4:
+            continue
+        try:
+            hull = comp.convex_hull
+        except Exception:  # noqa: BLE001 - flat component
+            continue
+        if not hull.volume > 1e-10:
+            continue
+        convex = comp.is_watertight and abs(comp.volume) >= CONVEX_RATIO * hull.volume
+        if not convex:
+            try:
+                pieces.extend(_coacd(comp.vertices, comp.faces))
+                continue
+            except ImportError:
+                log.warning("object %s: a concave part and no coacd installed; using its convex hull", name)
+        pieces.append(np.asarray(hull.vertices, float))
+    return pieces
+
+
+def convex_pieces(obj: SimObject) -> list[np.ndarray]:
+    """Vertex sets (object frame, m) of the convex pieces of an object's collision shape.
+
+    ``collision="hull"``: one piece, the convex hull. ``"auto"`` (default): the mesh is split into its
+    connected components; each nearly convex one (volume >= 95 % of its hull's) is its hull, each
+    concave one is decomposed by CoACD (when installed, else its hull) — exact and instant for the
+    pybullet random objects, which are unions of convex parts; objects given by vertices only (point
+    cloud clusters) are their hull. ``"coacd"``: CoACD on the whole mesh (threshold 0.05, at most 16
+    pieces, seed 0; about 1-2 s per mesh on this CPU). Decompositions are cached per process by mesh
+    content. Falls back to the hull when a decomposition fails.
+    """
+    hull_v, _ = obj.hull()
+    if obj.collision == "hull":
+        return [hull_v]
+    v, f = obj.load_mesh()
+    if f is None or len(f) < 4:
+        return [hull_v]
+    import hashlib
+
+    key = hashlib.sha1(obj.collision.encode() + np.ascontiguousarray(v, np.float64).tobytes()
+                       + np.ascontiguousarray(f, np.int64).tobytes()).hexdigest()
+    if key not in _PIECES_CACHE:
+        try:
+            pieces = _coacd(v, f) if obj.collision == "coacd" else _auto_pieces(v, f, obj.name)
+        except Exception as e:  # noqa: BLE001 - optional dependency or degenerate mesh
+            log.warning("object %s: convex decomposition failed (%s); using the convex hull", obj.name, e)
+            pieces = []
+        _PIECES_CACHE[key] = pieces or [hull_v]
+    return _PIECES_CACHE[key]
+
+
+def _object_shapes(obj: SimObject, material: Any) -> tuple[list[Any], float]:
+    """PhysX convex shapes of an object and their total volume (m³)."""
+    import sapien
+    import trimesh
+
+    shapes, volume = [], 0.0
+    for pv in convex_pieces(obj):
+        shape = sapien.physx.PhysxCollisionShapeConvexMesh(
+            vertices=pv.astype(np.float32), scale=np.ones(3, np.float32), material=material)
+        shapes.append(shape)
+        volume += float(trimesh.convex.convex_hull(pv).volume)
+    return shapes, volume
+
+
+def _object_visual(obj: SimObject) -> Any:
+    import sapien
+    import trimesh
+
+    v, f = obj.load_mesh()
+    if f is None:
+        v, f = obj.hull()
+    mesh = trimesh.Trimesh(v, f, process=False)
+    mat = sapien.render.RenderMaterial(base_color=[0.85, 0.45, 0.15, 1.0])
+    shape = sapien.render.RenderShapeTriangleMesh(
+        vertices=np.asarray(mesh.vertices, np.float32), triangles=np.asarray(mesh.faces, np.uint32),
+        normals=np.asarray(mesh.vertex_normals, np.float32), uvs=np.zeros((len(mesh.vertices), 2), np.float32),
+        material=mat)
+    body = sapien.render.RenderBodyComponent()
+    body.attach(shape)
+    return body
+
+
+def build_scene(objects: list[SimObject], robot: SimRobot, q0: np.ndarray, gripper_open0: float, *,
+                timestep: float = 1 / 500, table_z: float = 0.0, render: bool = False,
+                camera_target: np.ndarray | None = None, image_size: tuple[int, int] = (160, 120),
+                grip_force_n: float | None = None, arm_stiffness: float = ARM_STIFFNESS,
+                arm_damping: float = ARM_DAMPING) -> SimScene:
+    """A fresh scene with the table plane, the robot at ``q0`` (6,) rad / ``gripper_open0`` m and the objects.
+
+    Args:
+        objects: bodies to add (dynamic, convex collision, equal static/dynamic friction).
+        robot: which URDF and joint names.
+        q0: (6,) initial arm configuration, rad.
+        gripper_open0: initial jaw opening, m (each finger at half of it).
+        timestep: physics step, s (1/500 s: coarser steps let bad grasps succeed).
+        table_z: height of the table plane in the base frame, m.
+        render: add a RenderSystem and a camera (requires Vulkan; load the visual URDF).
+        camera_target: (3,) point the camera looks at (base frame).
+        image_size: (width, height) of rendered frames, pixels.
+        grip_force_n: the gripper leader's force limit, N (None: the URDF effort, else 40 N).
+    """
+    import sapien
+
+    systems: list[Any] = [sapien.physx.PhysxCpuSystem()]
+    if render:
+        systems.append(sapien.render.RenderSystem())
+    scene = sapien.Scene(systems)
+    scene.set_timestep(timestep)
+
+    table_mat = sapien.physx.PhysxMaterial(TABLE_FRICTION, TABLE_FRICTION, 0.0)
+    scene.add_ground(altitude=table_z, render=render, material=table_mat)
+
+    # --- robot ---------------------------------------------------------------------------------------
+    urdf = robot.render_urdf_path if (render and robot.render_urdf_path) else robot.urdf_path
+    if not Path(urdf).is_file():
+        raise GflabError(f"{urdf}: robot URDF not found")
+    loader = scene.create_urdf_loader()
+    loader.fix_root_link = True
+    loader.set_material(ROBOT_FRICTION, ROBOT_FRICTION, 0.0)
+    art = loader.load(str(urdf))
+    if art is None:
+        raise GflabError(f"{urdf}: SAPIEN could not load the robot")
+    art.set_root_pose(sapien.Pose())
+    limits = urdf_joint_limits(urdf)
+    active = {j.name: j for j in art.get_active_joints()}
+    missing = [n for n in (*robot.arm_joints, robot.gripper_joint) if n not in active]
+    if missing:
+        raise GflabError(f"{urdf}: joints {missing} not found among active joints {sorted(active)}")
+    arm = [active[n] for n in robot.arm_joints]
+    for j in arm:
+        eff = limits.get(j.name, {}).get("effort", float("nan"))
+        force = eff if np.isfinite(eff) and eff > 0 else 1e6
+        j.set_drive_properties(arm_stiffness, arm_damping, force_limit=force, mode="force")
+    grip = active[robot.gripper_joint]
+    glim = limits.get(robot.gripper_joint, {})
+    eff = glim.get("effort", float("nan"))
+    force = float(grip_force_n) if grip_force_n is not None else (eff if np.isfinite(eff) and eff > 0
+                                                                  else DEFAULT_GRIP_FORCE)
+    grip.set_drive_properties(GRIPPER_STIFFNESS, GRIPPER_DAMPING, force_limit=force, mode="force")
+    follower = active.get(robot.follower_joint) if robot.follower_joint else None
+    if follower is not None:
+        follower.set_drive_properties(0.0, 0.0, force_limit=0.0, mode="force")  # moved by the mimic tendon
+    upper = float(grip.get_limits()[0][1])
+
+    joint_names = [j.name for j in art.get_active_joints()]
+    qpos = np.zeros(len(joint_names))
+    for n, v in zip(robot.arm_joints, np.asarray(q0, float)):
+        qpos[joint_names.index(n)] = v
+    half = float(np.clip(gripper_open0 / 2.0, 0.0, upper))
+    qpos[joint_names.index(robot.gripper_joint)] = half
+    if follower is not None:
+        qpos[joint_names.index(follower.name)] = half
+    art.set_qpos(qpos.astype(np.float32))
+    art.set_qvel(np.zeros(len(joint_names), np.float32))
+    for n, j in zip(robot.arm_joints, arm):
+        j.set_drive_target(float(qpos[joint_names.index(n)]))
+    grip.set_drive_target(half)
+
+    links = list(art.get_links())
+    by_name = {lk.name: lk for lk in links}
+    for n in (*robot.finger_links, robot.tcp_link):
+        if n not in by_name:
+            raise GflabError(f"{urdf}: link {n!r} not found (links: {sorted(by_name)})")
+
+    # --- objects -------------------------------------------------------------------------------------
+    names = [o.name for o in objects]
+    if len(set(names)) != len(names):
+        raise GflabError(f"object names must be unique, got {names}")
+    clash = set(names) & set(by_name)
+    if clash:
+        raise GflabError(f"object names {sorted(clash)} clash with robot link names")
+    bodies = []
+    for obj in objects:
+        mat = sapien.physx.PhysxMaterial(obj.friction, obj.friction, 0.0)
+        shapes, volume = _object_shapes(obj, mat)
+        density = obj.mass / volume if obj.mass is not None else obj.density
+        comp = sapien.physx.PhysxRigidDynamicComponent()
+        for s in shapes:
+            s.set_density(density)
+            comp.attach(s)
+        ent = sapien.Entity()
+        ent.name = obj.name
+        ent.add_component(comp)
+        if render:
+            ent.add_component(_object_visual(obj))
+        ent.set_pose(_pose(obj.T_base_object))
+        scene.add_entity(ent)
+        bodies.append(comp)
+
+    camera = None
+    if render:
+        scene.set_ambient_light([0.4, 0.4, 0.4])
+        scene.add_directional_light([0.3, 0.2, -1.0], [0.7, 0.7, 0.7])
+        target = np.asarray(camera_target if camera_target is not None else [0.3, 0.0, 0.05], float)
+        target = target + np.array([0.0, 0.0, 0.12])  # frame the gripper and the object, not the floor
+        T_cv = look_at(target + np.array([0.30, -0.45, 0.22]), target)
+        # SAPIEN cameras: x forward, y left, z up  <-  OpenCV: z forward, x right, y down.
+        R_cv_sapien = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
+        w, h = image_size
+        # the shader directory is process-wide: use the fast "trivial" shader for this camera only
+        previous_shader = sapien.render.get_camera_shader_dir()
+        sapien.render.set_camera_shader_dir("trivial")
+        try:
+            camera = scene.add_camera("replay_cam", int(w), int(h), np.deg2rad(55.0), 0.01, 5.0)
+        finally:
+            sapien.render.set_camera_shader_dir(previous_shader)
+        camera.entity.set_pose(_pose(T_cv @ make_T(R_cv_sapien)))
+
+    return SimScene(
+        scene=scene, robot=art, arm_joints=arm, gripper_joint=grip, follower_joint=follower,
+        joint_names=joint_names, link_names=[lk.name for lk in links], links=links,
+        finger_links=[by_name[n] for n in robot.finger_links], tcp_link=by_name[robot.tcp_link],
+        objects=list(objects), object_bodies=bodies, grip_force_n=force, gripper_upper=upper,
+        camera=camera, info={"urdf": str(urdf), "object_masses_kg": [float(b.mass) for b in bodies]},
+    )

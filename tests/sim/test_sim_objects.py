@@ -1,0 +1,118 @@
+"""SimObject inputs: scene.json ground truth and point-cloud clusters (no physics)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial import ConvexHull
+
+from gflab.errors import CaptureError, GflabError
+from gflab.geometry import make_T, rot_z
+from gflab.sim import SimObject, objects_from_clusters, objects_from_scene_json, pick_target
+
+
+def _write_capture(tmp_path, objects):
+    (tmp_path / "meshes").mkdir()
+    recs = []
+    for oid, mesh, T in objects:
+        mesh.export(tmp_path / "meshes" / f"{oid}.obj")
+        recs.append({"id": oid, "T_base_object": np.asarray(T).tolist()})
+    (tmp_path / "scene.json").write_text(json.dumps({"objects": recs}))
+    return tmp_path
+
+
+def test_scene_json_reads_meshes_and_poses(tmp_path):
+    box = trimesh.creation.box(extents=(0.04, 0.06, 0.03))
+    T = make_T(rot_z(0.3), [0.3, 0.05, 0.015])
+    cap = _write_capture(tmp_path, [("box", box, T), ("cyl", trimesh.creation.cylinder(0.02, 0.05), np.eye(4))])
+    objs = objects_from_scene_json(cap)
+    assert [o.name for o in objs] == ["box", "cyl"]
+    np.testing.assert_allclose(objs[0].T_base_object, T)
+    hv, _ = objs[0].hull()
+    assert trimesh.convex.convex_hull(hv).volume == pytest.approx(0.04 * 0.06 * 0.03, rel=1e-6)
+    # base-frame vertices: the box rests on the table (z in [0, 0.03])
+    vb = objs[0].vertices_base()
+    assert vb[:, 2].min() == pytest.approx(0.0, abs=1e-9) and vb[:, 2].max() == pytest.approx(0.03)
+
+
+def test_scene_json_errors_name_the_file(tmp_path):
+    with pytest.raises(CaptureError, match="scene.json"):
+        objects_from_scene_json(tmp_path)
+    (tmp_path / "scene.json").write_text(json.dumps({"objects": [{"id": "ghost", "T_base_object": np.eye(4).tolist()}]}))
+    with pytest.raises(CaptureError, match="ghost.obj"):
+        objects_from_scene_json(tmp_path)
+    (tmp_path / "meshes").mkdir()
+    trimesh.creation.box(extents=(0.1, 0.1, 0.1)).export(tmp_path / "meshes" / "ghost.obj")
+    (tmp_path / "scene.json").write_text(json.dumps({"objects": [{"id": "ghost", "T_base_object": [[1, 0], [0, 1]]}]}))
+    with pytest.raises(CaptureError, match="4x4"):
+        objects_from_scene_json(tmp_path)
+
+
+def test_clusters_become_hulls_down_to_the_table():
+    rng = np.random.default_rng(0)
+    # the visible top face of a 4 x 6 x 3 cm box centred at (0.3, 0.1), seen from above
+    top = np.column_stack([rng.uniform(0.28, 0.32, 300), rng.uniform(0.07, 0.13, 300), np.full(300, 0.03)])
+    (obj,) = objects_from_clusters([top], table_z=0.0)
+    v = obj.vertices_base()
+    assert v[:, 2].min() == pytest.approx(0.0) and v[:, 2].max() == pytest.approx(0.03)
+    vol = trimesh.convex.convex_hull(obj.hull()[0]).volume
+    area = ConvexHull(top[:, :2]).volume  # a 2-D hull's "volume" is its area
+    assert vol == pytest.approx(area * 0.03, rel=1e-6)
+    with pytest.raises(GflabError, match="cluster_0"):
+        objects_from_clusters([np.zeros((2, 3))])
+
+
+def test_simobject_validation_and_target_pick():
+    with pytest.raises(GflabError):
+        SimObject("a", np.eye(3), vertices=np.zeros((8, 3)))
+    with pytest.raises(GflabError):
+        SimObject("a", np.eye(4))  # neither vertices nor mesh
+    cube = trimesh.creation.box(extents=(0.04,) * 3).vertices
+    objs = [SimObject("a", make_T(p=[0.3, 0, 0.02]), vertices=cube),
+            SimObject("b", make_T(p=[0.3, 0.1, 0.02]), vertices=cube)]
+    assert pick_target(objs, make_T(p=[0.3, 0.09, 0.03])) == 1
+    assert pick_target(objs, make_T(p=[0.3, 0.01, 0.03])) == 0
+    flagged = [objs[0], SimObject("c", make_T(p=[1, 1, 0.02]), vertices=cube, is_target=True)]
+    assert pick_target(flagged, make_T(p=[0.3, 0, 0.03])) == 1
+
+
+def test_coacd_decomposition_keeps_the_hole():
+    """A ring's convex hull fills its hole; CoACD's pieces keep (close to) the ring's true volume."""
+    pytest.importorskip("coacd")
+    from gflab.sim.scene import convex_pieces
+
+    ring = trimesh.creation.annulus(r_min=0.02, r_max=0.03, height=0.04, sections=16)
+    hull_obj = SimObject("ring", np.eye(4), vertices=ring.vertices, faces=ring.faces, collision="hull")
+    dec_obj = SimObject("ring", np.eye(4), vertices=ring.vertices, faces=ring.faces, collision="coacd")
+    (hull,) = convex_pieces(hull_obj)
+    pieces = convex_pieces(dec_obj)
+    v_hull = trimesh.convex.convex_hull(hull).volume
+    v_dec = sum(trimesh.convex.convex_hull(p).volume for p in pieces)
+    assert len(pieces) > 1
+    assert v_hull == pytest.approx(np.pi * 0.03**2 * 0.04, rel=0.05)
+    assert v_dec == pytest.approx(ring.volume, rel=0.15) and v_dec < 0.7 * v_hull
+
+
+def test_auto_collision_keeps_convex_parts_and_splits_concave_ones():
+    from gflab.sim.scene import convex_pieces
+
+    # a union of two overlapping convex parts (like pybullet's random objects): one hull per part
+    a = trimesh.creation.box(extents=(0.06, 0.02, 0.02))
+    b = trimesh.creation.box(extents=(0.02, 0.06, 0.02))
+    b.apply_translation([0.02, 0.02, 0.0])
+    both = trimesh.util.concatenate([a, b])
+    pieces = convex_pieces(SimObject("L", np.eye(4), vertices=both.vertices, faces=both.faces))
+    vols = sorted(trimesh.convex.convex_hull(p).volume for p in pieces)
+    np.testing.assert_allclose(vols, [0.06 * 0.02 * 0.02] * 2, rtol=1e-9)
+    # vertices only (a point-cloud cluster): the hull
+    (hull,) = convex_pieces(SimObject("pts", np.eye(4), vertices=both.vertices))
+    assert trimesh.convex.convex_hull(hull).volume > sum(vols)
+    # one concave component (a ring) is decomposed when coacd is installed
+    pytest.importorskip("coacd")
+    ring = trimesh.creation.annulus(r_min=0.02, r_max=0.03, height=0.04, sections=16)
+    pieces = convex_pieces(SimObject("ring", np.eye(4), vertices=ring.vertices, faces=ring.faces))
+    assert len(pieces) > 1
+    assert sum(trimesh.convex.convex_hull(p).volume for p in pieces) == pytest.approx(ring.volume, rel=0.15)
