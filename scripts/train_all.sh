@@ -9,8 +9,8 @@ cd "$(dirname "$0")/.."
 G=.venv/bin/gflab
 DATA=${DATA:-data/synth}
 RUNS=${RUNS:-runs/ship}
-N_TRAIN=${N_TRAIN:-4000}
-N_TEST=${N_TEST:-400}
+N_TRAIN=${N_TRAIN:-2000}
+N_TEST=${N_TEST:-300}
 EPOCHS=${EPOCHS:-12}
 BPE=${BPE:-100}
 BS=${BS:-16}
@@ -19,7 +19,7 @@ THREADS=${THREADS:-2}
 MODELS=${MODELS:-"graspformer_s ggcnn grconvnet"}
 JOBS=${JOBS:-1}
 
-$G synth "$DATA/train" --n-scenes "$N_TRAIN" --split train --seed 1 --jobs "$JOBS"
+$G synth "$DATA/train" --n-scenes "$N_TRAIN" --split train --seed 1 --jobs "$JOBS" --views "${VIEWS:-2}"
 $G synth "$DATA/test" --n-scenes "$N_TEST" --split test --seed 2 --jobs "$JOBS"
 for m in $MODELS; do
   $G train --model "$m" --dataset synth --root "$DATA" --out "$RUNS/$m" --epochs "$EPOCHS" \

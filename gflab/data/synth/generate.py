@@ -1,0 +1,358 @@
+"""Labelled synthetic grasp datasets in the Jacquard layout.
+
+Layout written by :func:`generate_dataset` (``<id>`` = scene id such as ``synth-train-000042``)::
+
+    out/manifest.json                      split, seed, options, counts, objects used, per-scene summary
+    out/<id>/<N>_<id>_RGB.png              8-bit RGB, size × size
+    out/<id>/<N>_<id>_perfect_depth.tiff   float32 camera z-depth, metres (zlib-compressed TIFF)
+    out/<id>/<N>_<id>_stereo_depth.tiff    float32 metres, stereo-like noise and holes (0 = invalid)
+    out/<id>/<N>_<id>_mask.png             uint8, 255 on objects
+    out/<id>/<N>_<id>_grasps.txt           rows ``x;y;theta_deg;w;h`` (gflab.types.Grasp2D.to_jacquard_row)
+    out/<id>/scene.json                    objects (ids, mesh sources, scales), per-view poses and cameras
+
+A scene folder holds ``views`` images: for a *single*-object scene each view is a new resting pose of the
+same object (as Jacquard's several images per object), for a *clutter* scene (2–6 objects) each view is a
+new camera over the same arrangement. The folder is the unit of the object-wise split.
+
+Determinism: scene ``i`` draws everything from ``SeedSequence([seed, split, i])``, so the same seed gives
+byte-identical label files, whatever ``jobs`` is. Resumable: a scene folder is written to a temporary folder
+and renamed when complete (``scene.json`` last); complete folders are skipped on a rerun.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gflab.errors import DatasetError
+
+KINDS = ("single", "clutter", "mixed")
+RENDERERS = ("auto", "open3d", "sapien")
+SPLIT_CODE = {"train": 1, "test": 2, "all": 3}
+
+
+@dataclass(frozen=True)
+class SynthConfig:
+    """Options of one dataset (all scenes share them)."""
+
+    split: str = "train"
+    seed: int = 0
+    kind: str = "mixed"
+    size: int = 224
+    renderer: str = "open3d"
+    noise: bool = True
+    views: int = 1
+    p_single: float = 0.6
+    clutter_objects: tuple[int, int] = (2, 6)
+    nthreads: int = 1
+
+
+def scene_id(split: str, index: int) -> str:
+    """Folder name of scene ``index`` (no underscores, so ``<N>_<id>_RGB.png`` parses unambiguously)."""
+    return f"synth-{split}-{index:06d}"
+
+
+def _scene_rng(cfg: SynthConfig, index: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence([int(cfg.seed), SPLIT_CODE[cfg.split], int(index)]))
+
+
+def _object_order(cfg: SynthConfig) -> list[str]:
+    from .objects import list_objects
+
+    pool = list_objects(cfg.split)
+    perm = np.random.default_rng(np.random.SeedSequence([int(cfg.seed), SPLIT_CODE[cfg.split], 0x0B1EC7])).permutation(len(pool))
+    return [pool[i] for i in perm]
+
+
+def _write_view(folder: Path, n: int, sid: str, rgb: np.ndarray, depth: np.ndarray, stereo: np.ndarray,
+                ids: np.ndarray, rows: list[str]) -> None:
+    import cv2
+    import tifffile
+
+    base = folder / f"{n}_{sid}"
+    if not cv2.imwrite(f"{base}_RGB.png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)):
+        raise DatasetError(f"{base}_RGB.png: could not write")
+    cv2.imwrite(f"{base}_mask.png", np.where(ids > 0, 255, 0).astype(np.uint8))
+    tifffile.imwrite(f"{base}_perfect_depth.tiff", depth.astype(np.float32), compression="zlib", predictor=True)
+    tifffile.imwrite(f"{base}_stereo_depth.tiff", stereo.astype(np.float32), compression="zlib", predictor=True)
+    with open(f"{base}_grasps.txt", "w", newline="\n") as f:
+        f.write("".join(r + "\n" for r in rows))
+
+
+def render_view(scene, camera, rng: np.random.Generator, renderer: str, noise: bool, rs=None, nthreads: int = 1):
+    """Render one view with the chosen renderer (``open3d`` or ``sapien``)."""
+    from . import render as R
+
+    if renderer == "sapien":
+        return R.render_sapien(scene, camera, rng, noise=noise)
+    return R.render_open3d(scene, camera, rng, noise=noise, rs=rs, nthreads=nthreads)
+
+
+def build_scene_folder(folder: Path, sid: str, index: int, cfg: SynthConfig,
+                       objects_order: list[str] | None = None) -> dict[str, Any]:
+    """Make scene ``index`` into ``folder`` (created) and return its summary (also stored in scene.json)."""
+    from . import labels as Lb
+    from . import render as R
+    from . import scene as S
+    from .objects import object_source
+
+    rng = _scene_rng(cfg, index)
+    kind = cfg.kind if cfg.kind != "mixed" else ("single" if rng.random() < cfg.p_single else "clutter")
+    order = objects_order if objects_order is not None else _object_order(cfg)
+    spec = Lb.GripperSpec()
+    folder.mkdir(parents=True, exist_ok=True)
+    views: list[dict[str, Any]] = []
+    obj_meta: list[dict[str, Any]] = []
+
+    if kind == "single":
+        oid = order[index % len(order)]
+        scale = S.sample_scale(rng, obj_id=oid)
+        app = S.random_appearance(rng)
+    else:
+        n_obj = int(rng.integers(cfg.clutter_objects[0], cfg.clutter_objects[1] + 1))
+        ids_ = [str(x) for x in rng.choice(order, size=n_obj, replace=False)]
+        sc_base = S.clutter_scene(rng, ids_)
+        for _ in range(5):
+            if len(sc_base.objects) >= 2:
+                break
+            sc_base = S.clutter_scene(rng, ids_, half_extent=0.16)  # rare: the objects did not fit
+        obj_meta = [{"index": k, "id": o.obj_id, "source": object_source(o.obj_id), "scale": round(o.scale, 6),
+                     "appearance": o.appearance.to_json()} for k, o in enumerate(sc_base.objects)]
+        rs_base = R.build_raycasting_scene(sc_base)
+        grasps_base = Lb.scene_grasps(sc_base, rng, spec, rs_world=rs_base, nthreads=cfg.nthreads)
+        centroid = np.mean([o.T_world_object[:3, 3] for o in sc_base.objects], axis=0)
+
+    for n in range(cfg.views):
+        if kind == "single":
+            for attempt in range(3):
+                sc = S.single_object_scene(rng, oid, scale=scale)
+                sc.objects[0].appearance = app
+                rs = R.build_raycasting_scene(sc)
+                g3 = Lb.scene_grasps(sc, rng, spec, rs_world=rs, nthreads=cfg.nthreads)
+                if len(g3) or attempt == 2:
+                    break
+                # nothing graspable: another resting pose, and a smaller copy if it is wider than the stroke
+                if S.footprint_min_width(sc.objects[0]) > spec.max_open:
+                    scale *= 0.75
+            if not obj_meta:
+                obj_meta = [{"index": 0, "id": oid, "source": object_source(oid), "scale": round(scale, 6),
+                             "appearance": app.to_json()}]
+            cam = S.topdown_camera(rng, sc.objects[0].T_world_object[:3, 3], size=cfg.size)
+        else:
+            sc = S.make_table_scene(rng, sc_base.objects)
+            rs, g3 = rs_base, grasps_base
+            cam = S.topdown_camera(rng, centroid, size=cfg.size, view_width=(0.32, 0.45), shift=0.02)
+        r = render_view(sc, cam, rng, cfg.renderer, cfg.noise, rs=rs, nthreads=cfg.nthreads)
+        g2, _ = Lb.project_grasps(g3, cam, spec, ids=r.ids)
+        rows = [g.to_jacquard_row() for g in g2]
+        stereo = R.stereo_noise(r.depth, rng, cam.intrinsics.fx) if cfg.noise else r.depth.copy()
+        _write_view(folder, n, sid, r.rgb, r.depth, stereo, r.ids, rows)
+        per_obj = np.bincount(g3.obj, minlength=len(sc.objects)) if len(g3) else np.zeros(len(sc.objects), int)
+        views.append({
+            "N": n, "camera": cam.to_json(), "rows": len(rows),
+            "objects": [{"index": k, "id": o.obj_id, "scale": round(o.scale, 6), "T_world_object": o.T_world_object.round(6).tolist(),
+                         "stable_pose": o.stable_pose, "grasps_3d": int(per_obj[k])}
+                        for k, o in enumerate(sc.objects)],
+            "plane_pattern": sc.plane_pattern,
+            "light_direction": sc.lighting.direction.round(4).tolist(),
+        })
+    summary = {
+        "scene_id": sid, "index": index, "kind": kind, "split": cfg.split, "seed": cfg.seed,
+        "renderer": cfg.renderer, "size": cfg.size, "noise": cfg.noise,
+        "world_frame": "z up, table top z = 0; cameras OpenCV, T_world_camera maps camera to world",
+        "depth": "camera z-depth in metres (float32 TIFF); stereo: 0 = invalid",
+        "gripper": asdict(spec), "objects": obj_meta, "views": views,
+    }
+    tmp = folder / "scene.json.tmp"
+    tmp.write_text(json.dumps(summary, indent=1))
+    os.replace(tmp, folder / "scene.json")
+    return summary
+
+
+def _short(summary: dict[str, Any]) -> dict[str, Any]:
+    views = summary["views"]
+    return {"kind": summary["kind"], "objects": [o["id"] for o in summary["objects"]],
+            "rows": [v["rows"] for v in views],
+            "objects_with_grasps": [sum(1 for o in v["objects"] if o["grasps_3d"] > 0) for v in views]}
+
+
+def _worker(args: tuple[str, str, int, SynthConfig]) -> tuple[str, dict[str, Any]]:
+    out_s, sid, index, cfg = args
+    out = Path(out_s)
+    final = out / sid
+    tmp = out / f".tmp-{sid}-{os.getpid()}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    summary = build_scene_folder(tmp, sid, index, cfg, _cached_order(cfg))
+    if final.exists():  # an incomplete leftover (no scene.json) — replace it
+        shutil.rmtree(final)
+    os.replace(tmp, final)
+    return sid, _short(summary)
+
+
+_ORDER_CACHE: dict[tuple, list[str]] = {}
+
+
+def _cached_order(cfg: SynthConfig) -> list[str]:
+    key = (cfg.seed, cfg.split)
+    if key not in _ORDER_CACHE:
+        _ORDER_CACHE[key] = _object_order(cfg)
+    return _ORDER_CACHE[key]
+
+
+def _init_worker() -> None:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+def generate_dataset(out: Path, n_scenes: int, split: str, seed: int, jobs: int = 1, kind: str = "mixed",
+                     size: int = 224, renderer: str = "auto", noise: bool = True, views: int = 1,
+                     progress: bool | None = None) -> None:
+    """Generate (or complete) a labelled synthetic dataset in the Jacquard layout (see module docstring).
+
+    Args:
+        out: dataset root (created).
+        n_scenes: number of scene folders ``synth-<split>-000000 .. n_scenes-1``.
+        split: object split, ``train`` or ``test`` (objects of the other split never appear) or ``all``.
+        seed: dataset seed (the object split itself is fixed and does not depend on it).
+        jobs: worker processes.
+        kind: ``single`` (one object per scene), ``clutter`` (2–6 objects) or ``mixed`` (60 % single).
+        size: square image size, pixels.
+        renderer: ``auto`` (= open3d), ``open3d`` (ray casting) or ``sapien`` (needs Vulkan).
+        noise: stereo-like noise and holes in ``*_stereo_depth.tiff`` and sensor noise in the RGB.
+        views: images per scene folder.
+        progress: show a rich progress bar (default: when stderr is a terminal and ``GFLAB_NO_PROGRESS``
+            is unset).
+
+    Raises:
+        DatasetError: bad options, or ``out`` holds a dataset made with other options.
+    """
+    out = Path(out)
+    if progress is None:
+        import sys
+
+        progress = sys.stderr.isatty() and os.environ.get("GFLAB_NO_PROGRESS") is None
+    if split not in SPLIT_CODE:
+        raise DatasetError(f"synthetic split {split!r}: use train, test or all")
+    if kind not in KINDS:
+        raise DatasetError(f"synthetic kind {kind!r}: use single, clutter or mixed")
+    if renderer not in RENDERERS:
+        raise DatasetError(f"renderer {renderer!r}: use auto, open3d or sapien")
+    if n_scenes < 0 or size < 16 or views < 1 or jobs < 1:
+        raise DatasetError(f"bad sizes: n_scenes={n_scenes}, size={size}, views={views}, jobs={jobs}")
+    if renderer == "sapien":
+        from .render import sapien_available
+
+        if not sapien_available():
+            raise DatasetError("renderer sapien needs a Vulkan device (mesa-vulkan-drivers >= 25); use open3d")
+    renderer = "open3d" if renderer == "auto" else renderer
+    cfg = SynthConfig(split=split, seed=int(seed), kind=kind, size=int(size), renderer=renderer, noise=bool(noise),
+                      views=int(views))
+    out.mkdir(parents=True, exist_ok=True)
+    options = {"split": cfg.split, "seed": cfg.seed, "kind": cfg.kind, "size": cfg.size, "renderer": cfg.renderer,
+               "noise": cfg.noise, "views": cfg.views}
+    man_path = out / "manifest.json"
+    old: dict[str, Any] = {}
+    if man_path.exists():
+        try:
+            old = json.loads(man_path.read_text())
+        except json.JSONDecodeError:
+            old = {}
+        if old.get("options") and old["options"] != options:
+            raise DatasetError(f"{man_path}: dataset was made with options {old['options']}, not {options}; "
+                               "use another output folder")
+    for p in out.glob(".tmp-*"):
+        shutil.rmtree(p, ignore_errors=True)
+
+    summaries: dict[str, dict[str, Any]] = {}
+    todo = []
+    for i in range(n_scenes):
+        sid = scene_id(split, i)
+        sj = out / sid / "scene.json"
+        if sj.is_file():
+            try:
+                summaries[sid] = _short(json.loads(sj.read_text()))
+                continue
+            except (json.JSONDecodeError, KeyError):
+                pass
+        todo.append((str(out), sid, i, cfg))
+
+    def run(it):
+        for sid, s in it:
+            summaries[sid] = s
+            yield sid
+
+    if todo:
+        if jobs > 1 and len(todo) > 1:
+            import multiprocessing as mp
+
+            ctx = mp.get_context("spawn")
+            pool = ctx.Pool(min(jobs, len(todo)), initializer=_init_worker)
+            it = pool.imap_unordered(_worker, todo, chunksize=max(1, min(8, len(todo) // (4 * jobs))))
+        else:
+            pool = None
+            it = map(_worker, todo)
+        try:
+            _consume(run(it), len(todo), progress, f"synth {split}: {len(summaries)} done, making")
+        finally:
+            if pool is not None:
+                pool.close()
+                pool.join()
+
+    _write_manifest(out, options, summaries, n_scenes)
+
+
+def _consume(it, total: int, progress: bool, label: str) -> None:
+    if not progress:
+        for _ in it:
+            pass
+        return
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                  transient=False) as bar:
+        task = bar.add_task(label, total=total)
+        for _ in it:
+            bar.advance(task)
+
+
+def _write_manifest(out: Path, options: dict[str, Any], summaries: dict[str, dict[str, Any]], n_scenes: int) -> None:
+    from .objects import list_objects
+
+    ids = sorted(summaries)
+    rows = [r for s in summaries.values() for r in s["rows"]]
+    objs_used = sorted({o for s in summaries.values() for o in s["objects"]})
+    n_obj_views = sum(len(s["objects"]) * len(s["rows"]) for s in summaries.values())
+    n_obj_grasp = sum(sum(s["objects_with_grasps"]) for s in summaries.values())
+    manifest = {
+        "generator": "gflab.data.synth.generate", "format": "jacquard", "options": options,
+        "split_rule": "object ids rnd-NNN / proc-NNN whose number ends in 0 are test, the others train",
+        "counts": {"scenes": len(ids), "requested": n_scenes, "images": len(rows), "rows": int(sum(rows)),
+                   "rows_per_image_mean": float(np.mean(rows)) if rows else 0.0,
+                   "images_without_rows": int(sum(1 for r in rows if r == 0)),
+                   "single": sum(1 for s in summaries.values() if s["kind"] == "single"),
+                   "clutter": sum(1 for s in summaries.values() if s["kind"] == "clutter"),
+                   "objects_used": len(objs_used),
+                   "objects_in_split": len(list_objects(options["split"])),
+                   "fraction_objects_with_grasps": (n_obj_grasp / n_obj_views) if n_obj_views else 0.0},
+        "objects_used": objs_used,
+        "scenes": {k: summaries[k] for k in ids},
+    }
+    tmp = out / "manifest.json.tmp"
+    tmp.write_text(json.dumps(manifest, indent=1))
+    os.replace(tmp, out / "manifest.json")
+
+
+def read_grasps_txt(path: Path) -> list:
+    """Parse a ``*_grasps.txt`` file into :class:`gflab.types.Grasp2D` (for checks; loaders have their own)."""
+    from gflab.types import Grasp2D
+
+    return [Grasp2D.from_jacquard_row(line) for line in Path(path).read_text().splitlines() if line.strip()]
+
+
+__all__ = ["generate_dataset", "build_scene_folder", "scene_id", "SynthConfig", "read_grasps_txt"]

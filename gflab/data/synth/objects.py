@@ -1,0 +1,306 @@
+"""The synthetic object catalogue and its fixed object-wise split.
+
+Object ids:
+
+- ``rnd-NNN`` (NNN = 000..999): pybullet_data's ``random_urdfs/NNN/NNN.obj`` meshes (procedurally
+  generated blobs shipped inside the ``pybullet`` wheel).
+- ``proc-NNN`` (NNN = 000..499): procedural shapes made with trimesh from a seed derived from NNN alone
+  (boxes, cylinders, capsules, ellipsoids, spheres, L/T/U/cross extrusions, rings, prisms, tori).
+
+Split (fixed, independent of any dataset seed): an id whose number ends in 0 is ``test``, every other id
+is ``train``. So no object appears in both splits.
+
+Meshes are returned *normalised*: origin at the centre of mass, largest bounding-box extent = 1 (unitless);
+a scene scales them to metres.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from pathlib import Path
+
+import numpy as np
+
+from gflab.errors import DatasetError
+
+N_RANDOM_URDFS = 1000
+N_PROCEDURAL = 500
+# pybullet_data meshes that cannot be used (rnd-168's OBJ has only NaN vertices); found by loading all of them
+BROKEN = frozenset({"rnd-168"})
+PROC_KINDS = ("box", "cylinder", "capsule", "ellipsoid", "sphere", "L", "T", "U", "cross", "ring", "prism",
+              "torus")
+
+
+def pybullet_data_dir() -> Path:
+    """Folder of ``pybullet_data`` (ships with the ``pybullet`` wheel)."""
+    try:
+        import pybullet_data
+    except ImportError as e:  # pragma: no cover - pybullet is a dependency
+        raise DatasetError("pybullet_data is missing: install the `pybullet` package") from e
+    return Path(pybullet_data.getDataPath())
+
+
+def object_split(obj_id: str) -> str:
+    """``"test"`` if the id's number ends in 0, else ``"train"``."""
+    kind, num = _parse_id(obj_id)
+    return "test" if num % 10 == 0 else "train"
+
+
+def list_objects(split: str, kinds: tuple[str, ...] = ("rnd", "proc")) -> list[str]:
+    """All object ids of a split (``train`` | ``test`` | ``all``), sorted."""
+    if split not in ("train", "test", "all"):
+        raise DatasetError(f"unknown object split {split!r}: use train, test or all")
+    ids: list[str] = []
+    if "rnd" in kinds:
+        ids += [f"rnd-{i:03d}" for i in range(N_RANDOM_URDFS)]
+    if "proc" in kinds:
+        ids += [f"proc-{i:03d}" for i in range(N_PROCEDURAL)]
+    return sorted(i for i in ids if (split == "all" or object_split(i) == split) and i not in BROKEN)
+
+
+def object_source(obj_id: str) -> str:
+    """Where the mesh comes from: a pybullet_data-relative path or a procedural recipe string."""
+    kind, num = _parse_id(obj_id)
+    if kind == "rnd":
+        return f"pybullet_data/random_urdfs/{num:03d}/{num:03d}.obj"
+    return f"procedural:{procedural_kind(num)}:seed={num}"
+
+
+def _parse_id(obj_id: str) -> tuple[str, int]:
+    try:
+        kind, num_s = obj_id.split("-")
+        num = int(num_s)
+    except ValueError:
+        raise DatasetError(f"bad synthetic object id {obj_id!r}: expected rnd-NNN or proc-NNN") from None
+    if kind == "rnd" and 0 <= num < N_RANDOM_URDFS or kind == "proc" and 0 <= num < N_PROCEDURAL:
+        return kind, num
+    raise DatasetError(f"bad synthetic object id {obj_id!r}: expected rnd-000..999 or proc-000..{N_PROCEDURAL - 1}")
+
+
+def procedural_kind(num: int) -> str:
+    """Shape kind of ``proc-<num>`` (round-robin over :data:`PROC_KINDS`, so every kind is in both splits)."""
+    return PROC_KINDS[(num // 10 * 7 + num) % len(PROC_KINDS)]
+
+
+@functools.lru_cache(maxsize=2048)
+def _load_normalised(obj_id: str):
+    import trimesh
+
+    kind, num = _parse_id(obj_id)
+    if kind == "rnd":
+        path = pybullet_data_dir() / "random_urdfs" / f"{num:03d}" / f"{num:03d}.obj"
+        if not path.is_file():
+            raise DatasetError(f"{path}: pybullet_data mesh missing")
+        mesh = trimesh.load(path, force="mesh", process=True)
+    else:
+        mesh = _procedural_mesh(num)
+    if len(mesh.faces) == 0 or not np.all(np.isfinite(mesh.vertices)):
+        raise DatasetError(f"{object_source(obj_id)}: mesh has no usable triangles")
+    mesh.merge_vertices()
+    mesh.update_faces(mesh.nondegenerate_faces())
+    mesh.remove_unreferenced_vertices()
+    trimesh.repair.fix_normals(mesh)
+    center = mesh.center_mass if mesh.is_volume else mesh.bounds.mean(axis=0)
+    mesh.apply_translation(-center)
+    mesh.apply_scale(1.0 / float(mesh.extents.max()))
+    mesh.visual = trimesh.visual.ColorVisuals(mesh)
+    return mesh
+
+
+def min_extent(obj_id: str) -> float:
+    """Smallest bounding-box extent of the normalised mesh (the largest is 1)."""
+    return float(_load_normalised(obj_id).extents.min())
+
+
+def load_object_mesh(obj_id: str, scale: float = 1.0):
+    """The object's mesh (a fresh ``trimesh.Trimesh``), origin at the centre of mass.
+
+    Args:
+        obj_id: ``rnd-NNN`` or ``proc-NNN``.
+        scale: metres per normalised unit, i.e. the largest extent of the returned mesh in metres.
+    """
+    mesh = _load_normalised(obj_id).copy()
+    if scale != 1.0:
+        mesh.apply_scale(scale)
+    return mesh
+
+
+def physics_check_poses(obj_id: str, Ts: np.ndarray, size: float = 0.04, seconds: float = 1.0,
+                        max_tilt_deg: float = 8.0, perturb_deg: float = 3.0) -> np.ndarray:
+    """Which resting poses survive a drop test in SAPIEN (PhysX CPU, no GPU or Vulkan needed).
+
+    Each pose of the mesh (scaled to ``size`` m, convex-hull collision, centre of mass at the mesh's) is
+    released 0.5 mm above a ground plane in four copies tilted by ±``perturb_deg`` about x and y; a pose is
+    kept when every copy ends within ``max_tilt_deg`` of the pose after ``seconds``. trimesh's quasi-static
+    analysis lists a few marginal poses that tip over at once. The test runs at the small end of the
+    object sizes (4 cm), where PhysX's contact offsets make marginal poses least stable.
+
+    Returns:
+        (K,) bool, True = stable. All True when SAPIEN is unavailable.
+    """
+    try:
+        import sapien
+    except Exception:  # noqa: BLE001 - physics is an optional refinement
+        return np.ones(len(Ts), bool)
+    from gflab.geometry import T_to_pq_wxyz, pq_wxyz_to_T, rot_x, rot_y
+
+    verts = np.asarray(_load_normalised(obj_id).vertices * size, np.float32)
+    scene = sapien.Scene([sapien.physx.PhysxCpuSystem()])
+    dt = 1.0 / 240.0
+    scene.set_timestep(dt)
+    scene.add_ground(0.0, render=False)
+    bodies = []
+    a = math.radians(perturb_deg)
+    tilts = [rot_x(a), rot_x(-a), rot_y(a), rot_y(-a)]
+    for k, T in enumerate(Ts):
+        for j, R_tilt in enumerate(tilts):
+            T0 = T.copy()
+            T0[:3, 3] *= size
+            T0[:3, :3] = R_tilt @ T0[:3, :3]
+            T0[2, 3] = -(verts @ T0[:3, :3].T)[:, 2].min()
+            T0[0, 3], T0[1, 3] = 0.5 * k, 0.5 * j  # side by side, far apart
+            shape = sapien.physx.PhysxCollisionShapeConvexMesh(verts, scale=[1.0, 1.0, 1.0],
+                                                               material=sapien.physx.get_default_material())
+            comp = sapien.physx.PhysxRigidDynamicComponent()
+            comp.attach(shape)
+            comp.set_cmass_local_pose(sapien.Pose())  # the mesh origin is its centre of mass
+            ent = sapien.Entity()
+            ent.add_component(comp)
+            p, q = T_to_pq_wxyz(T0)
+            ent.set_pose(sapien.Pose(p + np.array([0.0, 0.0, 0.0005]), q))
+            scene.add_entity(ent)
+            bodies.append((k, ent, T[:3, :3]))
+    for _ in range(int(round(seconds / dt))):
+        scene.step()
+    keep = np.ones(len(Ts), bool)
+    for k, ent, R_rest in bodies:
+        R1 = pq_wxyz_to_T(ent.pose.p, ent.pose.q)[:3, :3]
+        tilt = math.degrees(math.acos(float(np.clip(R1[2] @ R_rest[2], -1.0, 1.0))))  # up axis, object frame
+        keep[k] &= tilt < max_tilt_deg
+    return keep
+
+
+@functools.lru_cache(maxsize=2048)
+def stable_poses(obj_id: str, min_prob: float = 0.02, max_poses: int = 8,
+                 physics: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Resting poses of the normalised mesh on the plane z=0: trimesh's quasi-static analysis, filtered by a
+    SAPIEN drop test (:func:`physics_check_poses`) when ``physics``.
+
+    Returns:
+        (T (K, 4, 4), prob (K,)): ``T`` maps the normalised object frame to a world frame where the mesh
+        rests on z=0 with its centre of mass above the origin (x = y = 0). For a mesh scaled by ``s`` use
+        the same rotation and ``s`` × the translation. ``prob`` sums to 1.
+    """
+    import trimesh
+
+    mesh = _load_normalised(obj_id)
+    try:
+        Ts, probs = trimesh.poses.compute_stable_poses(mesh, n_samples=1)
+    except Exception:  # noqa: BLE001 - degenerate hull: fall back to the identity
+        Ts, probs = np.eye(4)[None], np.ones(1)
+    if len(Ts) == 0:
+        Ts, probs = np.eye(4)[None], np.ones(1)
+    order = np.argsort(-np.asarray(probs), kind="stable")
+    Ts, probs = np.asarray(Ts)[order], np.asarray(probs, float)[order]
+    keep = probs >= min_prob
+    keep[0] = True
+    Ts, probs = Ts[keep][:max_poses], probs[keep][:max_poses]
+    out = []
+    for T in Ts:
+        R = T[:3, :3]
+        v = mesh.vertices @ R.T
+        p = np.array([0.0, 0.0, -v[:, 2].min()])  # COM above the origin, lowest point on z=0
+        Tn = np.eye(4)
+        Tn[:3, :3] = R
+        Tn[:3, 3] = p
+        out.append(Tn)
+    Ts = np.stack(out)
+    if physics and len(Ts) > 1:
+        ok = physics_check_poses(obj_id, Ts)
+        if ok.any():
+            Ts, probs = Ts[ok], probs[ok]
+        else:
+            Ts, probs = Ts[:1], probs[:1]
+    return Ts, probs / probs.sum()
+
+
+# --- procedural shapes --------------------------------------------------------------------------------
+
+def _extrude(poly, height: float):
+    """Extrude a shapely polygon (may have holes) along +z by ``height`` (watertight trimesh)."""
+    import shapely
+    import trimesh
+
+    poly = shapely.geometry.polygon.orient(poly, 1.0)
+    tris = shapely.constrained_delaunay_triangles(poly)
+    verts: list[tuple[float, float]] = []
+    index: dict[tuple[float, float], int] = {}
+    faces = []
+    for t in tris.geoms:
+        c = list(t.exterior.coords)[:3]
+        f = []
+        for xy in c:
+            key = (round(xy[0], 9), round(xy[1], 9))
+            if key not in index:
+                index[key] = len(verts)
+                verts.append(key)
+            f.append(index[key])
+        # counter-clockwise faces
+        a, b, cc = (np.array(verts[i]) for i in f)
+        if (b[0] - a[0]) * (cc[1] - a[1]) - (b[1] - a[1]) * (cc[0] - a[0]) < 0:
+            f = [f[0], f[2], f[1]]
+        faces.append(f)
+    mesh = trimesh.creation.extrude_triangulation(np.array(verts), np.array(faces), height)
+    mesh.apply_translation([0, 0, -height / 2])
+    return mesh
+
+
+def _procedural_mesh(num: int):
+    import shapely.geometry as sg
+    import trimesh
+
+    rng = np.random.default_rng([0x6F1AB, num])
+    kind = procedural_kind(num)
+    u = lambda lo, hi: float(rng.uniform(lo, hi))  # noqa: E731
+    if kind == "box":
+        return trimesh.creation.box(extents=[1.0, u(0.2, 1.0), u(0.15, 0.8)])
+    if kind == "cylinder":
+        return trimesh.creation.cylinder(radius=u(0.1, 0.5), height=1.0, sections=int(rng.integers(16, 33)))
+    if kind == "capsule":
+        r = u(0.1, 0.3)
+        return trimesh.creation.capsule(height=1.0 - 2 * r, radius=r, count=[12, 12])
+    if kind == "ellipsoid":
+        m = trimesh.creation.icosphere(subdivisions=2)
+        m.apply_scale([1.0, u(0.3, 0.9), u(0.3, 0.7)])
+        return m
+    if kind == "sphere":
+        return trimesh.creation.icosphere(subdivisions=2, radius=0.5)
+    if kind in ("L", "T", "U", "cross"):
+        a, t = 1.0, u(0.15, 0.35)  # arm length, arm thickness
+        b = u(0.4, 1.0) * a
+        if kind == "L":
+            poly = sg.Polygon([(0, 0), (a, 0), (a, t), (t, t), (t, b), (0, b)])
+        elif kind == "T":
+            poly = sg.Polygon([(-a / 2, 0), (a / 2, 0), (a / 2, t), (t / 2, t), (t / 2, b), (-t / 2, b),
+                               (-t / 2, t), (-a / 2, t)])
+        elif kind == "U":
+            poly = sg.Polygon([(0, 0), (a, 0), (a, b), (a - t, b), (a - t, t), (t, t), (t, b), (0, b)])
+        else:
+            poly = sg.Polygon([(-a / 2, -t / 2), (-t / 2, -t / 2), (-t / 2, -b / 2), (t / 2, -b / 2),
+                               (t / 2, -t / 2), (a / 2, -t / 2), (a / 2, t / 2), (t / 2, t / 2), (t / 2, b / 2),
+                               (-t / 2, b / 2), (-t / 2, t / 2), (-a / 2, t / 2)])
+        return _extrude(poly, u(0.2, 0.5))
+    if kind == "ring":
+        r_out = 0.5
+        r_in = u(0.25, 0.38)
+        return trimesh.creation.annulus(r_min=r_in, r_max=r_out, height=u(0.2, 0.5), sections=32)
+    if kind == "prism":
+        n = int(rng.choice([3, 5, 6, 8]))
+        ang = np.arange(n) * 2 * math.pi / n
+        poly = sg.Polygon(np.stack([0.5 * np.cos(ang), 0.5 * np.sin(ang)], 1))
+        return _extrude(poly, u(0.2, 1.0))
+    if kind == "torus":
+        return trimesh.creation.torus(major_radius=0.35, minor_radius=u(0.1, 0.17), major_sections=24,
+                                      minor_sections=10)
+    raise AssertionError(kind)  # pragma: no cover
