@@ -313,8 +313,8 @@ def write_run(run: GraspRun, out_dir: Path, top_k: int = 5) -> None:
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
     try:
-        doc = grasp_json(run, top_k)
-        (tmp / "grasp.json").write_text(json.dumps(doc, indent=2))
+        t_rec = time.perf_counter()
+        write_recording(run, tmp / "run.rrd", top_k=top_k)
         if run.plan is not None:
             tr = run.plan.trajectory
             names = list(tr.phases)
@@ -327,7 +327,9 @@ def write_run(run: GraspRun, out_dir: Path, top_k: int = 5) -> None:
         top = [p.grasp2d for p in run.detect.poses[:top_k]]
         img = draw_grasps(run.detect.capture.color, pred=top)
         cv2.imwrite(str(tmp / "overlay.png"), img[..., ::-1])
-        write_recording(run, tmp / "run.rrd", top_k=top_k)
+        doc = grasp_json(run, top_k)
+        doc["timings_s"]["record"] = round(time.perf_counter() - t_rec, 3)
+        (tmp / "grasp.json").write_text(json.dumps(doc, indent=2))
         out_dir.mkdir(parents=True, exist_ok=True)
         for f in tmp.iterdir():
             os.replace(f, out_dir / f.name)
