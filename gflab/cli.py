@@ -156,6 +156,52 @@ def bench_plan(json_out: Optional[Path] = typer.Option(None, "--json", help="Wri
     run_plan_bench(json_out)
 
 
+@bench_app.command("sim")
+def bench_sim(
+    n: int = typer.Option(10, "--n", help="Number of fresh synthetic scenes (trials)."),
+    objects: str = typer.Option("test", "--objects", help="Object split: test (unseen in training) | train."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the trial set (scene seeds are derived from it)."),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Write results JSON here."),
+    weights: Optional[Path] = typer.Option(None, "--weights", help="Model checkpoint (default: the shipped GraspFormer)."),
+    keep: Optional[Path] = typer.Option(None, "--keep", help="Keep the scenes and runs in this folder (default: temp)."),
+    n_objects: int = typer.Option(3, "--n-objects", help="Objects per scene (1..8)."),
+    noise: bool = typer.Option(True, "--noise/--no-noise", help="D435i-like depth noise in the captures."),
+    oracle: bool = typer.Option(False, "--oracle", help="Use the scenes' reference grasps instead of the model "
+                                                       "(upper bound of lifting, planning and replay)."),
+    top_k: int = typer.Option(5, "--top-k", help="Grasp candidates per scene, as `gflab grasp`."),
+) -> None:
+    """Simulated grasp success rate: the full `gflab grasp` chain on N fresh synthetic scenes."""
+    from gflab.bench_sim import run_sim_bench_cli
+
+    run_sim_bench_cli(n, objects, seed, json_out, weights, keep, n_objects=n_objects, noise=noise, oracle=oracle,
+                      top_k=top_k)
+
+
+@bench_app.command("ablation")
+def bench_ablation(
+    budget_batches: int = typer.Option(600, "--budget-batches", help="Training batches per variant, the same for "
+                                       "all (rounded up to even; about 0.5 s each at the defaults on this CPU)."),
+    size: int = typer.Option(128, "--size", help="Input size in pixels (multiple of 32)."),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Write results JSON here."),
+    root: Optional[Path] = typer.Option(None, "--root", help="Synthetic data root with train/ and test/ (default: "
+                                                             "data/synth, or a small generated one when absent)."),
+    model: str = typer.Option("graspformer_s", "--model", help="GraspFormer variant to ablate."),
+    batch_size: int = typer.Option(16, "--batch-size"),
+    lr: float = typer.Option(5e-4, "--lr", help="AdamW learning rate (halved for the second half of the budget)."),
+    variants: Optional[str] = typer.Option(None, "--variants", help="Comma-separated subset of the variants."),
+    max_test: int = typer.Option(0, "--max-test", help="Evaluate on the first N test images only (0 = all)."),
+    seed: int = typer.Option(0, "--seed"),
+    threads: int = typer.Option(0, "--threads", help="torch CPU threads (0 = default)."),
+    keep: Optional[Path] = typer.Option(None, "--keep", help="Keep the variants' run folders here (default: temp)."),
+) -> None:
+    """DCM ablations and HIGSA vs softmax attention: same budget, same data, top-1 accuracy and parameters."""
+    from gflab.bench_ablation import run_ablation_cli
+
+    run_ablation_cli(budget_batches=budget_batches, size=size, json_out=json_out, root=root, model=model,
+                     batch_size=batch_size, lr=lr, variants=variants, max_test=max_test, seed=seed, threads=threads,
+                     keep=keep)
+
+
 def main() -> None:
     """Console-script entry point: run the app, turning GflabError into a clean message and exit code 2."""
     try:

@@ -54,12 +54,16 @@ def evaluate_model(model, config: dict[str, Any], base, indices: list[int], prog
         from rich.progress import track
 
         it = track(indices, description="evaluating", disable=not os.isatty(1))
+    skipped = 0
     for i in it:
         sample = base[i]
+        if not sample.grasps:  # nothing to match against: not counted (reported as "skipped")
+            skipped += 1
+            continue
         x, _, tf = eval_view(sample, size)
         (g_model, maps), = predict_top1(model, config, torch.as_tensor(x)[None].to(device))
         g = tf.to_original(g_model)
-        ok = bool(grasp_matches(g, sample.grasps, mode=mode)) if sample.grasps else False
+        ok = bool(grasp_matches(g, sample.grasps, mode=mode))
         per_obj.setdefault(sample.object_id, []).append(int(ok))
         items.append({"object": sample.object_id, "image": sample.image_id, "correct": ok,
                       "pred": [g.center[0], g.center[1], float(np.degrees(g.angle)), g.width, g.jaw, g.quality]})
@@ -75,7 +79,8 @@ def evaluate_model(model, config: dict[str, Any], base, indices: list[int], prog
     correct = sum(it["correct"] for it in items)
     n = len(items)
     return {"accuracy": correct / n if n else float("nan"), "n": n, "correct": int(correct),
-            "per_object": {k: float(np.mean(v)) for k, v in sorted(per_obj.items())}, "items": items}
+            "per_object": {k: float(np.mean(v)) for k, v in sorted(per_obj.items())}, "items": items,
+            "skipped_no_ground_truth": skipped}
 
 
 def evaluate_cli(weights: Path | None, dataset: str, root: Path, split: str = "test", split_kind: str = "object",
@@ -86,7 +91,7 @@ def evaluate_cli(weights: Path | None, dataset: str, root: Path, split: str = "t
     from rich.table import Table
 
     from gflab.grasp.checkpoint import load_checkpoint
-    from gflab.train import open_dataset, split_indices, synth_roots
+    from gflab.train import open_dataset, split_indices, synth_imagewise_test, synth_roots
     from gflab.weights import default_weights
 
     wpath = Path(weights) if weights is not None else default_weights()
@@ -95,10 +100,16 @@ def evaluate_cli(weights: Path | None, dataset: str, root: Path, split: str = "t
         raise GflabError(f"unknown split {split!r}; use test or all")
     roots = synth_roots(root) if dataset == "synth" else None
     if roots is not None:
-        base = open_dataset(dataset, roots[1] if split == "test" else root / "test", depth)
-        indices = list(range(len(base)))
-        if split == "all":
-            # every image under the root: train/ and test/ together
+        # object-wise: the test/ root (unseen objects); image-wise: held-out scenes of the train/ root
+        if split == "test" and split_kind == "object":
+            base = open_dataset(dataset, roots[1], depth)
+            indices = list(range(len(base)))
+        elif split == "test" and split_kind == "image":
+            base = open_dataset(dataset, roots[0], depth)
+            indices = synth_imagewise_test(base, 0.1, seed)
+        else:
+            base = open_dataset(dataset, roots[1], depth)
+            indices = list(range(len(base)))
             tr = open_dataset(dataset, roots[0], depth)
             res_tr = evaluate_model(model, config, tr, list(range(len(tr))), overlay_dir=save_overlays)
     else:
@@ -109,7 +120,8 @@ def evaluate_cli(weights: Path | None, dataset: str, root: Path, split: str = "t
         n = res["n"] + res_tr["n"]
         c = res["correct"] + res_tr["correct"]
         res = {"accuracy": c / n if n else float("nan"), "n": n, "correct": c,
-               "per_object": {**res_tr["per_object"], **res["per_object"]}, "items": res_tr["items"] + res["items"]}
+               "per_object": {**res_tr["per_object"], **res["per_object"]}, "items": res_tr["items"] + res["items"],
+               "skipped_no_ground_truth": res["skipped_no_ground_truth"] + res_tr["skipped_no_ground_truth"]}
     con = Console()
     tab = Table(title=f"top-1 rectangle metric — {dataset} {split} ({wpath.name})")
     tab.add_column("object")
@@ -122,7 +134,8 @@ def evaluate_cli(weights: Path | None, dataset: str, root: Path, split: str = "t
     if json_out is not None:
         payload = {"accuracy": res["accuracy"], "n": res["n"], "correct": res["correct"],
                    "per_object": res["per_object"], "weights": str(wpath), "dataset": dataset, "root": str(root),
-                   "split": split}
+                   "split": split, "split_kind": split_kind,
+                   "skipped_no_ground_truth": res["skipped_no_ground_truth"]}
         tmp = Path(str(json_out) + ".tmp")
         tmp.write_text(json.dumps(payload, indent=2))
         os.replace(tmp, json_out)

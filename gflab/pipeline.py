@@ -237,7 +237,9 @@ def run_grasp(scene_dir: str | Path, *, out: str | Path | None = None, weights: 
         plan, rank, attempts = plan_first_feasible(det)
     if plan is None:
         why = "; ".join(f"#{a['rank']}: {a['reason']}" for a in attempts)
-        raise NoGraspError(f"{scene_dir}: no feasible grasp: every candidate failed planning ({why})")
+        err = NoGraspError(f"{scene_dir}: no feasible grasp: every candidate failed planning ({why})")
+        err.attempts = attempts  # type: ignore[attr-defined]
+        raise err
     replay = None
     if sim:
         with st.stage("replay", "SAPIEN physics replay of the plan"):

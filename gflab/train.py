@@ -90,6 +90,18 @@ def synth_roots(root: str | Path) -> tuple[Path, Path] | None:
     return None
 
 
+def synth_imagewise_test(base, test_fraction: float = 0.1, seed: int = 0) -> list[int]:
+    """The synthetic *image-wise* test split: whole scene folders of the ``train/`` root held out (seeded).
+
+    Its images show training objects in scenes never trained on; ``train`` never uses them. (The object-wise test
+    split is the separate ``test/`` root, whose objects never appear in ``train/``.)
+    """
+    from gflab.data.splits import object_split
+
+    _, te = object_split(base.object_ids, test_fraction=test_fraction, seed=seed)
+    return [int(i) for i in te]
+
+
 def split_indices(base, split: str, test_fraction: float, seed: int) -> tuple[list[int], list[int]]:
     """(train, test) indices of a base dataset, image-wise or object-wise, seeded; ``split='all'`` → ([], all)."""
     from gflab.data.splits import image_split, object_split
@@ -113,7 +125,8 @@ def training_items(cfg: TrainConfig):
     roots = synth_roots(cfg.root) if cfg.dataset == "synth" else None
     if roots is not None:
         base = open_dataset(cfg.dataset, roots[0], cfg.depth)
-        train_idx = list(range(len(base)))
+        held = set(synth_imagewise_test(base, cfg.test_fraction, cfg.seed))
+        train_idx = [i for i in range(len(base)) if i not in held]
     else:
         base = open_dataset(cfg.dataset, cfg.root, cfg.depth)
         train_idx, _ = split_indices(base, cfg.split, cfg.test_fraction, cfg.seed)

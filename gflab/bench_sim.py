@@ -1,0 +1,386 @@
+"""Simulated grasp trials: `gflab bench sim`.
+
+N fresh synthetic tabletop captures (:func:`gflab.data.synth.captures.make_capture_scene`, objects from the
+``test`` split = never seen in training, unless ``--objects train``), the whole ``gflab grasp`` chain on each
+(:func:`gflab.pipeline.run_grasp`: cloud → detector → 6-DoF lift → RM65-B plan → SAPIEN replay → outputs), and the
+simulated success rate — the reproducible counterpart of the paper's 141/150 real RM65-B grasps.
+
+Scene seeds follow from ``--seed`` (:func:`scene_seeds`) and never equal the shipped samples' seeds (101/202/303).
+A seed for which the generator finds no valid layout (a :class:`~gflab.errors.DatasetError`) is replaced by the next
+one of the stream, so every trial is a grasp attempt; such replacements are counted in the JSON (``regenerated``).
+
+Every trial ends in exactly one class (:data:`CLASSES`):
+
+- ``success`` — the replay lifted the target and it stayed between the fingers (``ReplayResult.success``);
+- ``no grasp found`` — detection/lifting gave no 6-DoF candidate (:class:`~gflab.errors.NoGraspError`);
+- ``unreachable`` / ``collision`` — every candidate failed planning; the class is the most common planning
+  reason over the attempts (``reach`` and ``ik`` → unreachable, ``collision`` → collision; ties go to the
+  best-ranked candidate's reason);
+- ``slipped`` / ``not lifted`` / ``missed`` / ``wrong object`` / ``unstable`` — the replay's own reason
+  (:func:`gflab.sim.replay.replay_plan`);
+- ``error`` — any other exception raised by the chain (type and message in ``reason``); a bug, not a grasp outcome.
+
+JSON (``--json PATH``, written atomically)::
+
+    {"n", "success", "success_rate", "classes": {class: count, ...},   # counts add up to n
+     "scenes": [{"seed", "scene", "success", "class", "reason", "wall_s", "gen_s", "lift_height_m",
+                 "chosen_rank", "n_candidates", "attempts", "object_id", "timings_s"}, ...],
+     "wall_s": {"mean", "median", "total"}, "objects", "n_objects", "noise", "seed", "weights",
+     "predictor", "regenerated", "machine", "date", "command"}
+
+``wall_s`` is the chain's wall time per scene (capture loading to written outputs); ``gen_s`` the scene generation.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import shutil
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gflab.errors import DatasetError, GflabError, NoGraspError
+
+CLASSES = ("success", "no grasp found", "unreachable", "collision", "slipped", "not lifted", "missed",
+           "wrong object", "unstable", "error")
+SAMPLE_SEEDS = frozenset({101, 202, 303})  # seeds of samples/scene01..03: never used for trials
+PLANNING_CLASS = {"reach": "unreachable", "ik": "unreachable", "collision": "collision"}
+
+
+@dataclass
+class SceneTrial:
+    """One trial of :func:`run_sim_bench`.
+
+    Attributes:
+        seed: the scene's generator seed. scene: folder name. success: the replay succeeded.
+        cls: one of :data:`CLASSES`. reason: the replay's reason, the planning reasons, or the error message.
+        wall_s: seconds of the grasp chain. gen_s: seconds to generate the scene.
+        lift_height_m: the target's final height gain in the replay (NaN without a replay).
+        chosen_rank: rank of the planned candidate (None when nothing was planned).
+        n_candidates: 6-DoF candidates after lifting (None when unknown). attempts: the planning log.
+        object_id: the replay's target object. timings_s: per-stage seconds of the chain.
+    """
+
+    seed: int
+    scene: str
+    success: bool
+    cls: str
+    reason: str
+    wall_s: float
+    gen_s: float
+    lift_height_m: float = float("nan")
+    chosen_rank: int | None = None
+    n_candidates: int | None = None
+    attempts: list[dict[str, Any]] = field(default_factory=list)
+    object_id: str | None = None
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["class"] = d.pop("cls")
+        d["lift_height_m"] = None if not math.isfinite(self.lift_height_m) else round(self.lift_height_m, 4)
+        d["wall_s"], d["gen_s"] = round(self.wall_s, 3), round(self.gen_s, 3)
+        return d
+
+
+def scene_seeds(seed: int, n: int) -> list[int]:
+    """``n`` distinct scene seeds derived from ``seed`` (numpy SeedSequence), never one of :data:`SAMPLE_SEEDS`."""
+    out: list[int] = []
+    ss = np.random.SeedSequence([int(seed), 0x5117])
+    k = 0
+    while len(out) < n:
+        block = ss.generate_state(n + 8 + k, dtype=np.uint32)[k:]
+        for s in block:
+            s = int(s) % 1_000_000_007
+            if s not in SAMPLE_SEEDS and s not in out:
+                out.append(s)
+                if len(out) == n:
+                    break
+        k += len(block)
+    return out
+
+
+def planning_class(attempts: list[dict[str, Any]]) -> str:
+    """The failure class of a run whose every candidate failed planning (see the module docstring)."""
+    reasons = [PLANNING_CLASS.get(str(a.get("reason")), "unreachable") for a in attempts if not a.get("ok")]
+    if not reasons:
+        return "unreachable"
+    counts = {r: reasons.count(r) for r in reasons}
+    best = max(counts.values())
+    return next(r for r in reasons if counts[r] == best)  # ties: the best-ranked candidate's reason
+
+
+def _attempts_from_error(e: NoGraspError) -> list[dict[str, Any]] | None:
+    """The planning attempts behind a NoGraspError of :func:`gflab.pipeline.run_grasp`, or None when it was raised
+    before planning. Uses ``e.attempts`` when the pipeline attaches it, else the "#rank: reason" list of its message."""
+    import re
+
+    att = getattr(e, "attempts", None)
+    if att is not None:
+        return list(att)
+    msg = str(e)
+    if "failed planning" not in msg:
+        return None
+    return [{"rank": int(r), "ok": False, "reason": why} for r, why in re.findall(r"#(\d+): (\w+)", msg)]
+
+
+class ReferencePredictor:
+    """A stand-in for :class:`gflab.grasp.predictor.GraspPredictor` that returns the capture's reference grasps.
+
+    It projects ``scene.json``'s reference antipodal grasps (base frame; the best ``per_object`` of every object,
+    interleaved across objects) into the image with the capture's ``T_base_camera``. With it, ``bench sim``
+    measures lifting, planning and the replay with a perfect detector (an upper bound that separates detector
+    errors from the rest of the chain); it is also what the tests use, so they do not depend on a model.
+    """
+
+    def __init__(self, per_object: int = 3, width_margin: float = 1.2, jaw_px: float = 10.0) -> None:
+        self.per_object, self.width_margin, self.jaw_px = per_object, width_margin, jaw_px
+        self.capture = None
+
+    def set_capture(self, capture, cloud=None, policy=None) -> None:
+        if capture.scene is None or capture.T_base_camera is None:
+            raise GflabError(f"{capture.path}: the reference predictor needs scene.json and T_base_camera")
+        self.capture = capture
+
+    def predict(self, top_k: int = 5, **_: Any):
+        from gflab.geometry import inv_T, transform_points
+        from gflab.grasp.predictor import ImageTransform, PredictionResult
+        from gflab.types import Grasp2D
+
+        cap = self.capture
+        if cap is None:
+            raise RuntimeError("call set_capture before predict")
+        T_camera_base = inv_T(cap.T_base_camera)
+        K = cap.intrinsics
+        per_obj = []
+        for o in cap.scene.get("objects", []):
+            gs = []
+            for g in o.get("grasps_base", [])[: self.per_object]:
+                c = np.asarray(g["center"], float)
+                a = np.asarray(g["axis"], float) * float(g["width"]) / 2.0
+                uv = K.project(transform_points(T_camera_base, np.stack([c - a, c + a])))
+                d = uv[1] - uv[0]
+                gs.append((tuple(uv.mean(axis=0)), math.atan2(d[1], d[0]), float(np.hypot(*d)) * self.width_margin))
+            per_obj.append(gs)
+        out: list[Grasp2D] = []
+        for i in range(self.per_object):
+            for gs in per_obj:
+                if i < len(gs):
+                    c, ang, w = gs[i]
+                    out.append(Grasp2D(c, ang, w, self.jaw_px, quality=round(0.99 - 0.01 * len(out), 4)))
+        out = out[: max(int(top_k), 1)]
+        z = np.zeros((8, 8), np.float32)
+        maps = {"quality": z, "cos": z, "sin": z, "width": z, "angle": z, "width_px": z}
+        h, w = cap.shape
+        tf = ImageTransform(scale=1.0, offset=(0.0, 0.0), original_size=(h, w), model_size=(8, 8),
+                            crop_box=(0, 0, w, h))
+        return PredictionResult(out, maps, tf, list(out))
+
+
+def run_trial(scene_dir: Path, out_dir: Path, seed: int, predictor, top_k: int = 5, gen_s: float = 0.0) -> SceneTrial:
+    """Run the ``gflab grasp`` chain on one capture folder and classify the outcome.
+
+    Never raises for a failed trial: an unexpected exception in the chain is returned as class ``error`` with the
+    exception type and message in ``reason`` (a bug, to be looked at — the tests require none)."""
+    from gflab.pipeline import run_grasp
+
+    t0 = time.perf_counter()
+    name = Path(scene_dir).name
+    try:
+        run = run_grasp(scene_dir, out=out_dir, predictor=predictor, top_k=top_k, sim=True, seed=0, verbose=False)
+    except NoGraspError as e:
+        wall = time.perf_counter() - t0
+        att = _attempts_from_error(e)
+        if att is None:
+            return SceneTrial(seed, name, False, "no grasp found", str(e), wall, gen_s, n_candidates=0)
+        why = ", ".join(f"#{a['rank']} {a['reason']}" for a in att)
+        return SceneTrial(seed, name, False, planning_class(att), f"planning failed: {why}", wall, gen_s,
+                          attempts=att)
+    except Exception as e:  # noqa: BLE001 - one broken trial must not lose a long benchmark; it is counted as "error"
+        return SceneTrial(seed, name, False, "error", f"{type(e).__name__}: {e}", time.perf_counter() - t0, gen_s)
+    wall = time.perf_counter() - t0
+    rp = run.replay
+    cls = "success" if rp.success else (rp.reason if rp.reason in CLASSES else "error")
+    return SceneTrial(seed, name, bool(rp.success), cls, rp.reason, wall, gen_s, float(rp.lift_height_m),
+                      run.chosen_rank, len(run.detect.poses), list(run.attempts), rp.object_id,
+                      {k: round(v, 3) for k, v in run.timings.items()})
+
+
+def _machine() -> dict[str, Any]:
+    try:
+        from gflab.grasp.bench import machine_info
+
+        return machine_info()
+    except ImportError:  # pragma: no cover - torch missing
+        return {"platform": platform.platform(), "cpu_count": os.cpu_count(), "python": platform.python_version()}
+
+
+def run_sim_bench(n: int = 10, objects: str = "test", seed: int = 0, weights: str | Path | None = None,
+                  keep: str | Path | None = None, predictor=None, n_objects: int = 3, noise: bool = True,
+                  top_k: int = 5, progress: bool | None = None, max_regenerate: int | None = None) -> dict[str, Any]:
+    """Generate ``n`` synthetic captures and run the full grasp chain on each; returns the JSON document.
+
+    Args:
+        n: number of trials (≥ 1). objects: object split the scenes draw from, ``test`` (unseen) or ``train``.
+        seed: the trial set's seed (:func:`scene_seeds`). weights: checkpoint for the detector (default: the shipped
+            GraspFormer, :func:`gflab.weights.default_weights`); ignored when ``predictor`` is given.
+        keep: folder to keep the scenes (``KEEP/scenes/``) and runs (``KEEP/runs/``) in; default a temporary folder
+            removed at the end.
+        predictor: any object with GraspPredictor's ``set_capture``/``predict`` (e.g. :class:`ReferencePredictor`).
+        n_objects: objects per scene (1..8). noise: D435i-like depth noise in the captures. top_k: as ``gflab grasp``.
+        progress: rich progress bar on stderr (default: when stderr is a terminal).
+        max_regenerate: how many seeds may be replaced because no layout was found (default n).
+
+    Raises:
+        GflabError: bad options or a missing checkpoint (before any scene is generated).
+    """
+    import sys
+
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from gflab.data.synth.captures import make_capture_scene
+
+    if n < 1:
+        raise GflabError(f"--n {n}: need at least one scene")
+    if objects not in ("test", "train"):
+        raise GflabError(f"--objects {objects!r}: use test (unseen objects) or train")
+    if not 1 <= n_objects <= 8:
+        raise GflabError(f"--n-objects {n_objects}: use 1..8")
+    if predictor is None:
+        from gflab.grasp.predictor import GraspPredictor
+        from gflab.pipeline import _weights_path
+
+        wpath = _weights_path(weights)
+        predictor = GraspPredictor.from_checkpoint(wpath)
+        wdesc, pdesc = str(wpath), "GraspPredictor"
+    else:
+        wdesc, pdesc = None, type(predictor).__name__
+    if progress is None:
+        progress = sys.stderr.isatty() and os.environ.get("GFLAB_NO_PROGRESS") is None
+    max_regenerate = n if max_regenerate is None else max_regenerate
+
+    root = Path(keep) if keep is not None else Path(tempfile.mkdtemp(prefix="gflab-bench-sim-"))
+    root.mkdir(parents=True, exist_ok=True)
+    seeds = scene_seeds(seed, n + max_regenerate)
+    trials: list[SceneTrial] = []
+    regenerated: list[dict[str, Any]] = []
+    con = Console(stderr=True, highlight=False)
+    try:
+        with Progress(TextColumn("[bold]bench sim"), BarColumn(), MofNCompleteColumn(),
+                      TextColumn("{task.fields[stage]}"), TextColumn("[green]{task.fields[ok]} ok"),
+                      TimeElapsedColumn(), console=con, disable=not progress) as prog:
+            task = prog.add_task("sim", total=n, stage="", ok=0)
+            it = iter(seeds)
+            while len(trials) < n:
+                s = next(it, None)
+                if s is None:
+                    raise GflabError(f"bench sim: {len(regenerated)} scene seeds had no valid layout; "
+                                     f"stopped after {len(trials)} of {n} trials")
+                name = f"sim-{objects}-{len(trials):03d}-s{s}"
+                prog.update(task, stage=f"generating {name}")
+                t0 = time.perf_counter()
+                try:
+                    scene_dir = make_capture_scene(root / "scenes" / name, s, split=objects, n_objects=n_objects,
+                                                   noise=noise)
+                except DatasetError as e:
+                    regenerated.append({"seed": s, "error": str(e)})
+                    continue
+                gen_s = time.perf_counter() - t0
+                prog.update(task, stage=f"grasping {name}")
+                tr = run_trial(scene_dir, root / "runs" / name, s, predictor, top_k=top_k, gen_s=gen_s)
+                trials.append(tr)
+                if not progress:
+                    con.print(f"[dim]{len(trials)}/{n}[/] {name}: "
+                              f"{'[green]success' if tr.success else '[red]' + tr.cls}[/] ({tr.reason}) "
+                              f"[dim]{tr.wall_s:.1f} s[/]")
+                prog.update(task, advance=1, ok=sum(t.success for t in trials))
+    finally:
+        if keep is None:
+            shutil.rmtree(root, ignore_errors=True)
+
+    classes = {c: sum(t.cls == c for t in trials) for c in CLASSES}
+    walls = np.array([t.wall_s for t in trials])
+    n_ok = classes["success"]
+    return {
+        "n": len(trials), "success": n_ok, "success_rate": n_ok / len(trials), "classes": classes,
+        "scenes": [t.to_json() for t in trials],
+        "wall_s": {"mean": round(float(walls.mean()), 3), "median": round(float(np.median(walls)), 3),
+                   "total": round(float(walls.sum()), 3)},
+        "objects": objects, "n_objects": n_objects, "noise": noise, "seed": seed, "top_k": top_k,
+        "weights": wdesc, "predictor": pdesc, "regenerated": regenerated,
+        "kept": None if keep is None else str(Path(keep).resolve()),
+        "machine": _machine(), "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "command": f"gflab bench sim --n {n} --objects {objects} --seed {seed}"
+                   + ("" if n_objects == 3 else f" --n-objects {n_objects}")
+                   + ("" if noise else " --no-noise") + (" --oracle" if pdesc == "ReferencePredictor" else ""),
+    }
+
+
+def write_json_atomic(doc: dict[str, Any], path: str | Path) -> Path:
+    """Write ``doc`` as JSON to ``path`` through a temporary file in the same folder (no half-written file)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(json.dumps(doc, indent=2))
+    os.replace(tmp, path)
+    return path
+
+
+def report_console():
+    """A rich Console for the result tables: the terminal's width, or 160 columns when piped to a file."""
+    import sys
+
+    from rich.console import Console
+
+    return Console() if sys.stdout.isatty() else Console(width=160)
+
+
+def print_sim_tables(doc: dict[str, Any], console=None) -> None:
+    """The per-scene table, the failure classes and the aggregate (rich)."""
+    from rich.table import Table
+
+    con = console or report_console()
+    tab = Table(title=f"gflab bench sim — {doc['n']} scenes, {doc['objects']} objects ({doc['predictor']})")
+    for c, j in (("#", "right"), ("scene seed", "right"), ("result", "left"), ("reason", "left"),
+                 ("rank", "right"), ("lift cm", "right"), ("wall s", "right")):
+        tab.add_column(c, justify=j)
+    for i, s in enumerate(doc["scenes"]):
+        lift = "" if s["lift_height_m"] is None else f"{100 * s['lift_height_m']:.1f}"
+        res = "[green]success[/]" if s["success"] else f"[red]{s['class']}[/]"
+        tab.add_row(str(i + 1), str(s["seed"]), res, str(s["reason"])[:60], str(s["chosen_rank"] or ""), lift,
+                    f"{s['wall_s']:.1f}")
+    con.print(tab)
+    ct = Table(title="outcome classes")
+    ct.add_column("class")
+    ct.add_column("count", justify="right")
+    ct.add_column("share", justify="right")
+    for c, k in doc["classes"].items():
+        if k:
+            ct.add_row(c, str(k), f"{100 * k / doc['n']:.1f} %")
+    con.print(ct)
+    w = doc["wall_s"]
+    con.print(f"[bold]success {doc['success']}/{doc['n']} = {100 * doc['success_rate']:.1f} %[/]  "
+              f"wall per scene: mean {w['mean']:.1f} s, median {w['median']:.1f} s, total {w['total']:.0f} s  "
+              f"(weights: {doc['weights'] or doc['predictor']})")
+
+
+def run_sim_bench_cli(n: int, objects: str, seed: int, json_out: Path | None, weights: Path | None,
+                      keep: Path | None, n_objects: int = 3, noise: bool = True, oracle: bool = False,
+                      top_k: int = 5) -> dict[str, Any]:
+    """`gflab bench sim`: run, print the tables, optionally write the JSON."""
+    doc = run_sim_bench(n=n, objects=objects, seed=seed, weights=weights, keep=keep, n_objects=n_objects,
+                        noise=noise, top_k=top_k, predictor=ReferencePredictor() if oracle else None)
+    con = report_console()
+    print_sim_tables(doc, con)
+    if json_out is not None:
+        con.print(f"wrote {write_json_atomic(doc, json_out)}")
+    return doc

@@ -1,0 +1,159 @@
+"""`gflab bench sim`: fresh synthetic scenes through the whole grasp chain, outcomes classified and counted.
+
+The chain runs with :class:`gflab.bench_sim.ReferencePredictor` (the scenes' reference grasps projected into the
+image, the CLI's ``--oracle``), so these tests check generation, classification, tables and JSON independently of
+any model's accuracy. Planning failures are provoked by moving the robot base away from the objects.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from gflab.bench_sim import (CLASSES, SAMPLE_SEEDS, ReferencePredictor, _attempts_from_error, planning_class,
+                             run_sim_bench, run_trial, scene_seeds)
+from gflab.cli import app
+from gflab.errors import GflabError, NoGraspError
+
+
+@pytest.fixture(scope="module")
+def cli_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("bench_sim")
+    out, keep = d / "sim.json", d / "keep"
+    r = CliRunner().invoke(app, ["bench", "sim", "--n", "2", "--oracle", "--seed", "3", "--json", str(out),
+                                 "--keep", str(keep)])
+    assert r.exit_code == 0, (r.output, r.exception)
+    return json.loads(out.read_text()), r.output, keep
+
+
+def test_json_classes_add_up(cli_run):
+    doc, _, _ = cli_run
+    assert doc["n"] == 2 and len(doc["scenes"]) == 2
+    assert set(doc["classes"]) == set(CLASSES)
+    assert sum(doc["classes"].values()) == doc["n"]
+    for c in CLASSES:
+        assert doc["classes"][c] == sum(s["class"] == c for s in doc["scenes"])
+    assert doc["success"] == doc["classes"]["success"] == sum(s["success"] for s in doc["scenes"])
+    assert doc["success_rate"] == pytest.approx(doc["success"] / doc["n"])
+    for s in doc["scenes"]:
+        assert s["class"] in CLASSES and s["class"] != "error", s
+        assert s["success"] == (s["class"] == "success")
+        assert s["wall_s"] > 0 and s["gen_s"] > 0 and s["seed"] not in SAMPLE_SEEDS
+    assert doc["wall_s"]["total"] == pytest.approx(sum(s["wall_s"] for s in doc["scenes"]), abs=0.01)
+    assert doc["predictor"] == "ReferencePredictor" and doc["weights"] is None
+    assert doc["objects"] == "test" and doc["machine"]["cpu_count"] >= 1 and doc["date"]
+
+
+def test_reference_grasps_lift_in_sim(cli_run):
+    doc, _, _ = cli_run
+    # the scenes' own antipodal grasps through lift → plan → replay: the object rises
+    assert doc["success"] >= 1, doc["scenes"]
+    for s in doc["scenes"]:
+        if s["success"]:
+            assert s["lift_height_m"] >= 0.05 and s["chosen_rank"] >= 1 and s["reason"] == "ok"
+
+
+def test_table_printed(cli_run):
+    doc, output, _ = cli_run
+    assert "outcome classes" in output and f"success {doc['success']}/{doc['n']}" in output
+    for s in doc["scenes"]:
+        assert str(s["seed"]) in output
+
+
+def test_keep_holds_scenes_and_runs(cli_run):
+    doc, _, keep = cli_run
+    for s in doc["scenes"]:
+        scene = keep / "scenes" / s["scene"]
+        assert (scene / "scene.json").exists() and (scene / "camera.json").exists()
+        gj = json.loads((keep / "runs" / s["scene"] / "grasp.json").read_text())
+        assert gj["sim"]["success"] == s["success"] and gj["sim"]["reason"] == s["reason"]
+        assert json.loads((scene / "scene.json").read_text())["split"] == "test"
+
+
+def _moved_robot(src: Path, dst: Path, dx: float) -> Path:
+    """The same capture with the robot base moved back by ``dx`` metres along base x (all base-frame data shifted)."""
+    shutil.copytree(src, dst)
+    S = np.eye(4)
+    S[0, 3] = dx
+    cam = json.loads((dst / "camera.json").read_text())
+    cam["T_base_camera"] = (S @ np.asarray(cam["T_base_camera"])).tolist()
+    (dst / "camera.json").write_text(json.dumps(cam))
+    sc = json.loads((dst / "scene.json").read_text())
+    for o in sc["objects"]:
+        o["T_base_object"] = (S @ np.asarray(o["T_base_object"])).tolist()
+        for g in o["grasps_base"]:
+            g["center"] = (np.asarray(g["center"]) + S[:3, 3]).tolist()
+    (dst / "scene.json").write_text(json.dumps(sc))
+    return dst
+
+
+def test_far_robot_is_unreachable(cli_run, tmp_path):
+    doc, _, keep = cli_run
+    s = doc["scenes"][0]
+    scene = _moved_robot(keep / "scenes" / s["scene"], tmp_path / "far", dx=1.2)  # objects ~1.5 m from the base
+    tr = run_trial(scene, tmp_path / "run", s["seed"], ReferencePredictor())
+    assert tr.cls == "unreachable" and not tr.success, tr
+    assert tr.attempts and all(not a["ok"] for a in tr.attempts)
+    assert tr.reason.startswith("planning failed")
+
+
+def test_no_candidate_is_no_grasp_found(cli_run, tmp_path):
+    doc, _, keep = cli_run
+    s = doc["scenes"][0]
+    tr = run_trial(keep / "scenes" / s["scene"], tmp_path / "run", s["seed"], ReferencePredictor(per_object=0))
+    assert tr.cls == "no grasp found" and not tr.success and tr.n_candidates == 0
+
+
+def test_planning_class_majority_and_ties():
+    att = [{"rank": 1, "ok": False, "reason": "reach"}, {"rank": 2, "ok": False, "reason": "collision"},
+           {"rank": 3, "ok": False, "reason": "collision"}]
+    assert planning_class(att) == "collision"
+    assert planning_class(att[:2]) == "unreachable"  # tie: the best-ranked candidate's reason
+    assert planning_class([{"rank": 1, "ok": False, "reason": "ik"}]) == "unreachable"
+    assert planning_class([]) == "unreachable"
+
+
+def test_attempts_parsed_from_pipeline_message():
+    e = NoGraspError("s: no feasible grasp: every candidate failed planning (#1: reach; #2: collision; #3: ik)")
+    assert [(a["rank"], a["reason"]) for a in _attempts_from_error(e)] == [(1, "reach"), (2, "collision"), (3, "ik")]
+    assert _attempts_from_error(NoGraspError("s: no feasible grasp: the detector found no grasp")) is None
+    e2 = NoGraspError("whatever")
+    e2.attempts = [{"rank": 1, "ok": False, "reason": "collision"}]
+    assert _attempts_from_error(e2) == e2.attempts
+
+
+def test_scene_seeds_derived_and_stable():
+    a = scene_seeds(0, 50)
+    assert len(set(a)) == 50 and not set(a) & SAMPLE_SEEDS
+    assert scene_seeds(0, 50) == a and scene_seeds(0, 10) == a[:10]  # a larger N extends the same trial set
+    assert not set(scene_seeds(1, 50)) & set(a)
+
+
+def test_bad_requests_fail_before_generating(tmp_path):
+    keep = tmp_path / "keep"
+    with pytest.raises(GflabError, match="nope.pt"):
+        run_sim_bench(n=1, weights=tmp_path / "nope.pt", keep=keep)
+    assert not (keep / "scenes").exists()
+    with pytest.raises(GflabError, match="--objects"):
+        run_sim_bench(n=1, objects="val", predictor=ReferencePredictor())
+    with pytest.raises(GflabError, match="--n"):
+        run_sim_bench(n=0, predictor=ReferencePredictor())
+
+
+def test_weights_path_runs_the_model(tmp_path):
+    # a random-init tiny checkpoint: any outcome is fine, but it must be one of the classes and be counted
+    from gflab.grasp.checkpoint import save_checkpoint
+    from gflab.grasp.registry import create_model
+    from gflab.train import TrainConfig, model_config
+
+    ck = save_checkpoint(tmp_path / "tiny.pt", create_model("graspformer_test"),
+                         model_config(TrainConfig(model="graspformer_test", size=64), "random init"))
+    doc = run_sim_bench(n=1, seed=7, weights=ck)
+    assert doc["weights"] == str(ck) and doc["predictor"] == "GraspPredictor"
+    assert sum(doc["classes"].values()) == 1 and doc["scenes"][0]["class"] in CLASSES
+    assert doc["scenes"][0]["class"] != "error", doc["scenes"][0]
