@@ -17,6 +17,12 @@ Crop/resize policy (``policy``):
 - ``"center"``: the centred min(H, W) square, resized to ``size``.
 - ``"full"``: the whole frame at its own resolution, padded at the right/bottom to a multiple of 32 (HIGSA is
   linear in the number of pixels).
+- ``"tiles"`` (metric scale): square tiles that each cover ``tile_m`` metres (default 0.35 m, the middle of the
+  table widths the synthetic training views cover) at the workspace's median depth, laid over the workspace box
+  with at least 25 % overlap; all tiles run in one batch, their grasps are mapped to original pixels and merged
+  by quality with the same minimum distance. When one tile covers the workspace this equals ``"workspace"`` with
+  a metric minimum side. Far or wide scenes (objects spread over the frame) keep their objects at the scale seen
+  in training instead of shrinking them into one 224² crop. Needs a capture (intrinsics) and a cloud.
 
 The crop is resized with OpenCV's ``INTER_AREA`` (colour) and a hole-aware area average (depth: mean of the valid
 source pixels, holes where there are none), then :func:`gflab.grasp.preprocess.normalize_rgbd` inpaints and
@@ -42,7 +48,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from gflab.pointcloud.scene import SceneCloud
 
-Policy = Literal["workspace", "center", "full"]
+Policy = Literal["workspace", "center", "full", "tiles"]
 MAP_KEYS = ("quality", "cos", "sin", "width")
 
 
@@ -221,10 +227,12 @@ class GraspPredictor:
         policy: default crop/resize policy (see the module docstring).
         pad: ROI padding, fraction of its larger side on each side.
         min_side_frac: smallest workspace crop, as a fraction of min(H, W).
+        tile_m: metric side of the ``"tiles"`` policy's crops, metres.
     """
 
     def __init__(self, model: "torch.nn.Module", config: dict | None = None, device: str = "cpu",
-                 policy: Policy = "workspace", pad: float = 0.15, min_side_frac: float = 0.5) -> None:
+                 policy: Policy = "workspace", pad: float = 0.15, min_side_frac: float = 0.5,
+                 tile_m: float = 0.35) -> None:
         from gflab.errors import CheckpointError
         from gflab.grasp.maps import DEFAULT_WIDTH_NORM
         from gflab.grasp.preprocess import INPUT_NORM
@@ -247,6 +255,7 @@ class GraspPredictor:
         self.policy: Policy = policy
         self.pad = float(pad)
         self.min_side_frac = float(min_side_frac)
+        self.tile_m = float(tile_m)
         self.reset_image()
 
     @classmethod
@@ -262,6 +271,7 @@ class GraspPredictor:
         """Forget the current image."""
         self._maps: dict[str, np.ndarray] | None = None
         self._transform: ImageTransform | None = None
+        self._tiles: list[tuple[ImageTransform, dict[str, np.ndarray]]] = []
         self.input: np.ndarray | None = None
 
     @property
@@ -272,10 +282,19 @@ class GraspPredictor:
         return self._transform
 
     def set_capture(self, capture: Capture, cloud: "SceneCloud | None" = None, policy: Policy | None = None) -> None:
-        """Set a capture; for the ``"workspace"`` policy the objects' pixel box comes from ``cloud``
-        (computed with :func:`gflab.pointcloud.build_scene_cloud` when not given)."""
+        """Set a capture; for the ``"workspace"`` and ``"tiles"`` policies the objects' pixel box comes from
+        ``cloud`` (computed with :func:`gflab.pointcloud.build_scene_cloud` when not given)."""
         policy = policy or self.policy
         roi = None
+        if policy == "tiles":
+            if cloud is None:
+                from gflab.pointcloud import build_scene_cloud
+
+                cloud = build_scene_cloud(capture)
+            roi = workspace_roi(cloud)
+            tfs = self.tiles_for(capture, roi)
+            self._run_tiles(capture.color, capture.depth, tfs)
+            return
         if policy == "workspace":
             if cloud is None:
                 from gflab.pointcloud import build_scene_cloud
@@ -317,6 +336,9 @@ class GraspPredictor:
         if depth.shape != rgb.shape[:2]:
             raise ValueError(f"depth {depth.shape} and rgb {rgb.shape[:2]} differ in size")
         policy = policy or self.policy
+        if policy == "tiles":
+            raise ValueError("the 'tiles' policy needs a capture (intrinsics): use set_capture")
+        self._tiles = []
         tf = self.crop_for(depth.shape, roi, policy)
         x0, y0, x1, y1 = tf.crop_box
         c = _crop_padded(rgb, x0, y0, x1 - x0, y1 - y0)
@@ -332,8 +354,116 @@ class GraspPredictor:
         self._maps = _outputs_to_maps(out)
         self._transform = tf
 
+    def tiles_for(self, capture: Capture, roi: tuple[int, int, int, int] | None, tile_m: float | None = None,
+                  overlap: float = 0.25) -> list[ImageTransform]:
+        """Crops of the ``"tiles"`` policy: squares of ``tile_m`` metres at the workspace's median depth over ``roi``."""
+        H, W = capture.shape
+        tile_m = float(self.tile_m if tile_m is None else tile_m)
+        d = np.asarray(capture.depth, np.float32)
+        if roi is None:
+            u0, v0, u1, v1 = 0, 0, W - 1, H - 1
+        else:
+            u0, v0, u1, v1 = roi
+        win = d[max(v0, 0):v1 + 1, max(u0, 0):u1 + 1]
+        valid = win[np.isfinite(win) & (win > 0)]
+        if valid.size == 0:
+            valid = d[np.isfinite(d) & (d > 0)]
+        z = float(np.median(valid)) if valid.size else 0.6
+        f = 0.5 * (capture.intrinsics.fx + capture.intrinsics.fy)
+        side = int(round(min(max(tile_m * f / max(z, 1e-3), 32), max(H, W))))
+        if roi is None:
+            return [ImageTransform.for_crop(*square_crop(None, (H, W), self.pad, self.min_side_frac)[:2],
+                                            min(H, W), self.size, (H, W))]
+        w, h = u1 - u0 + 1, v1 - v0 + 1
+        padw, padh = w * (1 + 2 * self.pad), h * (1 + 2 * self.pad)
+        if max(padw, padh) <= side:
+            x0, y0, _ = square_crop(roi, (H, W), self.pad, 0.0)
+            cx, cy = (u0 + u1 + 1) / 2.0, (v0 + v1 + 1) / 2.0
+            x0, y0 = int(round(cx - side / 2)), int(round(cy - side / 2))
+            if side <= W:
+                x0 = min(max(x0, 0), W - side)
+            if side <= H:
+                y0 = min(max(y0, 0), H - side)
+            return [ImageTransform.for_crop(x0, y0, side, self.size, (H, W))]
+        step = side * (1.0 - overlap)
+
+        def starts(lo: float, extent: float, limit: int) -> list[int]:
+            if extent <= side:
+                return [int(round(lo + extent / 2 - side / 2))]
+            n = int(np.ceil((extent - side) / step)) + 1
+            return [int(round(lo + i * (extent - side) / (n - 1))) for i in range(n)]
+
+        xs = starts((u0 + u1 + 1) / 2 - padw / 2, padw, W)
+        ys = starts((v0 + v1 + 1) / 2 - padh / 2, padh, H)
+        return [ImageTransform.for_crop(x, y, side, self.size, (H, W)) for y in ys for x in xs]
+
+    def _run_tiles(self, rgb: np.ndarray, depth: np.ndarray, tfs: list[ImageTransform]) -> None:
+        """Run the network on every tile in one batch; keeps per-tile maps for :meth:`predict`."""
+        import cv2
+        import torch
+
+        from gflab.grasp.preprocess import normalize_rgbd
+
+        xs = []
+        for tf in tfs:
+            x0, y0, x1, y1 = tf.crop_box
+            c = cv2.resize(_crop_padded(rgb, x0, y0, x1 - x0, y1 - y0), (self.size, self.size),
+                           interpolation=cv2.INTER_AREA)
+            d = _resize_depth(_crop_padded(np.asarray(depth, np.float32), x0, y0, x1 - x0, y1 - y0), self.size)
+            x = normalize_rgbd(c, d)
+            xs.append({4: x, 1: x[:1], 3: x[1:]}[self.in_chans])
+        batch = torch.from_numpy(np.ascontiguousarray(np.stack(xs))).to(self.device)
+        with torch.inference_mode():
+            out = self.model(batch)
+        self._tiles = []
+        for b, tf in enumerate(tfs):
+            ob = {k: v[b:b + 1] for k, v in out.items()} if isinstance(out, dict) else out[b:b + 1]
+            self._tiles.append((tf, _outputs_to_maps(ob)))
+        self.input = xs[0]
+        self._transform, self._maps = self._tiles[0]
+
+    def _predict_tiles(self, top_k: int, threshold: float, min_distance: int, sigma: float) -> PredictionResult:
+        """Decode every tile, map to original pixels, merge by quality with a minimum distance."""
+        cands = []  # (grasp_original, grasp_model, tile index)
+        for ti, (tf, m) in enumerate(self._tiles):
+            self._maps, self._transform = m, tf
+            r = self._predict_single(top_k, threshold, min_distance, sigma)
+            cands += [(g, gm, ti) for g, gm in zip(r.grasps, r.model_grasps)]
+        cands.sort(key=lambda c: -c[0].quality)
+        keep = []
+        for c in cands:
+            tf = self._tiles[c[2]][0]
+            r_min = min_distance / tf.scale
+            if all(np.hypot(c[0].center[0] - k[0].center[0], c[0].center[1] - k[0].center[1]) > r_min for k in keep):
+                keep.append(c)
+            if len(keep) >= top_k:
+                break
+        best_tile = keep[0][2] if keep else 0
+        self._transform, self._maps = self._tiles[best_tile]
+        res = self._predict_single(1, 0.0, min_distance, sigma)
+        return PredictionResult([k[0] for k in keep], res.maps, res.transform,
+                                [k[1] for k in keep if k[2] == best_tile])
+
     def predict(self, top_k: int = 5, threshold: float = 0.1, min_distance: int = 5, sigma: float = 2.0
                 ) -> PredictionResult:
+        """Decode the current maps into ranked grasps (see :func:`gflab.grasp.maps.decode_maps`).
+
+        Args:
+            top_k: maximum number of grasps.
+            threshold: minimum smoothed quality (0 = always return the best pixel).
+            min_distance: minimum distance between grasps, model pixels.
+            sigma: smoothing of the quality/angle maps, model pixels.
+
+        Returns:
+            :class:`PredictionResult` with grasps in original pixels (centres outside the image dropped); with the
+            ``"tiles"`` policy, merged over the tiles (maps and transform of the best grasp's tile).
+        """
+        if getattr(self, "_tiles", None):
+            return self._predict_tiles(int(top_k), float(threshold), int(min_distance), float(sigma))
+        return self._predict_single(top_k, threshold, min_distance, sigma)
+
+    def _predict_single(self, top_k: int = 5, threshold: float = 0.1, min_distance: int = 5, sigma: float = 2.0
+                        ) -> PredictionResult:
         """Decode the current maps into ranked grasps (see :func:`gflab.grasp.maps.decode_maps`).
 
         Args:
