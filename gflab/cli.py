@@ -74,12 +74,13 @@ def synth(
     renderer: str = typer.Option("auto", "--renderer", help="auto | sapien | open3d."),
     noise: bool = typer.Option(True, "--noise/--no-noise", help="Stereo-like depth noise and holes."),
     views: int = typer.Option(1, "--views", help="Camera views per scene (images per scene folder)."),
+    max_open: float = typer.Option(0.085, "--max-open", help="Gripper stroke the labels assume, metres."),
 ) -> None:
     """Generate labelled synthetic grasp data in the Jacquard format (resumable)."""
     from gflab.data.synth.generate import generate_dataset
 
     generate_dataset(out, n_scenes=n_scenes, split=split, seed=seed, jobs=jobs, kind=kind, size=size,
-                     renderer=renderer, noise=noise, views=views)
+                     renderer=renderer, noise=noise, views=views, max_open=max_open)
 
 
 @app.command()

@@ -47,7 +47,7 @@ class OraclePredictor:
                 ends = transform_points(T_cam_base, np.stack([c - a, c + a]))
                 uv = K.project(ends)
                 d = uv[1] - uv[0]
-                out.append(Grasp2D(tuple(uv.mean(axis=0)), math.atan2(d[1], d[0]), float(np.hypot(*d)) * 1.2,
+                out.append(Grasp2D(tuple(uv.mean(axis=0)), math.atan2(d[1], d[0]), float(np.hypot(*d)),
                                    10.0, quality=0.9))
         z = np.zeros((8, 8), np.float32)
         maps = {"quality": z, "cos": z, "sin": z, "width": z, "angle": z, "width_px": z}

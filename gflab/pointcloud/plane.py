@@ -118,7 +118,8 @@ def _table_hull(uv: np.ndarray, cell: float) -> np.ndarray:
 
 def segment_table_plane(points: np.ndarray, distance_threshold: float = 0.01, ransac_n: int = 3,
                         num_iterations: int = 1000, seed: int | None = 0, refine: bool = True,
-                        hull_cell: float = 0.02, camera_location: np.ndarray | None = None) -> TablePlane | None:
+                        hull_cell: float = 0.02, camera_location: np.ndarray | None = None,
+                        max_ransac_points: int = 20000) -> TablePlane | None:
     """Find the dominant plane with Open3D's RANSAC (``PointCloud.segment_plane``).
 
     Args:
@@ -130,6 +131,7 @@ def segment_table_plane(points: np.ndarray, distance_threshold: float = 0.01, ra
         refine: refit the plane by least squares (SVD) to the RANSAC inliers.
         hull_cell: grid cell (m) used to find the table's largest connected region for :attr:`TablePlane.hull`.
         camera_location: the camera centre in the points' frame (default: origin); the normal faces it.
+        max_ransac_points: RANSAC scores hypotheses on a seeded random subsample of this many points (0 = all).
 
     Returns:
         the plane, or None when fewer than ``ransac_n`` points are given.
@@ -143,12 +145,20 @@ def segment_table_plane(points: np.ndarray, distance_threshold: float = 0.01, ra
         return None
     if seed is not None:
         o3d.utility.random.seed(int(seed))
-    model, inl = to_open3d(P).segment_plane(float(distance_threshold), int(ransac_n), int(num_iterations))
-    inl = np.asarray(inl, np.int64)
+    # probability=1.0: run all iterations. With the default early stop Open3D's result varies between calls even
+    # with a fixed seed (it is multi-threaded), which made whole runs differ between processes.
+    # RANSAC hypotheses are scored on a seeded subsample of at most max_ransac_points (the refit and the inlier
+    # set below use every point), which keeps the all-iterations search fast on full-resolution clouds.
+    S = P
+    if max_ransac_points and len(P) > max_ransac_points:
+        S = P[np.random.default_rng(0 if seed is None else seed).choice(len(P), max_ransac_points, replace=False)]
+    model, _ = to_open3d(S).segment_plane(float(distance_threshold), int(ransac_n), int(num_iterations),
+                                          probability=1.0)
     n = np.asarray(model[:3], float)
     d = float(model[3])
     s = np.linalg.norm(n)
     n, d = n / s, d / s
+    inl = np.nonzero(np.abs(P @ n + d) <= distance_threshold)[0]
     if refine and len(inl) >= 3:
         Q = P[inl]
         c = Q.mean(axis=0)

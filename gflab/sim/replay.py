@@ -15,12 +15,19 @@ The retreat after the lift is not simulated (the verdict is taken at the end of 
 
 Reasons (checked in this order): ``"unstable"`` (non-finite state); ``"ok"``; ``"wrong object"`` (at the end
 of the close both fingers touch another object, not the target); ``"missed"`` (the two fingers are not
-both on the target at the end of the close: closed on nothing, or pushed it away); ``"slipped"`` (gripped
+both on the target at the end of the close, or the jaw closed to less than :data:`MIN_GRIP_GAP_M`: closed on
+nothing, or pushed it away); ``"slipped"`` (gripped
 and raised at least ``min_lift_m`` at some time, then dropped or lost by the end of the hold); ``"not
 lifted"`` (gripped but never raised ``min_lift_m``: too heavy for the grip, slid out).
 
 The target is the object flagged ``is_target``, else the object whose convex hull is nearest the plan's
 grasp pose ``plan.T_base_tcp``.
+
+Determinism: the same plan, objects and seed give bit-identical results in any process (the scene is built fresh;
+PhysX runs on the calling thread: SAPIEN's default ``cpu_workers=0``; convex decompositions are seeded and cached,
+see :func:`gflab.sim.scene.convex_pieces`). A grasp whose approach knocks the target is chaotic, though: inputs that
+differ by micrometres (e.g. a grasp pose from a slightly different table plane) can end differently.
+``extra["approach_contact"]`` and ``extra["target_shift_before_close_m"]`` flag such plans.
 """
 
 from __future__ import annotations
@@ -40,6 +47,9 @@ MIN_LIFT_M = 0.05
 """Minimum height gain (m) of the target for a success."""
 CONTACT_SEPARATION_M = 1e-3
 """A contact point closer than this (m) counts as touching."""
+MIN_GRIP_GAP_M = 1e-3
+"""A jaw closed to less than this (m) at the end of the close holds nothing between its pads (fingers touching the
+target with their outer faces or tips do not grip it)."""
 
 
 def _phase(traj: JointTrajectory, *keys: str) -> tuple[float, float] | None:
@@ -155,7 +165,11 @@ def replay_plan(plan: GraspPlan, objects: list[SimObject], *, seed: int = 0, tim
         ``images`` (list of (H, W, 3) uint8) and ``image_t`` when rendered; scalars ``steps``,
         ``wall_s``, ``steps_per_s``, ``max_lift_m``, ``gap_at_close_m``, ``touching_at_close``,
         ``touching_at_end``, ``object_mass_kg``, ``grip_force_n``, ``arm_tracking_err_max_rad``,
-        ``tcp_err_at_grasp_m``, ``phase_t`` (t_close_end, t_lift_end).
+        ``tcp_err_at_grasp_m``, ``phase_t`` (t_close_end, t_lift_end); ``approach_contact`` (None, or
+        ``{"t": s, "link": name}``: the first robot link found touching the target, checked every
+        ``record_every`` steps, before the close starts — the approach knocked it) and
+        ``target_shift_before_close_m`` (how far the target's centre of mass moved between the trajectory start
+        and the start of the close, m).
     """
     if not objects:
         raise GflabError("replay_plan needs at least one object")
@@ -213,6 +227,14 @@ def replay_plan(plan: GraspPlan, objects: list[SimObject], *, seed: int = 0, tim
     g_des = np.clip(_interp(t_steps, t_traj, g_traj) / 2.0, 0.0, upper)
     i_close = min(int(round(t_close_end / timestep)), len(t_steps) - 1)
     i_grasp_tcp = i_close
+    close = _phase(traj, "close", "grip", "grasp")
+    if close is not None:
+        i_close_start = int(round(close[0] / timestep))
+    else:
+        closing = np.flatnonzero(g_des < g_des[0] - 1e-4)
+        i_close_start = int(closing[0]) if len(closing) else i_close
+    i_close_start = min(max(i_close_start, 0), i_close)
+    robot_links = set(sim.link_names)
 
     arm = sim.arm_joints
     grip = sim.gripper_joint
@@ -230,10 +252,27 @@ def replay_plan(plan: GraspPlan, objects: list[SimObject], *, seed: int = 0, tim
         drive(0)
         scene.step()
 
-    def com_z() -> float:
-        return float((target_body.entity_pose * target_body.cmass_local_pose).p[2])
+    def com() -> np.ndarray:
+        return np.asarray((target_body.entity_pose * target_body.cmass_local_pose).p, float)
 
-    z0 = com_z()
+    def com_z() -> float:
+        return float(com()[2])
+
+    def robot_contact() -> str | None:
+        """The first (sorted) robot link touching the target now, or None."""
+        hits = []
+        for c in scene.get_contacts():
+            a, b = c.bodies[0].entity.name, c.bodies[1].entity.name
+            if target_name in (a, b):
+                other = b if a == target_name else a
+                if other in robot_links and any(pt.separation < CONTACT_SEPARATION_M for pt in c.points):
+                    hits.append(other)
+        return min(hits) if hits else None
+
+    p_com0 = com()
+    z0 = float(p_com0[2])
+    p_com_close_start = p_com0
+    approach_contact: dict[str, Any] | None = None
     n_rec = (len(t_steps) + record_every - 1) // record_every + 1
     L, K = len(sim.links), len(sim.object_bodies)
     rec_t = np.zeros(n_rec)
@@ -256,6 +295,12 @@ def replay_plan(plan: GraspPlan, objects: list[SimObject], *, seed: int = 0, tim
         drive(i)
         scene.step()
         qpos = art.get_qpos()
+        if i < i_close_start and approach_contact is None and i % record_every == 0:
+            link = robot_contact()
+            if link is not None:
+                approach_contact = {"t": i * timestep, "link": link}
+        if i == i_close_start:
+            p_com_close_start = com()
         if i == i_close:
             contacts_close = _finger_contacts(sim)
             gap_close = _finger_gap(sim, qpos)
@@ -288,8 +333,9 @@ def replay_plan(plan: GraspPlan, objects: list[SimObject], *, seed: int = 0, tim
     rec = slice(0, r)
     touching_close = contacts_close.get(target_name, set())
     touching_end = _finger_contacts(sim).get(target_name, set()) if not unstable else set()
+    jaw_holds = bool(gap_close > MIN_GRIP_GAP_M)  # NaN (never reached the close) -> False
     gripped_other = sorted(n for n, f in contacts_close.items() if n != target_name and len(f) == 2
-                           and n in {o.name for o in objects})
+                           and n in {o.name for o in objects}) if jaw_holds else []
     lift = float(rec_h[r - 1]) if r else 0.0
     max_lift = float(np.nanmax(rec_h[rec])) if r else 0.0
 
@@ -297,8 +343,8 @@ def replay_plan(plan: GraspPlan, objects: list[SimObject], *, seed: int = 0, tim
         success, reason = False, "unstable"
     elif lift >= min_lift_m and len(touching_end) == 2:
         success, reason = True, "ok"
-    elif len(touching_close) < 2:
-        # the jaw did not close on the target: it closed on another object, or on nothing
+    elif len(touching_close) < 2 or not jaw_holds:
+        # the jaw did not close on the target: it closed on another object, or on nothing (fully closed)
         success, reason = False, "wrong object" if gripped_other else "missed"
     elif max_lift >= min_lift_m:
         success, reason = False, "slipped"  # raised, then dropped or lost during the lift/hold
@@ -322,7 +368,8 @@ def replay_plan(plan: GraspPlan, objects: list[SimObject], *, seed: int = 0, tim
         "touching_at_end": sorted(touching_end), "gripped_other_at_close": gripped_other, "object_mass_kg": float(target_body.mass),
         "grip_force_n": sim.grip_force_n, "arm_tracking_err_max_rad": max_err, "tcp_err_at_grasp_m": tcp_err,
         "phase_t": (t_close_end, t_lift_end), "seed": seed, "timestep": timestep, "urdf": sim.info["urdf"],
-        "object_masses_kg": sim.info["object_masses_kg"],
+        "object_masses_kg": sim.info["object_masses_kg"], "approach_contact": approach_contact,
+        "target_shift_before_close_m": float(np.linalg.norm(p_com_close_start - p_com0)),
     }
     if render:
         extra["images"], extra["image_t"] = images, np.asarray(image_t)

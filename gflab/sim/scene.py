@@ -1,7 +1,10 @@
 """Build one headless SAPIEN scene: table plane, the robot (PD-driven, gravity-compensated) and the objects.
 
-A fresh scene is built for every trial (~10 ms), so reruns are bit-identical. Physics runs on the CPU
-(``sapien.physx.PhysxCpuSystem``) with no render device; a ``sapien.render.RenderSystem`` and one
+A fresh scene is built for every trial (~10 ms), so reruns are bit-identical, in this process or any other:
+PhysX steps on the calling thread (SAPIEN's process-wide scene config keeps its default ``cpu_workers=0``, no
+worker pool, and is not changed here) and the objects' convex pieces are reproducible (CoACD with a fixed seed,
+cached on disk; see :func:`convex_pieces`). Physics runs on the CPU (``sapien.physx.PhysxCpuSystem``) with no
+render device; a ``sapien.render.RenderSystem`` and one
 camera are added only when frames are requested and a Vulkan device exists.
 
 Frames: the SAPIEN world frame IS the robot base frame (the robot's root link is fixed at the identity);
@@ -149,42 +152,163 @@ def _pose(T: np.ndarray) -> Any:
 _PIECES_CACHE: dict[str, list[np.ndarray]] = {}
 CONVEX_RATIO = 0.95
 """A mesh component whose volume is at least this fraction of its hull's counts as convex."""
+COACD_PARAMS: dict[str, Any] = {"threshold": 0.05, "max_convex_hull": 16, "preprocess_mode": "auto",
+                                "resolution": 2000, "mcts_nodes": 20, "mcts_iterations": 150, "mcts_max_depth": 3,
+                                "merge": True, "seed": 0}
+"""CoACD settings, all explicit (the seed fixes its Monte-Carlo tree search: identical pieces in every process)."""
+MIN_PIECE_VOLUME_M3 = 1e-10
+"""Convex pieces smaller than this (0.1 mm³: slivers) are dropped."""
+MIN_COVERAGE = 0.9
+"""A decomposition whose pieces hold less than this fraction of the mesh's volume, or whose bounding box misses
+more than :data:`COVERAGE_TOL_M` of the mesh's, is rejected (the component's hull is used instead)."""
+COVERAGE_TOL_M = 2e-3
+CACHE_ENV = "GFLAB_CACHE_DIR"
+"""Environment variable: the cache folder (convex decompositions go to ``<it>/convex``); ``off`` disables the disk
+cache. Default ``$XDG_CACHE_HOME/gflab`` or ``~/.cache/gflab``."""
+_CACHE_FORMAT = 1
+
+
+def cache_dir() -> Path | None:
+    """Folder of the on-disk decomposition cache, or None when disabled (``GFLAB_CACHE_DIR=off``)."""
+    import os
+
+    env = os.environ.get(CACHE_ENV)
+    if env is not None and env.strip().lower() in ("", "0", "off", "none", "false"):
+        return None
+    if env:
+        root = Path(env).expanduser()
+    else:
+        xdg = os.environ.get("XDG_CACHE_HOME")
+        root = (Path(xdg).expanduser() if xdg else Path.home() / ".cache") / "gflab"
+    return root / "convex"
+
+
+def _version(dist: str) -> str:
+    try:
+        from importlib.metadata import version
+
+        return version(dist)
+    except Exception:  # noqa: BLE001 - not installed / no metadata
+        return "none"
 
 
 def _coacd(v: np.ndarray, f: np.ndarray) -> list[np.ndarray]:
-    """CoACD pieces (vertex arrays) of one mesh; raises ImportError when coacd is not installed."""
+    """CoACD pieces (vertex arrays) of one mesh with :data:`COACD_PARAMS`; raises ImportError without coacd."""
     import coacd  # type: ignore[import-not-found]
 
     coacd.set_log_level("error")
-    parts = coacd.run_coacd(coacd.Mesh(np.asarray(v, float), np.asarray(f, np.int64)), threshold=0.05,
-                            max_convex_hull=16, seed=0)
-    return [np.asarray(p[0], float) for p in parts if len(p[0]) >= 4]
+    parts = coacd.run_coacd(coacd.Mesh(np.asarray(v, np.float64), np.asarray(f, np.int64)), **COACD_PARAMS)
+    return [np.asarray(p[0], np.float64) for p in parts if len(p[0]) >= 4]
 
 
-def _auto_pieces(v: np.ndarray, f: np.ndarray, name: str) -> list[np.ndarray]:
-    """Split a mesh into connected components; convex ones become their hull, concave ones go to CoACD."""
+def _hull_volume(pts: np.ndarray) -> float:
+    import trimesh
+
+    try:
+        return float(trimesh.convex.convex_hull(pts).volume)
+    except Exception:  # noqa: BLE001 - qhull errors on flat input
+        return 0.0
+
+
+def _checked_coacd(mesh: Any, name: str) -> tuple[list[np.ndarray], bool]:
+    """CoACD pieces of one (trimesh) mesh, validated against it; returns (pieces, coacd_ran).
+
+    Sliver pieces are dropped; the decomposition is rejected (empty list, with a warning) when the pieces hold
+    less than :data:`MIN_COVERAGE` of the mesh volume or do not span its bounding box, so a degenerate result
+    never turns an object into a thin or partial shape the fingers pass through.
+    """
+    pieces = [p for p in _coacd(mesh.vertices, mesh.faces) if _hull_volume(p) > MIN_PIECE_VOLUME_M3]
+    if not pieces:
+        log.warning("object %s: CoACD returned no usable piece; using the hull", name)
+        return [], True
+    vol = abs(float(mesh.volume)) if mesh.is_watertight else 0.0
+    total = sum(_hull_volume(p) for p in pieces)  # pieces may overlap: an upper bound of their union
+    allp = np.concatenate(pieces)
+    lo, hi = np.asarray(mesh.bounds[0]), np.asarray(mesh.bounds[1])
+    span_ok = bool(np.all(allp.min(axis=0) <= lo + COVERAGE_TOL_M) and np.all(allp.max(axis=0) >= hi - COVERAGE_TOL_M))
+    if (vol > 0 and total < MIN_COVERAGE * vol) or not span_ok:
+        log.warning("object %s: CoACD pieces cover %.0f %% of the mesh volume (bbox spanned: %s); using the hull",
+                    name, 100 * total / vol if vol > 0 else float("nan"), span_ok)
+        return [], True
+    return pieces, True
+
+
+def _auto_pieces(v: np.ndarray, f: np.ndarray, name: str) -> tuple[list[np.ndarray], bool]:
+    """Split a mesh into connected components; convex ones become their hull, concave ones go to CoACD.
+
+    Returns (pieces, whether CoACD ran)."""
     import trimesh
 
     mesh = trimesh.Trimesh(v, f, process=True)  # merge duplicated vertices so components connect
     pieces: list[np.ndarray] = []
-    for comp in mesh.split(only_watertight=False):
+    ran = False
+    for comp in mesh.split(only_watertight=False):  # deterministic order (graph components of the face list)
         if len(comp.vertices) < 4:
             continue
         try:
             hull = comp.convex_hull
         except Exception:  # noqa: BLE001 - flat component
             continue
-        if not hull.volume > 1e-10:
+        if not hull.volume > MIN_PIECE_VOLUME_M3:
             continue
         convex = comp.is_watertight and abs(comp.volume) >= CONVEX_RATIO * hull.volume
         if not convex:
             try:
-                pieces.extend(_coacd(comp.vertices, comp.faces))
-                continue
+                parts, ran = _checked_coacd(comp, name)
+                if parts:
+                    pieces.extend(parts)
+                    continue
             except ImportError:
                 log.warning("object %s: a concave part and no coacd installed; using its convex hull", name)
-        pieces.append(np.asarray(hull.vertices, float))
+        pieces.append(np.asarray(hull.vertices, np.float64))
+    return pieces, ran
+
+
+def _cache_key(mode: str, v: np.ndarray, f: np.ndarray) -> str:
+    import hashlib
+    import json
+
+    h = hashlib.sha256()
+    h.update(json.dumps({"format": _CACHE_FORMAT, "mode": mode, "coacd": _version("coacd"), "trimesh": _version("trimesh"), "params": COACD_PARAMS,
+                         "convex_ratio": CONVEX_RATIO, "min_piece": MIN_PIECE_VOLUME_M3, "coverage": MIN_COVERAGE,
+                         "coverage_tol": COVERAGE_TOL_M}, sort_keys=True).encode())
+    h.update(np.ascontiguousarray(v, np.float64).tobytes())
+    h.update(np.ascontiguousarray(f, np.int64).tobytes())
+    return h.hexdigest()
+
+
+def _cache_load(key: str) -> list[np.ndarray] | None:
+    d = cache_dir()
+    path = d / f"{key}.npz" if d is not None else None
+    if path is None or not path.is_file():
+        return None
+    try:
+        with np.load(path) as z:
+            n = int(z["n"])
+            pieces = [np.asarray(z[f"p{i}"], np.float64) for i in range(n)]
+    except Exception as e:  # noqa: BLE001 - a corrupt/partial file: recompute
+        log.warning("%s: unreadable decomposition cache entry (%s); recomputing", path, e)
+        return None
+    if not pieces or any(p.ndim != 2 or p.shape[1] != 3 or len(p) < 4 for p in pieces):
+        return None
     return pieces
+
+
+def _cache_store(key: str, pieces: list[np.ndarray]) -> None:
+    import os
+    import tempfile
+
+    d = cache_dir()
+    if d is None:
+        return
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{key}.", suffix=".npz", dir=d)
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, n=len(pieces), **{f"p{i}": p for i, p in enumerate(pieces)})
+        os.replace(tmp, d / f"{key}.npz")
+    except OSError as e:  # read-only home etc.: the cache is an optimisation only
+        log.warning("cannot write the decomposition cache in %s: %s", d, e)
 
 
 def convex_pieces(obj: SimObject) -> list[np.ndarray]:
@@ -194,9 +318,14 @@ def convex_pieces(obj: SimObject) -> list[np.ndarray]:
     connected components; each nearly convex one (volume >= 95 % of its hull's) is its hull, each
     concave one is decomposed by CoACD (when installed, else its hull) — exact and instant for the
     pybullet random objects, which are unions of convex parts; objects given by vertices only (point
-    cloud clusters) are their hull. ``"coacd"``: CoACD on the whole mesh (threshold 0.05, at most 16
-    pieces, seed 0; about 1-2 s per mesh on this CPU). Decompositions are cached per process by mesh
-    content. Falls back to the hull when a decomposition fails.
+    cloud clusters) are their hull. ``"coacd"``: CoACD on the whole mesh (:data:`COACD_PARAMS`: threshold
+    0.05, at most 16 pieces, seed 0; about 1-2 s per mesh on this CPU).
+
+    Deterministic: CoACD runs with a fixed seed (the same pieces in every process, whatever the thread
+    count), and a decomposition CoACD produced is cached on disk (``<cache_dir()>/<sha256>.npz``, keyed by the
+    mesh bytes, the mode, the coacd version and every parameter; ``GFLAB_CACHE_DIR=off`` disables it) and
+    per process. A decomposition that fails or does not cover the mesh (see :func:`_checked_coacd`) falls back
+    to the hull of that part.
     """
     hull_v, _ = obj.hull()
     if obj.collision == "hull":
@@ -204,18 +333,26 @@ def convex_pieces(obj: SimObject) -> list[np.ndarray]:
     v, f = obj.load_mesh()
     if f is None or len(f) < 4:
         return [hull_v]
-    import hashlib
-
-    key = hashlib.sha1(obj.collision.encode() + np.ascontiguousarray(v, np.float64).tobytes()
-                       + np.ascontiguousarray(f, np.int64).tobytes()).hexdigest()
+    key = _cache_key(obj.collision, v, f)
     if key not in _PIECES_CACHE:
-        try:
-            pieces = _coacd(v, f) if obj.collision == "coacd" else _auto_pieces(v, f, obj.name)
-        except Exception as e:  # noqa: BLE001 - optional dependency or degenerate mesh
-            log.warning("object %s: convex decomposition failed (%s); using the convex hull", obj.name, e)
-            pieces = []
-        _PIECES_CACHE[key] = pieces or [hull_v]
-    return _PIECES_CACHE[key]
+        pieces = _cache_load(key)
+        if pieces is None:
+            ran = False
+            try:
+                if obj.collision == "coacd":
+                    import trimesh
+
+                    pieces, ran = _checked_coacd(trimesh.Trimesh(v, f, process=True), obj.name)
+                else:
+                    pieces, ran = _auto_pieces(v, f, obj.name)
+            except Exception as e:  # noqa: BLE001 - optional dependency or degenerate mesh
+                log.warning("object %s: convex decomposition failed (%s); using the convex hull", obj.name, e)
+                pieces = []
+            pieces = pieces or [hull_v]
+            if ran:  # only CoACD is slow enough to be worth a file
+                _cache_store(key, pieces)
+        _PIECES_CACHE[key] = pieces
+    return [p.copy() for p in _PIECES_CACHE[key]]
 
 
 def _object_shapes(obj: SimObject, material: Any) -> tuple[list[Any], float]:

@@ -128,3 +128,26 @@ def cube_vertices(size: float) -> np.ndarray:
     """(8, 3) corners of a cube of edge ``size`` centred at the origin."""
     h = size / 2.0
     return np.array([[x, y, z] for x in (-h, h) for y in (-h, h) for z in (-h, h)])
+
+
+def replay_digest(result, objects) -> dict:
+    """A JSON-able fingerprint of a replay: outcome, key figures (exact floats) and SHA-256 digests of the
+    recorded trajectories and of every object's convex collision pieces (identical digests = bit-identical)."""
+    import hashlib
+
+    from gflab.sim.scene import convex_pieces
+
+    def sha(*arrays) -> str:
+        h = hashlib.sha256()
+        for a in arrays:
+            h.update(np.ascontiguousarray(a, np.float64).tobytes())
+        return h.hexdigest()[:16]
+
+    x, f = result.extra, result.extra["frames"]
+    return {
+        "success": bool(result.success), "reason": result.reason, "object_id": result.object_id,
+        "lift_height_m": float(result.lift_height_m), "gap_at_close_m": float(x["gap_at_close_m"]),
+        "approach_contact": x["approach_contact"],
+        "frames": sha(f["q"], f["link_T"], f["object_T"], result.object_height, result.finger_gap),
+        "shapes": {o.name: sha(*convex_pieces(o)) for o in objects},
+    }
