@@ -225,7 +225,7 @@ def plan_first_feasible(det: DetectResult, max_attempts: int = 8) -> tuple[Grasp
 
 def run_grasp(scene_dir: str | Path, *, out: str | Path | None = None, weights: str | Path | None = None,
               top_k: int = 5, sim: bool = True, seed: int = 0, verbose: bool = True, predictor=None,
-              render: bool = False) -> GraspRun:
+              render: bool = True) -> GraspRun:
     """The whole chain; writes the outputs into ``out`` (see the module docstring) and returns the run."""
     st = _Stages(verbose=verbose)
     scene_dir = Path(scene_dir)
