@@ -464,17 +464,7 @@ class GraspPredictor:
 
     def _predict_single(self, top_k: int = 5, threshold: float = 0.1, min_distance: int = 5, sigma: float = 2.0
                         ) -> PredictionResult:
-        """Decode the current maps into ranked grasps (see :func:`gflab.grasp.maps.decode_maps`).
-
-        Args:
-            top_k: maximum number of grasps.
-            threshold: minimum smoothed quality (0 = always return the best pixel).
-            min_distance: minimum distance between grasps, model pixels.
-            sigma: smoothing of the quality/angle maps, model pixels.
-
-        Returns:
-            :class:`PredictionResult` with grasps in original pixels (centres outside the image dropped).
-        """
+        """:meth:`predict` on the current single crop (its maps and transform)."""
         from gflab.grasp.maps import decode_maps, maps_to_angle
 
         if self._maps is None or self._transform is None:
