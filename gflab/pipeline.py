@@ -9,6 +9,9 @@ notebook call these. Outputs of ``gflab grasp`` (folder ``runs/<scene>-<timestam
 - ``overlay.png``: the colour image with the ranked grasps;
 - ``run.rrd``: the Rerun recording (``rerun run.rrd``).
 
+Detection uses the predictor's metric ``"tiles"`` crop policy (0.35 m square tiles around the objects at their depth,
+batched, merged by quality): objects keep the scale seen in training however far or spread out they are.
+
 Virtual mounting: a capture without ``T_base_camera`` gets a robot base standing on the detected table plane, facing the
 objects, with the best collision-free grasp :data:`gflab.robot.mounting.MOUNT_DISTANCE_M` from the base axis (inside the
 RM65-B's top-down reach band); the mounting is recorded in ``grasp.json``.
@@ -136,7 +139,7 @@ def run_detect(scene_dir: str | Path, *, weights: str | Path | None = None, top_
 
             wp = _weights_path(weights)
             wpath = str(wp)
-            predictor = GraspPredictor.from_checkpoint(wp)
+            predictor = GraspPredictor.from_checkpoint(wp, policy="tiles")
         predictor.set_capture(cap, cloud, policy=policy)
         pred = predictor.predict(top_k=max(4 * top_k, 20), threshold=0.05)
     with st.stage("lift", "2D grasps → 6-DoF poses, gripper collision check"):
