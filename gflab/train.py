@@ -286,6 +286,13 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
             history.append(row)
             print(f"[gflab] epoch {epoch}: loss {row['train_loss']:.4f} val_acc {row['val_acc']:.3f} "
                   f"({row['seconds']:.0f}s){' *best' if is_best else ''}", flush=True)
+        if distributed:  # keep ranks in step while rank 0 validates and writes
+            import torch.distributed as dist
+
+            stop = torch.tensor([1.0 if stopped_early else 0.0], device=device)
+            dist.all_reduce(stop)
+            stopped_early = bool(stop.item() > 0)
+            dist.barrier()
         if stopped_early:
             if rank == 0:
                 print(f"[gflab] --max-minutes {cfg.max_minutes} reached; resume with --resume", flush=True)
@@ -293,6 +300,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
     if distributed:
         import torch.distributed as dist
 
+        dist.barrier()
         dist.destroy_process_group()
     return {"best_val_acc": best_acc, "epochs": history, "last": str(last_path), "best": str(best_path),
             "seconds": time.time() - t_start, "stopped_early": stopped_early}

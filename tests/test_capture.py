@@ -16,7 +16,9 @@ from gflab.errors import CaptureError
 from gflab.geometry import look_at
 from gflab.types import CameraIntrinsics, Capture
 
-from conftest import SHARED
+from pathlib import Path as _Path
+
+SHARED = next(p for p in _Path(__file__).resolve().parents if (p / "pyproject.toml").exists()).parent / "shared"
 
 
 def _capture(H: int = 48, W: int = 64, with_T: bool = True) -> Capture:

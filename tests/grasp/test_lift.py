@@ -16,7 +16,9 @@ from gflab.pointcloud import build_scene_cloud
 from gflab.pointcloud.raycast import BoxSpec, box_table_capture, camera_pose
 from gflab.types import CameraIntrinsics, Capture, Grasp2D, GraspPose
 
-from conftest import SHARED
+from pathlib import Path as _Path
+
+SHARED = next(p for p in _Path(__file__).resolve().parents if (p / "pyproject.toml").exists()).parent / "shared"
 
 K = CameraIntrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
 T_OBLIQUE = camera_pose((0.18, -0.30, 0.55), (0.0, 0.0, 0.03))   # ~35° off vertical

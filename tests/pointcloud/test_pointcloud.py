@@ -15,7 +15,9 @@ from gflab.pointcloud.convert import crop_workspace, valid_pixel_mask
 from gflab.pointcloud.raycast import BoxSpec, box_table_capture, camera_pose
 from gflab.types import CameraIntrinsics
 
-from conftest import SHARED
+from pathlib import Path as _Path
+
+SHARED = next(p for p in _Path(__file__).resolve().parents if (p / "pyproject.toml").exists()).parent / "shared"
 
 K = CameraIntrinsics(320, 240, 300.0, 300.0, 159.5, 119.5)
 BOXES = [BoxSpec((0.05, 0.08, 0.06), (0.02, -0.01), math.radians(20), (220, 40, 40)),

@@ -6,23 +6,29 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
+from pathlib import Path
 
 from gflab.robot import description as desc
 
 REF = ("robots", "realman", "RM65", "urdf", "RM65-B")
+SHARED = next(p for p in Path(__file__).resolve().parents if (p / "pyproject.toml").exists()).parent / "shared"
+
+
+def shared_path(*parts: str) -> Path:
+    """A path under ../shared, or skip the test when it is absent."""
+    p = SHARED.joinpath(*parts)
+    if not p.exists():
+        pytest.skip(f"{p} not available (../shared is only present on development machines)")
+    return p
 
 
 @pytest.fixture(scope="module")
 def official_urdf():
-    from conftest import shared_path  # tests/conftest.py: skips when ../shared is absent
-
     return shared_path(*REF, "urdf", "RM65-B.urdf")
 
 
 @pytest.fixture(scope="module")
 def official_meshes():
-    from conftest import shared_path
-
     return shared_path(*REF, "meshes")
 
 
