@@ -432,6 +432,7 @@ class PlanOutcome:
     attempts: list[dict[str, Any]] = field(default_factory=list)
     order: list[int] = field(default_factory=list)
     seconds: float = 0.0
+    det: Any = None  # the detection the plan is expressed in (a virtual mounting is placed per candidate)
 
 
 def plan_candidate(det: "DetectResult", selected: int | None, candidates: Sequence[int] | None = None,
@@ -451,10 +452,17 @@ def plan_candidate(det: "DetectResult", selected: int | None, candidates: Sequen
     sub = dataclasses.replace(det, poses=[det.poses[i] for i in order],
                               collision_free=[det.collision_free[i] for i in order])
     t0 = time.perf_counter()
-    plan, rank, attempts = plan_first_feasible(sub, max_attempts=max_attempts)
+    plan, rank, attempts, used = plan_first_feasible(sub, max_attempts=max_attempts)
     dt = time.perf_counter() - t0
     attempts = [dict(a, rank=order[a["rank"] - 1] + 1) for a in attempts]
-    return PlanOutcome(plan, None if rank is None else order[rank - 1] + 1, attempts, order, dt)
+    det_used = det
+    if used.T_base_camera is not None and used.T_base_camera is not det.T_base_camera:
+        from gflab.pipeline import with_base
+
+        T = used.T_base_camera
+        det_used = dataclasses.replace(det, T_base_camera=T, poses=[with_base(p, T) for p in det.poses],
+                                       cloud=dataclasses.replace(det.cloud, T_base_camera=T))
+    return PlanOutcome(plan, None if rank is None else order[rank - 1] + 1, attempts, order, dt, det_used)
 
 
 def plan_text(outcome: PlanOutcome) -> str:
@@ -489,7 +497,7 @@ def replay_outcome(det: "DetectResult", outcome: PlanOutcome, seed: int = 0, **k
     from gflab.pipeline import sim_objects_for
     from gflab.sim.replay import replay_plan
 
-    objs, src = sim_objects_for(det)
+    objs, src = sim_objects_for(outcome.det if outcome.det is not None else det)
     if not objs:
         return None
     t0 = time.perf_counter()
@@ -575,7 +583,8 @@ def make_run(det: "DetectResult", outcome: PlanOutcome, replay: ReplayResult | N
         timings["plan"] = outcome.seconds
     if replay is not None and "notebook_wall_s" in (replay.extra or {}):
         timings["replay"] = float(replay.extra["notebook_wall_s"])
-    return GraspRun(det, outcome.plan, outcome.rank, replay, list(outcome.attempts), timings)
+    return GraspRun(outcome.det if outcome.det is not None else det, outcome.plan, outcome.rank, replay,
+                    list(outcome.attempts), timings)
 
 
 def export_recording(det: "DetectResult", outcome: PlanOutcome, replay: ReplayResult | None, path: str | Path,

@@ -102,9 +102,20 @@ def _weights_path(weights: str | Path | None) -> Path:
     return p
 
 
+BASE_CLEARANCE_M = 0.13
+"""Horizontal clearance between the virtual robot's base axis and any object point (the base is ~0.1 m wide)."""
+
+
 def mounting_for(cloud, poses: list[GraspPose]) -> np.ndarray:
-    """Virtual ``T_base_camera`` for a capture without one: base on the table plane, the first pose's surface point
-    at the mounting distance from the base axis (see :func:`gflab.robot.mounting.virtual_mounting`)."""
+    """Virtual ``T_base_camera`` for a capture without one (see :func:`gflab.robot.mounting.virtual_mounting`).
+
+    The base stands on the table plane with the first pose's tcp at the mounting distance from its axis. The side it
+    stands on is searched: first beyond the objects along the image's up direction (the usual far side of a table
+    seen by a camera), then turning in 30° steps both ways around the grasp; the first position with
+    :data:`BASE_CLEARANCE_M` of free table around the base axis (no object cluster point closer) is used, else the
+    one with the most clearance.
+    """
+    from gflab.geometry import transform_points
     from gflab.robot.mounting import virtual_mounting
 
     if cloud.plane is None:
@@ -112,7 +123,25 @@ def mounting_for(cloud, poses: list[GraspPose]) -> np.ndarray:
     target = poses[0].T_camera_tcp[:3, 3]
     n = np.asarray(cloud.plane.normal, float)
     p0 = np.asarray(cloud.plane.origin, float)
-    return virtual_mounting(n, p0, target)
+    up = np.array([0.0, -1.0, 0.0])
+    up = up - (up @ n) * n
+    up /= np.linalg.norm(up)
+    side = np.cross(n, up)
+    pts = np.concatenate([np.asarray(c.points, float) for c in cloud.clusters]) if cloud.clusters else np.zeros((0, 3))
+    best, best_clear = None, -1.0
+    for k in (0, 1, -1, 2, -2, 3, -3, 4, -4, 5, -5, 6):
+        a = np.radians(30.0 * k)
+        hint = np.cos(a) * up + np.sin(a) * side
+        T = virtual_mounting(n, p0, target, camera_up_hint=hint)
+        if not len(pts):
+            return T
+        pb = transform_points(T, pts)
+        clear = float(np.min(np.hypot(pb[:, 0], pb[:, 1])))
+        if clear >= BASE_CLEARANCE_M:
+            return T
+        if clear > best_clear:
+            best, best_clear = T, clear
+    return best
 
 
 def with_base(pose: GraspPose, T_base_camera: np.ndarray) -> GraspPose:
@@ -210,20 +239,35 @@ def sim_objects_for(det: DetectResult) -> tuple[list, str]:
         "clusters"
 
 
-def plan_first_feasible(det: DetectResult, max_attempts: int = 8) -> tuple[GraspPlan | None, int | None, list]:
-    """Plan the ranked candidates in order until one is feasible; returns (plan, rank, attempts log)."""
+def remount(det: DetectResult, pose_index: int) -> DetectResult:
+    """For a virtual mounting: the detection re-based on a robot placed for candidate ``pose_index``."""
+    T = mounting_for(det.cloud, [det.poses[pose_index]])
+    return dataclasses.replace(det, T_base_camera=T, poses=[with_base(p, T) for p in det.poses],
+                               cloud=dataclasses.replace(det.cloud, T_base_camera=T))
+
+
+def plan_first_feasible(det: DetectResult, max_attempts: int = 8
+                        ) -> tuple[GraspPlan | None, int | None, list, DetectResult]:
+    """Plan the ranked candidates in order until one is feasible.
+
+    With a virtual mounting the robot is placed anew for each candidate (see :func:`mounting_for`), so every
+    candidate gets a reachable base position. Returns (plan, rank, attempts log, the detection the plan is
+    expressed in — its ``T_base_camera`` is the mounting used).
+    """
     from gflab.robot.planning import plan_grasp
 
     attempts = []
-    for i, pose in enumerate(det.poses[:max_attempts]):
+    for i in range(min(max_attempts, len(det.poses))):
+        d = remount(det, i) if det.mounting == "virtual" else det
+        pose = d.poses[i]
         try:
-            scene = planning_scene_for(det, pose)
+            scene = planning_scene_for(d, pose)
             plan = plan_grasp(pose, scene)
             attempts.append({"rank": i + 1, "ok": True})
-            return plan, i + 1, attempts
+            return plan, i + 1, attempts, d
         except PlanningError as e:
             attempts.append({"rank": i + 1, "ok": False, "reason": e.reason, "error": str(e)})
-    return None, None, attempts
+    return None, None, attempts, det
 
 
 def run_grasp(scene_dir: str | Path, *, out: str | Path | None = None, weights: str | Path | None = None,
@@ -237,7 +281,7 @@ def run_grasp(scene_dir: str | Path, *, out: str | Path | None = None, weights: 
         raise NoGraspError(f"{scene_dir}: no feasible grasp: the detector found no grasp that lifts to a valid "
                            f"6-DoF pose within the gripper's stroke")
     with st.stage("plan", "RM65-B: pre-grasp, approach, close, lift (Pinocchio IK, TOPP-RA)"):
-        plan, rank, attempts = plan_first_feasible(det)
+        plan, rank, attempts, det = plan_first_feasible(det)
     if plan is None:
         why = "; ".join(f"#{a['rank']}: {a['reason']}" for a in attempts)
         err = NoGraspError(f"{scene_dir}: no feasible grasp: every candidate failed planning ({why})")
