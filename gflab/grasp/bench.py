@@ -103,18 +103,46 @@ def peak_memory_mb(fn: Callable[[], Any]) -> float:
     return peak / 1e6
 
 
+def cuda_median_ms(fn: Callable[[], Any], repeats: int = 50, warmup: int = 10) -> float:
+    """Median GPU time of ``fn()`` in ms measured with CUDA events (after ``warmup`` calls), inference mode."""
+    times = []
+    with torch.inference_mode():
+        for _ in range(warmup):
+            fn()
+        torch.cuda.synchronize()
+        for _ in range(repeats):
+            start, end = torch.cuda.Event(enable_timing=True), torch.cuda.Event(enable_timing=True)
+            start.record()
+            fn()
+            end.record()
+            torch.cuda.synchronize()
+            times.append(start.elapsed_time(end))
+    return float(statistics.median(times))
+
+
 def bench_models(names: Sequence[str], size: tuple[int, int] = (224, 224), repeats: int = 15,
-                 in_chans: int = 4) -> dict[str, dict[str, float | int]]:
-    """{name: {"params", "gflops", "latency_ms"}} for each model at batch 1, ``in_chans``×H×W."""
+                 in_chans: int = 4, batch: int = 8) -> dict[str, dict[str, float | int]]:
+    """{name: {"params", "gflops", "latency_ms", "batch", "throughput_img_s"[, "cuda_latency_ms",
+    "cuda_throughput_img_s"]}} for each model: latency at batch 1, throughput at ``batch`` (images/s), both on the
+    CPU; CUDA figures (events, warm-up, median) when a GPU is present."""
     results: dict[str, dict[str, float | int]] = {}
     torch.manual_seed(0)
     x = torch.randn(1, in_chans, *size)
+    xb = torch.randn(batch, in_chans, *size)
     for name in names:
         model = create_model(name, in_chans=in_chans).eval()
         flops = count_flops(lambda: model(x))
         latency = median_ms(lambda: model(x), repeats=repeats)
-        results[name] = {"params": count_params(model), "gflops": round(flops / 1e9, 4),
-                         "latency_ms": round(latency, 3)}
+        batched = median_ms(lambda: model(xb), repeats=max(3, repeats // 3), warmup=1)
+        r: dict[str, float | int] = {"params": count_params(model), "gflops": round(flops / 1e9, 4),
+                                     "latency_ms": round(latency, 3), "batch": batch,
+                                     "throughput_img_s": round(batch / (batched / 1e3), 2)}
+        if torch.cuda.is_available():
+            m, xc, xbc = model.cuda(), x.cuda(), xb.cuda()
+            r["cuda_latency_ms"] = round(cuda_median_ms(lambda: m(xc)), 3)
+            r["cuda_throughput_img_s"] = round(batch / (cuda_median_ms(lambda: m(xbc), repeats=20) / 1e3), 1)
+            r["cuda_device"] = torch.cuda.get_device_name(0)
+        results[name] = r
     return results
 
 
@@ -167,11 +195,19 @@ def _print_tables(result: dict[str, Any]) -> None:
     from rich.table import Table
 
     console = Console(width=max(Console().width, 100))
-    t = Table(title="Grasp models (batch 1, 4×224×224, CPU)")
-    for col in ("model", "params", "GFLOPs", "latency ms"):
+    t = Table(title="Grasp models (4×224×224; latency at batch 1, throughput batched, CPU; CUDA when present)")
+    cols = ["model", "params", "GFLOPs", "latency ms", "img/s (batched)"]
+    has_cuda = any("cuda_latency_ms" in r for r in result["models"].values())
+    if has_cuda:
+        cols += ["CUDA ms", "CUDA img/s"]
+    for col in cols:
         t.add_column(col, justify="right" if col != "model" else "left")
     for name, r in result["models"].items():
-        t.add_row(name, f"{r['params']:,}", f"{r['gflops']:.3f}", f"{r['latency_ms']:.1f}")
+        row = [name, f"{r['params']:,}", f"{r['gflops']:.3f}", f"{r['latency_ms']:.1f}",
+               f"{r.get('throughput_img_s', float('nan')):.1f}"]
+        if has_cuda:
+            row += [f"{r.get('cuda_latency_ms', float('nan')):.2f}", f"{r.get('cuda_throughput_img_s', float('nan')):.0f}"]
+        t.add_row(*row)
     console.print(t)
     a = Table(title="HIGSA vs softmax MSA (C=32, 1 head) on stage-1 token grids (1/4 of the input)")
     for col in ("input", "tokens", "HIGSA ms", "MSA ms", "SDPA ms", "HIGSA MB", "MSA MB", "HIGSA GF", "MSA GF"):

@@ -33,6 +33,7 @@ def test_run_model_bench_small(tmp_path: Path) -> None:
     for r in on_disk["models"].values():
         assert isinstance(r["params"], int) and r["params"] > 0
         assert r["gflops"] > 0 and r["latency_ms"] > 0
+        assert r["batch"] == 8 and r["throughput_img_s"] > 0
     assert on_disk["models"]["ggcnn_test"]["params"] == sum(
         p.numel() for p in __import__("gflab.grasp.registry", fromlist=["x"]).create_model("ggcnn_test").parameters())
     rows = on_disk["attention_scaling"]
