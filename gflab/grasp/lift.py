@@ -12,7 +12,7 @@ Rules (all in the camera frame, metres; ``n`` = table normal towards the camera,
    ``p_s``); x is their difference projected orthogonally to the approach, oriented like the image angle
    (from ``jaw_endpoints()[0]`` to ``[1]``). y = z × x.
 4. **Width** ``width_m``: the distance between the deprojected jaw endpoints orthogonal to the approach.
-5. **Grasp depth**: the local top ``h_top`` is the 90th percentile of the heights of those object pixels; the tcp
+5. **Grasp depth**: the local top ``h_top`` is the 90th percentile of the heights of those object pixels, raised to the 95th percentile of the cloud points in a vertical column of radius ``COLUMN_RADIUS_M`` around the grasp (oblique views see the sides of tall objects); the tcp
    (the middle of the finger pads) goes ``min(h_top / 2, pad_length / 2)`` below it, but no lower than
    ``max(min_tcp_height, pad_length / 2 + table_clearance)`` above the table (1 cm and 2.5 cm with the
    defaults: the pad tips stay 5 mm above the table), straight below ``p_s`` along the approach.
@@ -134,6 +134,18 @@ def try_lift_grasp(grasp: Grasp2D, capture: Capture, cloud: "SceneCloud | None" 
         approach = -n
         pts = cloud.points_image[rows, cols].astype(np.float64)
         h_top = float(np.percentile(pts @ n + d, 90))
+        h_s0 = float(p_s @ n + d)
+        if h_top >= min_object_height and cloud.points is not None and len(cloud.points):
+            # oblique views see the side of tall objects: the top the fingers must clear is the highest surface in a
+            # vertical column around the grasp centre (all cloud points within COLUMN_RADIUS_M of it, along the
+            # table plane), not just the pixels near the centre
+            allp = np.asarray(cloud.points, np.float64)
+            hs = allp @ n + d
+            foot = allp - hs[:, None] * n[None, :]
+            col = np.linalg.norm(foot - (p_s - h_s0 * n)[None, :], axis=1) < COLUMN_RADIUS_M
+            col &= hs > min_object_height
+            if int(col.sum()) >= 5:
+                h_top = max(h_top, float(np.percentile(hs[col], 95)))
         if h_top < min_object_height:
             return None, (f"grasp at ({u:.1f}, {v:.1f}) is on the table, not on an object (local top "
                           f"{h_top * 1000:.1f} mm above the table)")
@@ -166,6 +178,10 @@ def try_lift_grasp(grasp: Grasp2D, capture: Capture, cloud: "SceneCloud | None" 
     T_base_tcp = (np.asarray(capture.T_base_camera, float) @ T_camera_tcp if capture.T_base_camera is not None
                   else T_camera_tcp.copy())
     return GraspPose(T_base_tcp, width, float(grasp.quality), grasp, T_camera_tcp, z), "ok"
+
+
+COLUMN_RADIUS_M = 0.015
+"""Radius of the vertical column (along the table plane) whose highest points set the local top of a grasp."""
 
 
 def lift_grasp(grasp: Grasp2D, capture: Capture, cloud: "SceneCloud | None" = None, **kwargs) -> GraspPose | None:
