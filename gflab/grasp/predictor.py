@@ -376,15 +376,9 @@ class GraspPredictor:
                                             min(H, W), self.size, (H, W))]
         w, h = u1 - u0 + 1, v1 - v0 + 1
         padw, padh = w * (1 + 2 * self.pad), h * (1 + 2 * self.pad)
-        if max(padw, padh) <= side:
-            x0, y0, _ = square_crop(roi, (H, W), self.pad, 0.0)
-            cx, cy = (u0 + u1 + 1) / 2.0, (v0 + v1 + 1) / 2.0
-            x0, y0 = int(round(cx - side / 2)), int(round(cy - side / 2))
-            if side <= W:
-                x0 = min(max(x0, 0), W - side)
-            if side <= H:
-                y0 = min(max(y0, 0), H - side)
-            return [ImageTransform.for_crop(x0, y0, side, self.size, (H, W))]
+        if max(padw, padh) <= side:  # one tile: the workspace square with the metric side as its minimum
+            x0, y0, s = square_crop(roi, (H, W), self.pad, side / min(H, W))
+            return [ImageTransform.for_crop(x0, y0, s, self.size, (H, W))]
         step = side * (1.0 - overlap)
 
         def starts(lo: float, extent: float, limit: int) -> list[int]:
