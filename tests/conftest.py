@@ -61,6 +61,12 @@ def write_tiny_jacquard(root: Path, n_objects: int = 3, n_views: int = 3, size: 
     return root
 
 
+@pytest.fixture(scope="session")
+def shared():
+    """``shared(*parts)``: a path under ../shared; the test is skipped with a reason when it is absent."""
+    return shared_path
+
+
 @pytest.fixture
 def tiny_jacquard(tmp_path: Path) -> Path:
     """A tiny Jacquard-format dataset (3 objects × 3 views, 64×64)."""

@@ -88,10 +88,24 @@ def test_oracle_grasp_is_lifted_in_sim(oracle_run):
 
 
 def test_recording_has_stages_and_sim_frames(oracle_run):
-    run, out = oracle_run
-    from rerun.chunk import RrdReader  # noqa: F401  (API presence)
+    from collections import defaultdict
 
-    r = subprocess.run([str(Path(sys.executable).parent / "rerun"), "rrd", "stats", str(out / "run.rrd")],
+    from rerun.chunk import RrdReader
+
+    run, out = oracle_run
+    sim_rows: dict[str, int] = defaultdict(int)
+    entities = set()
+    for c in RrdReader(out / "run.rrd").stream().to_chunks():
+        entities.add(c.entity_path)
+        if "sim_time" in c.timeline_names and c.entity_path.startswith("/world/robot/"):
+            sim_rows[c.entity_path] += c.num_rows
+    norm = {e.lstrip("/") for e in entities}
+    for e in ("world/camera/image", "world/points", "world/grasp/best", "world/plan/tcp_path", "maps/quality"):
+        assert any(n == e or n.startswith(e + "/") for n in norm), (e, sorted(norm)[:40])
+    n_frames = len(run.replay.extra["frames"]["t"])
+    link_rows = [v for k, v in sim_rows.items() if k.count("/") == 3]  # /world/robot/<link>: one pose per frame
+    assert link_rows and all(v == n_frames for v in link_rows), (n_frames, dict(sim_rows))
+    r = subprocess.run([str(Path(sys.executable).parent / "rerun"), "rrd", "verify", str(out / "run.rrd")],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
 

@@ -10,16 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pathlib import Path
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
-
-
-def shared_path(*parts: str) -> Path:
-    p = SHARED.joinpath(*parts)
-    if not p.exists():
-        pytest.skip(f"{p} not available (../shared is only present on development machines)")
-    return p
 
 CAPTURES = ["uoc_table_0", "uoc_table_1", "uoc_table_2", "uoc_table_3", "arc_tote"]
 
@@ -33,11 +24,11 @@ def predictor():
 
 
 @pytest.mark.parametrize("name", CAPTURES)
-def test_top_grasps_lie_on_objects(name, predictor):
+def test_top_grasps_lie_on_objects(name, predictor, shared):
     from gflab.grasp.lift import grasp_heights_above_table
     from gflab.pipeline import run_detect
 
-    d = shared_path("data", "captures", name)
+    d = shared("data", "captures", name)
     det = run_detect(d, predictor=predictor, top_k=5)
     assert det.cloud.plane is not None
     assert len(det.poses) >= 3, f"{name}: only {len(det.poses)} lifted grasps"
@@ -46,13 +37,13 @@ def test_top_grasps_lie_on_objects(name, predictor):
     assert det.mounting == "virtual" and det.T_base_camera is not None
 
 
-def test_raw_top1_on_object_pixels(predictor):
+def test_raw_top1_on_object_pixels(predictor, shared):
     from gflab.capture import load_capture
     from gflab.pointcloud import build_scene_cloud
 
     on = 0
     for name in CAPTURES:
-        cap = load_capture(shared_path("data", "captures", name))
+        cap = load_capture(shared("data", "captures", name))
         cloud = build_scene_cloud(cap)
         predictor.set_capture(cap, cloud)
         g = predictor.predict(top_k=1, threshold=0.0).grasps[0]

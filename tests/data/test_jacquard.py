@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,20 +12,12 @@ from gflab.data.splits import image_split, object_split, split_indices, validati
 from gflab.errors import DatasetError
 from gflab.types import Grasp2D
 
-SHARED = Path(__file__).resolve().parents[2].parent / "shared"
 SAMPLES = ("data", "jacquard_samples")
 
 
-def shared_path(*parts: str) -> Path:
-    p = SHARED.joinpath(*parts)
-    if not p.exists():
-        pytest.skip(f"{p} not available (../shared is only present on development machines)")
-    return p
-
-
 @pytest.fixture(scope="module")
-def real() -> JacquardDataset:
-    return JacquardDataset(shared_path(*SAMPLES))
+def real(shared) -> JacquardDataset:
+    return JacquardDataset(shared(*SAMPLES))
 
 
 @pytest.fixture(scope="module")

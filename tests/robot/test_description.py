@@ -6,30 +6,20 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
-from pathlib import Path
 
 from gflab.robot import description as desc
 
 REF = ("robots", "realman", "RM65", "urdf", "RM65-B")
-SHARED = next(p for p in Path(__file__).resolve().parents if (p / "pyproject.toml").exists()).parent / "shared"
-
-
-def shared_path(*parts: str) -> Path:
-    """A path under ../shared, or skip the test when it is absent."""
-    p = SHARED.joinpath(*parts)
-    if not p.exists():
-        pytest.skip(f"{p} not available (../shared is only present on development machines)")
-    return p
 
 
 @pytest.fixture(scope="module")
-def official_urdf():
-    return shared_path(*REF, "urdf", "RM65-B.urdf")
+def official_urdf(shared):
+    return shared(*REF, "urdf", "RM65-B.urdf")
 
 
 @pytest.fixture(scope="module")
-def official_meshes():
-    return shared_path(*REF, "meshes")
+def official_meshes(shared):
+    return shared(*REF, "meshes")
 
 
 def test_assets_match_generator():
