@@ -27,6 +27,7 @@ import torch
 from torch import nn
 
 from gflab.errors import CheckpointError
+from gflab.grasp.registry import UnknownModelError, create_model
 
 FORMAT = "gflab-checkpoint"
 VERSION = 1
@@ -119,8 +120,6 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
         :func:`read_checkpoint`.
     Raises: CheckpointError for a missing/corrupt/foreign file, an unknown model name or mismatching weights.
     """
-    from gflab.grasp.registry import UnknownModelError, create_model
-
     payload = read_checkpoint(path, map_location=map_location)
     config = payload["config"]
     try:
@@ -134,3 +133,27 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     model.to(map_location)
     model.eval()
     return model, config
+
+
+def create_model_from_checkpoint(name: str, path: str | Path, in_chans: int = 4, **kwargs) -> nn.Module:
+    """Build registered model ``name`` with the checkpoint's ``model_kwargs`` (``kwargs`` override them) and load its
+    weights; the checkpoint must hold model ``name`` trained with ``in_chans`` input channels.
+
+    Returns: the model (train mode, float32, CPU), like :func:`gflab.grasp.registry.create_model`.
+    Raises: CheckpointError for a bad file, another model name, another ``in_chans`` or mismatching weights;
+        UnknownModelError for an unregistered ``name``.
+    """
+    ckpt = read_checkpoint(path)
+    config = ckpt["config"]
+    if config.get("model") != name:
+        raise CheckpointError(f"{path}: checkpoint holds model {config.get('model')!r}, not the requested {name!r}")
+    if int(config.get("in_chans", 4)) != in_chans:
+        raise CheckpointError(
+            f"{path}: checkpoint was trained with in_chans={config.get('in_chans')}, "
+            f"not in_chans={in_chans}; pass in_chans={config.get('in_chans')}"
+        )
+    model_kwargs = dict(config.get("model_kwargs") or {})
+    model_kwargs.update(kwargs)
+    model = create_model(name, in_chans=in_chans, **model_kwargs)
+    load_state_into(model, ckpt["state_dict"], path)
+    return model

@@ -8,18 +8,19 @@ Example::
 
     from gflab.grasp.registry import create_model
     net = create_model("graspformer_s", in_chans=4)
-    net = create_model("graspformer_s", checkpoint="runs/a/best.pt")  # rebuilt from the file's config + weights
+
+Checkpoints live one level up: :mod:`gflab.grasp.checkpoint` depends on this module, never the reverse; rebuild a
+model from a file with its ``load_checkpoint(path)`` or ``create_model_from_checkpoint(name, path)``.
 """
 
 from __future__ import annotations
 
 import importlib
-from pathlib import Path
 from typing import Callable
 
 from torch import nn
 
-from gflab.errors import CheckpointError, GflabError
+from gflab.errors import GflabError
 
 _MODELS: dict[str, Callable[..., nn.Module]] = {}
 _MODEL_MODULES = ("gflab.grasp.graspformer", "gflab.grasp.ggcnn", "gflab.grasp.grconvnet")
@@ -55,43 +56,20 @@ def is_model(name: str) -> bool:
     return name in _MODELS
 
 
-def create_model(name: str, in_chans: int = 4, checkpoint: str | Path | None = None, **kwargs) -> nn.Module:
-    """Build a registered model.
+def create_model(name: str, in_chans: int = 4, **kwargs) -> nn.Module:
+    """Build a registered model with fresh (random) weights.
 
     Args:
         name: registered name (see :func:`list_models`).
         in_chans: input channels (4 = RGB-D, 1 = depth only, 3 = RGB).
-        checkpoint: optional gflab checkpoint (see :mod:`gflab.grasp.checkpoint`); the model is rebuilt with the
-            checkpoint's ``in_chans`` and ``model_kwargs`` (``kwargs`` given here override them) and its weights
-            are loaded. The checkpoint's model name must equal ``name`` and its ``in_chans`` must equal ``in_chans``.
         kwargs: passed to the builder (e.g. ``attn="msa"``, ``dcm_norm="l1"``).
 
-    Returns: the model (train mode, float32, CPU).
+    Returns: the model (train mode, float32, CPU); see the module docstring for models rebuilt from checkpoints.
 
-    Raises: UnknownModelError (a ValueError and GflabError) listing the known names; CheckpointError for a bad or
-        mismatching checkpoint.
+    Raises: UnknownModelError (a ValueError and GflabError) listing the known names.
     """
     _load_builtin_models()
     if name not in _MODELS:
         known = ", ".join(sorted(_MODELS))
         raise UnknownModelError(f"unknown model {name!r}; known models: {known}")
-    if checkpoint is None:
-        return _MODELS[name](in_chans=in_chans, **kwargs)
-    from gflab.grasp.checkpoint import read_checkpoint, load_state_into
-
-    ckpt = read_checkpoint(checkpoint)
-    config = ckpt["config"]
-    if config.get("model") != name:
-        raise CheckpointError(
-            f"{checkpoint}: checkpoint holds model {config.get('model')!r}, not the requested {name!r}"
-        )
-    if int(config.get("in_chans", 4)) != in_chans:
-        raise CheckpointError(
-            f"{checkpoint}: checkpoint was trained with in_chans={config.get('in_chans')}, "
-            f"not in_chans={in_chans}; pass in_chans={config.get('in_chans')}"
-        )
-    model_kwargs = dict(config.get("model_kwargs") or {})
-    model_kwargs.update(kwargs)
-    model = _MODELS[name](in_chans=in_chans, **model_kwargs)
-    load_state_into(model, ckpt["state_dict"], checkpoint)
-    return model
+    return _MODELS[name](in_chans=in_chans, **kwargs)

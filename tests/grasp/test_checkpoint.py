@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from gflab.errors import CheckpointError
-from gflab.grasp.checkpoint import load_checkpoint, read_checkpoint, save_checkpoint
+from gflab.grasp.checkpoint import create_model_from_checkpoint, load_checkpoint, read_checkpoint, save_checkpoint
 from gflab.grasp.registry import create_model
 
 CONFIG = {
@@ -49,8 +49,8 @@ def test_round_trip_same_outputs(tmp_path: Path) -> None:
     payload = read_checkpoint(path)
     assert payload["format"] == "gflab-checkpoint" and payload["version"] == 1
     assert "optimizer" in payload["extra"]
-    # create_model(name, checkpoint=...) gives the same network
-    again = create_model("grconvnet_test", checkpoint=path)
+    # create_model_from_checkpoint(name, path) gives the same network
+    again = create_model_from_checkpoint("grconvnet_test", path)
     for k, v in _outputs(again, x).items():
         torch.testing.assert_close(v, ref[k], rtol=0, atol=0)
 
@@ -98,10 +98,10 @@ def test_missing_truncated_and_foreign_files(tmp_path: Path) -> None:
 def test_wrong_model_and_mismatched_weights(tmp_path: Path) -> None:
     path = save_checkpoint(tmp_path / "g.pt", _trained_bn_model(), CONFIG)
     with pytest.raises(CheckpointError, match="grconvnet_test") as info:
-        create_model("ggcnn_test", checkpoint=path)
+        create_model_from_checkpoint("ggcnn_test", path)
     assert "g.pt" in str(info.value)
     with pytest.raises(CheckpointError, match="in_chans"):
-        create_model("grconvnet_test", in_chans=1, checkpoint=path)
+        create_model_from_checkpoint("grconvnet_test", path, in_chans=1)
     # the config says one architecture, the weights belong to another
     bad = save_checkpoint(tmp_path / "bad.pt", _trained_bn_model(), {**CONFIG, "model_kwargs": {"channels": 8}})
     with pytest.raises(CheckpointError, match="do not match"):
@@ -118,3 +118,24 @@ def test_config_must_be_json(tmp_path: Path) -> None:
     with pytest.raises(CheckpointError, match="in_chans"):
         save_checkpoint(tmp_path / "y.pt", model, {"model": "ggcnn_test"})
     assert list(tmp_path.iterdir()) == []
+
+
+def test_registry_does_not_depend_on_checkpoint() -> None:
+    """The import arrow goes checkpoint → registry only (imports inside functions included)."""
+    import ast
+    import inspect
+
+    import gflab.grasp.checkpoint as ckpt_mod
+    import gflab.grasp.registry as reg_mod
+
+    def imported(mod) -> set[str]:
+        out = set()
+        for node in ast.walk(ast.parse(inspect.getsource(mod))):
+            if isinstance(node, ast.ImportFrom) and node.module:
+                out.add(node.module)
+            elif isinstance(node, ast.Import):
+                out.update(a.name for a in node.names)
+        return out
+
+    assert "gflab.grasp.registry" in imported(ckpt_mod)
+    assert not any(m.startswith("gflab.grasp.checkpoint") for m in imported(reg_mod))
