@@ -6,7 +6,9 @@ here is a 2×3 affine matrix ``M`` mapping *source* pixels to *destination* pixe
 (``[x', y'] = M @ [x, y, 1]``); images and grasps are always moved by the same ``M``, so labels stay
 on the pixels they describe.
 
-Only numpy at import time (OpenCV and tifffile are imported inside functions).
+Crop/resize of RGB-D images lives in :mod:`gflab.grasp.preprocess` (shared with the run-time predictor;
+``resize_depth`` is re-exported here). Only numpy at import time (OpenCV and tifffile are imported inside
+functions).
 """
 
 from __future__ import annotations
@@ -18,7 +20,14 @@ from pathlib import Path
 import numpy as np
 
 from gflab.errors import DatasetError
+from gflab.grasp.preprocess import crop_padded, crop_resize_rgbd, resize_depth
 from gflab.types import Grasp2D
+
+__all__ = [
+    "GraspSample", "clean_depth", "compose", "crop_resize_sample", "grasps_inside", "invert_affine", "read_depth_tiff",
+    "read_mask", "read_rgb", "resize_depth", "scale_matrix", "transform_grasp", "transform_points", "warp_depth",
+    "warp_sample",
+]
 
 
 @dataclass
@@ -235,60 +244,27 @@ def warp_sample(sample: GraspSample, M: np.ndarray, out_shape: tuple[int, int], 
     return replace(sample, rgb=rgb_w, depth=depth_w, mask=mask_w, grasps=grasps)
 
 
-def resize_depth(depth: np.ndarray, out_shape: tuple[int, int]) -> np.ndarray:
-    """Area-average (or bilinearly upsample) a depth map to ``out_shape`` (H, W), ignoring invalid zeros.
-
-    A destination pixel is valid when at least half of its source area was valid.
-    """
-    import cv2
-
-    H, W = out_shape
-    interp = cv2.INTER_AREA if H <= depth.shape[0] and W <= depth.shape[1] else cv2.INTER_LINEAR
-    valid = (depth > 0).astype(np.float32)
-    num = cv2.resize(depth.astype(np.float32) * valid, (W, H), interpolation=interp)
-    den = cv2.resize(valid, (W, H), interpolation=interp)
-    out = np.zeros((H, W), np.float32)
-    ok = den >= 0.5
-    out[ok] = num[ok] / den[ok]
-    return out
-
-
 def crop_resize_sample(sample: GraspSample, box: tuple[int, int, int, int], out_shape: tuple[int, int],
                        keep_outside: bool = True) -> tuple[GraspSample, np.ndarray]:
     """Crop the integer box (x0, y0, w, h) (it may extend past the image: padded black / invalid / False)
     and resize it to ``out_shape`` (H, W) with area averaging (downscale) or bilinear (upscale).
 
-    Returns the new sample and the 2×3 map from the original pixels to the new ones. Grasps are kept even
-    when their centre falls outside the crop unless ``keep_outside`` is False (the grasp maps clip them anyway).
+    RGB and depth go through :func:`gflab.grasp.preprocess.crop_resize_rgbd`, the function the run-time predictor
+    calls; the mask is cropped alike and resized by area/bilinear weight ≥ 0.5. Returns the new sample and the 2×3
+    map from the original pixels to the new ones. Grasps are kept even when their centre falls outside the crop
+    unless ``keep_outside`` is False (the grasp maps clip them anyway).
     """
     import cv2
 
     x0, y0, w, h = (int(v) for v in box)
-    H0, W0 = sample.shape
-    pl, pt = max(0, -x0), max(0, -y0)
-    pr, pb = max(0, x0 + w - W0), max(0, y0 + h - H0)
-    rgb, depth, mask = sample.rgb, sample.depth, sample.mask
-    if pl or pt or pr or pb:
-        rgb = cv2.copyMakeBorder(rgb, pt, pb, pl, pr, cv2.BORDER_CONSTANT, value=(0, 0, 0))
-        depth = cv2.copyMakeBorder(depth, pt, pb, pl, pr, cv2.BORDER_CONSTANT, value=0.0)
-        if mask is not None:
-            mask = cv2.copyMakeBorder(mask.astype(np.uint8), pt, pb, pl, pr, cv2.BORDER_CONSTANT, value=0)
-    xs, ys = x0 + pl, y0 + pt
-    rgb = rgb[ys:ys + h, xs:xs + w]
-    depth = depth[ys:ys + h, xs:xs + w]
-    if mask is not None:
-        mask = mask[ys:ys + h, xs:xs + w]
     Ho, Wo = out_shape
-    if (Ho, Wo) != (h, w):
-        interp = cv2.INTER_AREA if (Ho <= h and Wo <= w) else cv2.INTER_LINEAR
-        rgb = cv2.resize(np.ascontiguousarray(rgb), (Wo, Ho), interpolation=interp)
-        depth = resize_depth(np.ascontiguousarray(depth), (Ho, Wo))
-        if mask is not None:
-            mask = cv2.resize(np.ascontiguousarray(mask).astype(np.float32), (Wo, Ho), interpolation=interp) >= 0.5
-    else:
-        rgb, depth = rgb.copy(), depth.copy()
-        if mask is not None:
-            mask = mask.astype(bool)
+    rgb, depth = crop_resize_rgbd(sample.rgb, sample.depth, (x0, y0, w, h), (Ho, Wo))
+    mask = sample.mask
+    if mask is not None:
+        mask = crop_padded(mask.astype(bool), (x0, y0, w, h))
+        if (Ho, Wo) != (h, w):
+            interp = cv2.INTER_AREA if (Ho <= h and Wo <= w) else cv2.INTER_LINEAR
+            mask = cv2.resize(mask.astype(np.float32), (Wo, Ho), interpolation=interp) >= 0.5
     M = scale_matrix(Wo / w, Ho / h, (x0, y0))
     grasps = [transform_grasp(g, M) for g in sample.grasps]
     if not keep_outside:

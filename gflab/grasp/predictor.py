@@ -24,9 +24,11 @@ Crop/resize policy (``policy``):
   a metric minimum side. Far or wide scenes (objects spread over the frame) keep their objects at the scale seen
   in training instead of shrinking them into one 224² crop. Needs a capture (intrinsics) and a cloud.
 
-The crop is resized with OpenCV's ``INTER_AREA`` (colour) and a hole-aware area average (depth: mean of the valid
-source pixels, holes where there are none), then :func:`gflab.grasp.preprocess.normalize_rgbd` inpaints and
-normalises exactly as in training. Outside-image padding is black colour and invalid depth (inpainted).
+The crop is cut, resized and normalised by :func:`gflab.grasp.preprocess.prepare_input` — the very functions the
+datasets use for training, validation and evaluation (:func:`gflab.grasp.preprocess.crop_resize_rgbd`: colour
+``INTER_AREA`` when shrinking, bilinear when enlarging; depth hole-aware, valid where at least half the source
+weight is valid; then :func:`gflab.grasp.preprocess.normalize_rgbd` inpaints and normalises). Outside-image
+padding is black colour and invalid depth (inpainted).
 
 One :class:`ImageTransform` (isotropic ``scale`` + ``offset``, OpenCV's pixel-centre convention) maps model
 pixels back to original pixels exactly; decoded grasps whose centre falls outside the original image (in the
@@ -173,25 +175,20 @@ def square_crop(roi: tuple[int, int, int, int] | None, shape: tuple[int, int], p
     return x0, y0, side
 
 
-def _crop_padded(img: np.ndarray, x0: int, y0: int, w: int, h: int) -> np.ndarray:
-    """Crop ``[y0, y0+h) × [x0, x0+w)``; pixels outside the image are 0."""
-    H, W = img.shape[:2]
-    out = np.zeros((h, w) + img.shape[2:], img.dtype)
-    sx0, sy0, sx1, sy1 = max(x0, 0), max(y0, 0), min(x0 + w, W), min(y0 + h, H)
-    if sx1 > sx0 and sy1 > sy0:
-        out[sy0 - y0:sy1 - y0, sx0 - x0:sx1 - x0] = img[sy0:sy1, sx0:sx1]
-    return out
+def model_input(rgb: np.ndarray, depth: np.ndarray, transform: ImageTransform) -> np.ndarray:
+    """The 4×h×w float32 (D, R, G, B) network input of the crop that ``transform`` describes.
 
+    Exactly the dataset path (:func:`gflab.grasp.preprocess.prepare_input`, which
+    :func:`gflab.data.common.crop_resize_sample` and :func:`gflab.data.dataset.eval_view` use too): crop
+    ``transform.crop_box`` (padding black / invalid), resize to ``transform.model_size``, inpaint and normalise.
 
-def _resize_depth(depth: np.ndarray, size: int) -> np.ndarray:
-    """Hole-aware area resize: each output pixel is the mean of the valid source pixels it covers (0 if none)."""
-    import cv2
+    Args:
+        rgb: H×W×3 uint8 RGB. depth: H×W metres (0/NaN = invalid). transform: from :meth:`GraspPredictor.crop_for`.
+    """
+    from gflab.grasp.preprocess import prepare_input
 
-    d = np.asarray(depth, np.float32)
-    valid = (np.isfinite(d) & (d > 0)).astype(np.float32)
-    num = cv2.resize(np.where(valid > 0, d, 0.0).astype(np.float32), (size, size), interpolation=cv2.INTER_AREA)
-    den = cv2.resize(valid, (size, size), interpolation=cv2.INTER_AREA)
-    return np.where(den > 1e-3, num / np.maximum(den, 1e-6), 0.0).astype(np.float32)
+    x0, y0, x1, y1 = transform.crop_box
+    return prepare_input(rgb, depth, (x0, y0, x1 - x0, y1 - y0), transform.model_size)
 
 
 def _outputs_to_maps(out: Any) -> dict[str, np.ndarray]:
@@ -324,10 +321,7 @@ class GraspPredictor:
             roi: inclusive (u0, v0, u1, v1) pixel box the crop must cover (``"workspace"`` policy); None → centre.
             policy: overrides the predictor's default policy.
         """
-        import cv2
         import torch
-
-        from gflab.grasp.preprocess import normalize_rgbd
 
         rgb = np.asarray(rgb)
         depth = np.asarray(depth, np.float32)
@@ -340,14 +334,7 @@ class GraspPredictor:
             raise ValueError("the 'tiles' policy needs a capture (intrinsics): use set_capture")
         self._tiles = []
         tf = self.crop_for(depth.shape, roi, policy)
-        x0, y0, x1, y1 = tf.crop_box
-        c = _crop_padded(rgb, x0, y0, x1 - x0, y1 - y0)
-        d = _crop_padded(depth, x0, y0, x1 - x0, y1 - y0)
-        if policy != "full":
-            c = cv2.resize(c, (self.size, self.size), interpolation=cv2.INTER_AREA)
-            d = _resize_depth(d, self.size)
-        x = normalize_rgbd(c, d)
-        x = {4: x, 1: x[:1], 3: x[1:]}[self.in_chans]
+        x = self._channels(model_input(rgb, depth, tf))
         self.input = x
         with torch.inference_mode():
             out = self.model(torch.from_numpy(np.ascontiguousarray(x))[None].to(self.device))
@@ -391,21 +378,15 @@ class GraspPredictor:
         ys = starts((v0 + v1 + 1) / 2 - padh / 2, padh, H)
         return [ImageTransform.for_crop(x, y, side, self.size, (H, W)) for y in ys for x in xs]
 
+    def _channels(self, x: np.ndarray) -> np.ndarray:
+        """The channels of a 4×h×w (D, R, G, B) input that this model takes (``in_chans`` 4, 1 = D or 3 = RGB)."""
+        return {4: x, 1: x[:1], 3: x[1:]}[self.in_chans]
+
     def _run_tiles(self, rgb: np.ndarray, depth: np.ndarray, tfs: list[ImageTransform]) -> None:
         """Run the network on every tile in one batch; keeps per-tile maps for :meth:`predict`."""
-        import cv2
         import torch
 
-        from gflab.grasp.preprocess import normalize_rgbd
-
-        xs = []
-        for tf in tfs:
-            x0, y0, x1, y1 = tf.crop_box
-            c = cv2.resize(_crop_padded(rgb, x0, y0, x1 - x0, y1 - y0), (self.size, self.size),
-                           interpolation=cv2.INTER_AREA)
-            d = _resize_depth(_crop_padded(np.asarray(depth, np.float32), x0, y0, x1 - x0, y1 - y0), self.size)
-            x = normalize_rgbd(c, d)
-            xs.append({4: x, 1: x[:1], 3: x[1:]}[self.in_chans])
+        xs = [self._channels(model_input(rgb, depth, tf)) for tf in tfs]
         batch = torch.from_numpy(np.ascontiguousarray(np.stack(xs))).to(self.device)
         with torch.inference_mode():
             out = self.model(batch)

@@ -187,3 +187,82 @@ def test_tiny_real_model_shapes() -> None:
     assert q == sorted(q, reverse=True)
     pred.set_image(rgb, depth, policy="full")
     assert pred.predict(threshold=0.0).maps["quality"].shape == (480, 640)
+
+
+class RecordingModel(nn.Module):
+    """Keeps a copy of every input batch; outputs flat maps."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.inputs: list[torch.Tensor] = []
+
+    def forward(self, inp: torch.Tensor) -> dict[str, torch.Tensor]:
+        self.inputs.append(inp.detach().clone())
+        z = torch.zeros(inp.shape[0], 1, *inp.shape[2:])
+        return {"quality": z + 0.5, "cos": z + 1.0, "sin": z, "width": z + 0.2}
+
+
+def _holey_rgbd(H: int, W: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """A textured RGB-D image with scattered single-pixel holes and a hole patch (NaN and 0 both mark holes)."""
+    rng = np.random.default_rng(seed)
+    rgb = rng.integers(0, 256, (H, W, 3), dtype=np.uint8)
+    vv, uu = np.mgrid[0:H, 0:W]
+    depth = (0.7 + 0.05 * np.sin(uu / 17.0) * np.cos(vv / 11.0)).astype(np.float32)
+    depth[rng.random((H, W)) < 0.3] = np.nan  # dense holes: a resize threshold on the valid share matters
+    depth[10:30, 40:90] = 0.0
+    return rgb, depth
+
+
+@pytest.mark.parametrize("shape, roi, policy", [((480, 640), None, "center"),  # shrink 480 → 224
+                                                ((480, 640), (0, 0, 639, 479), "workspace"),  # padded crop
+                                                ((480, 640), (250, 180, 330, 250), "workspace"),
+                                                ((120, 160), None, "center"),  # enlarge 120 → 224
+                                                ((200, 300), None, "full")])  # padded to 224 × 320, no resize
+def test_predictor_input_equals_dataset_input(shape, roi, policy) -> None:
+    """The tensor the predictor feeds the network is the one the dataset path (crop_resize_sample, then
+    normalize_rgbd, as in eval_view / GraspMapDataset) makes from the same RGB-D image and crop: bit-identical."""
+    from gflab.data.common import GraspSample, clean_depth, crop_resize_sample
+    from gflab.data.dataset import eval_view
+    from gflab.grasp.preprocess import normalize_rgbd
+
+    rgb, depth = _holey_rgbd(*shape)
+    model = RecordingModel()
+    pred = GraspPredictor(model, CONFIG)
+    pred.set_image(rgb, depth, roi=roi, policy=policy)
+    seen = model.inputs[-1][0].numpy()
+    tf = pred.transform
+    x0, y0, x1, y1 = tf.crop_box
+
+    sample = GraspSample(rgb=rgb, depth=clean_depth(depth), mask=None, grasps=[Grasp2D((60.0, 50.0), 0.3, 30.0, 10.0)],
+                         object_id="o", image_id="i", path="")
+    view, M = crop_resize_sample(sample, (x0, y0, x1 - x0, y1 - y0), tf.model_size)
+    x_data = normalize_rgbd(view.rgb, view.depth)
+    assert seen.shape == x_data.shape == (4, *tf.model_size)
+    np.testing.assert_array_equal(seen, x_data)
+    np.testing.assert_array_equal(pred.input, x_data)
+    np.testing.assert_allclose(M, tf.matrix, atol=1e-12)  # the same original → model pixel map
+    if policy == "center":  # and it is the evaluation view of the whole image
+        x_eval, _, vt = eval_view(sample, CONFIG["size"])
+        np.testing.assert_array_equal(seen, x_eval)
+        np.testing.assert_allclose(vt.M, tf.matrix, atol=1e-12)
+
+
+def test_tiles_input_equals_dataset_input() -> None:
+    """Each tile of the metric "tiles" policy is prepared by the same path."""
+    from gflab.data.common import GraspSample, clean_depth, crop_resize_sample
+    from gflab.grasp.preprocess import normalize_rgbd
+    from gflab.types import CameraIntrinsics, Capture
+
+    rgb, depth = _holey_rgbd(480, 640, seed=1)
+    cap = Capture(rgb, depth, CameraIntrinsics(640, 480, 600.0, 600.0, 319.5, 239.5))
+    model = RecordingModel()
+    pred = GraspPredictor(model, CONFIG, tile_m=0.2)
+    tfs = pred.tiles_for(cap, (60, 50, 600, 430))
+    assert len(tfs) > 1
+    pred._run_tiles(rgb, depth, tfs)
+    batch = model.inputs[-1].numpy()
+    sample = GraspSample(rgb=rgb, depth=clean_depth(depth), mask=None, grasps=[], object_id="o", image_id="i", path="")
+    for b, tf in enumerate(tfs):
+        x0, y0, x1, y1 = tf.crop_box
+        view, _ = crop_resize_sample(sample, (x0, y0, x1 - x0, y1 - y0), tf.model_size)
+        np.testing.assert_array_equal(batch[b], normalize_rgbd(view.rgb, view.depth))
