@@ -1,13 +1,14 @@
 """The ``gflab`` command line. A thin front: every command imports its implementation lazily, so
 ``gflab --help`` never imports torch, open3d, sapien or pinocchio.
 
-Errors a user can fix (bad files, impossible requests) are raised as :class:`gflab.errors.GflabError`
-and printed as one clear line with a non-zero exit code.
+Exit codes: 0 success; 1 a gflab error (bad input, no feasible grasp: one clear line on stderr); 2 a command-line
+usage error (unknown option, bad choice: typer's message); 130 interrupted (Ctrl-C).
 """
 
 from __future__ import annotations
 
 import sys
+from enum import Enum
 from pathlib import Path
 from typing import Optional
 
@@ -15,89 +16,174 @@ import typer
 
 from gflab.errors import GflabError
 
+EXIT_ERROR = 1
+EXIT_INTERRUPTED = 130
+EPILOG = ("Exit codes: 0 success, 1 gflab error (bad input, no feasible grasp), 2 command-line usage error, "
+          "130 interrupted.")
+
 app = typer.Typer(
     name="gflab",
     help="gflab: a grasp lab — GraspFormer grasps from RGB-D, RM65-B planning, SAPIEN replay, Rerun recordings.",
+    epilog=EPILOG,
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-bench_app = typer.Typer(help="Benchmarks (models, planning, simulated grasping, ablations).", no_args_is_help=True)
+bench_app = typer.Typer(help="Benchmarks (models, planning, simulated grasping, ablations, data generation).",
+                        epilog=EPILOG, no_args_is_help=True)
 app.add_typer(bench_app, name="bench")
 
 
-@app.command()
+class DatasetKind(str, Enum):
+    """Datasets ``gflab train``/``eval`` read."""
+
+    jacquard = "jacquard"
+    cornell = "cornell"
+    synth = "synth"
+
+
+class SplitKind(str, Enum):
+    """How a test split is held out."""
+
+    object = "object"
+    image = "image"
+
+
+class EvalSplit(str, Enum):
+    """Which images ``gflab eval`` scores."""
+
+    test = "test"
+    all = "all"
+
+
+class DepthKind(str, Enum):
+    """Which Jacquard depth image is read."""
+
+    perfect = "perfect"
+    stereo = "stereo"
+
+
+class ObjectSet(str, Enum):
+    """Object split of synthetic scenes."""
+
+    test = "test"
+    train = "train"
+
+
+class SceneKind(str, Enum):
+    """Synthetic scene layouts."""
+
+    single = "single"
+    clutter = "clutter"
+    mixed = "mixed"
+
+
+class Renderer(str, Enum):
+    """Renderer of synthetic images."""
+
+    auto = "auto"
+    sapien = "sapien"
+    open3d = "open3d"
+
+
+TOP_K_HELP = ("How many 6-DoF grasp candidates to keep, report and try in planning, best first (the detector decodes "
+              "up to 4x as many image grasps to find them).")
+
+
+@app.command(epilog=EPILOG)
 def grasp(
     scene_dir: Path = typer.Argument(..., help="Capture folder (color.png, depth.png, camera.json)."),
     out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default runs/<scene>-<timestamp>/)."),
     weights: Optional[Path] = typer.Option(None, "--weights", help="Model checkpoint (default: the shipped GraspFormer)."),
-    top_k: int = typer.Option(5, "--top-k", help="Number of grasp candidates to consider."),
+    top_k: int = typer.Option(8, "--top-k", min=1, help=TOP_K_HELP),
     no_sim: bool = typer.Option(False, "--no-sim", help="Skip the SAPIEN replay."),
-    seed: int = typer.Option(0, "--seed", help="Seed for the replay."),
 ) -> None:
     """Capture -> point cloud -> GraspFormer -> 6-DoF pose -> plan -> replay -> recording."""
-    from gflab.pipeline import run_grasp_cli
+    import time
 
-    run_grasp_cli(scene_dir, out=out, weights=weights, top_k=top_k, sim=not no_sim, seed=seed)
+    from gflab.console import print_run
+    from gflab.pipeline import run_grasp
+
+    t0 = time.perf_counter()
+    run = run_grasp(scene_dir, out=out, weights=weights, top_k=top_k, sim=not no_sim)
+    print_run(run, f"gflab grasp {scene_dir}", time.perf_counter() - t0)
 
 
-@app.command()
+@app.command(epilog=EPILOG)
 def detect(
     scene_dir: Path = typer.Argument(..., help="Capture folder."),
-    top_k: int = typer.Option(5, "--top-k", help="Number of grasps to report."),
+    top_k: int = typer.Option(8, "--top-k", min=1, help=TOP_K_HELP),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write the ranked grasps as JSON here."),
     weights: Optional[Path] = typer.Option(None, "--weights", help="Model checkpoint (default: shipped)."),
 ) -> None:
     """Detect ranked 6-DoF grasps in a capture."""
-    from gflab.pipeline import run_detect_cli
+    from gflab.console import print_detections
+    from gflab.errors import NoGraspError
+    from gflab.fileio import atomic_write_json
+    from gflab.pipeline import Stages, run_detect
+    from gflab.runs import pose_json
 
-    run_detect_cli(scene_dir, top_k=top_k, json_out=json_out, weights=weights)
+    det = run_detect(scene_dir, weights=weights, top_k=top_k, stages=Stages(verbose=True))
+    print_detections(det, str(scene_dir))
+    if not det.poses:
+        raise NoGraspError(f"{scene_dir}: no grasp found")
+    if json_out is not None:
+        has_base = det.T_base_camera is not None
+        doc = {"scene": str(scene_dir), "weights": det.weights, "mounting": det.mounting,
+               "T_base_camera": None if det.T_base_camera is None else det.T_base_camera.tolist(),
+               "grasps": [pose_json(p, i + 1, f, has_base) for i, (p, f) in enumerate(zip(det.poses,
+                                                                                         det.collision_free))]}
+        typer.echo(f"wrote {atomic_write_json(json_out, doc)}")
 
 
-@app.command()
+@app.command(epilog=EPILOG)
 def replay(run_dir: Path = typer.Argument(..., help="A folder written by `gflab grasp`.")) -> None:
-    """Replay a saved run in the simulator and re-write its recording."""
-    from gflab.pipeline import run_replay_cli
+    """Replay a saved run in the simulator from what its folder saved (no weights, no detection); rewrites its
+    recording and the sim block of its grasp.json."""
+    from gflab.console import replay_line
+    from gflab.pipeline import replay_run
 
-    run_replay_cli(run_dir)
+    result = replay_run(run_dir)
+    typer.echo(f"replay: {replay_line(result)}; wrote {run_dir / 'run.rrd'}")
 
 
-@app.command()
+@app.command(epilog=EPILOG)
 def synth(
     out: Path = typer.Argument(..., help="Output dataset root (Jacquard layout)."),
     n_scenes: int = typer.Option(100, "--n-scenes", help="Number of scenes to make."),
-    split: str = typer.Option("train", "--split", help="Object split: train or test."),
+    split: ObjectSet = typer.Option(ObjectSet.train, "--split", help="Object split the scenes draw from."),
     seed: int = typer.Option(0, "--seed", help="Seed; the same seed gives the same dataset."),
-    jobs: int = typer.Option(1, "--jobs", help="Worker processes."),
-    kind: str = typer.Option("mixed", "--kind", help="single | clutter | mixed."),
+    jobs: int = typer.Option(1, "--jobs", min=1, help="Worker processes."),
+    kind: SceneKind = typer.Option(SceneKind.mixed, "--kind", help="Scene layout: one object, clutter, or both."),
     size: int = typer.Option(224, "--size", help="Image size in pixels (square top-down renders)."),
-    renderer: str = typer.Option("auto", "--renderer", help="auto | sapien | open3d."),
+    renderer: Renderer = typer.Option(Renderer.auto, "--renderer", help="Image renderer (sapien needs Vulkan)."),
     noise: bool = typer.Option(True, "--noise/--no-noise", help="Stereo-like depth noise and holes."),
     views: int = typer.Option(1, "--views", help="Camera views per scene (images per scene folder)."),
-    max_open: float = typer.Option(0.085, "--max-open", help="Gripper stroke the labels assume, metres."),
+    max_open: Optional[float] = typer.Option(None, "--max-open", help="Gripper stroke the labels assume, metres "
+                                             "(default: the robot's gripper, 0.066 m)."),
 ) -> None:
     """Generate labelled synthetic grasp data in the Jacquard format (resumable)."""
     from gflab.data.synth.generate import generate_dataset
 
-    generate_dataset(out, n_scenes=n_scenes, split=split, seed=seed, jobs=jobs, kind=kind, size=size,
-                     renderer=renderer, noise=noise, views=views, max_open=max_open)
+    generate_dataset(out, n_scenes=n_scenes, split=split.value, seed=seed, jobs=jobs, kind=kind.value, size=size,
+                     renderer=renderer.value, noise=noise, views=views, max_open=max_open)
 
 
-@app.command()
+@app.command(epilog=EPILOG)
 def train(
     model: str = typer.Option("graspformer_s", "--model", help="Registered model name (see `gflab models`)."),
-    dataset: str = typer.Option("synth", "--dataset", help="jacquard | cornell | synth."),
+    dataset: DatasetKind = typer.Option(DatasetKind.synth, "--dataset", help="Dataset format of --root."),
     root: Path = typer.Option(..., "--root", help="Dataset root."),
     out: Path = typer.Option(..., "--out", help="Run folder (checkpoints, metrics.csv)."),
-    epochs: int = typer.Option(100, "--epochs"),
-    batches_per_epoch: int = typer.Option(200, "--batches-per-epoch"),
-    batch_size: int = typer.Option(32, "--batch-size"),
-    lr: float = typer.Option(1e-4, "--lr"),
+    epochs: int = typer.Option(100, "--epochs", min=1, help="Epochs (paper: 100)."),
+    batches_per_epoch: int = typer.Option(200, "--batches-per-epoch", min=1, help="Batches per epoch (paper: 200)."),
+    batch_size: int = typer.Option(32, "--batch-size", min=1, help="Images per batch (paper: 32)."),
+    lr: float = typer.Option(1e-4, "--lr", help="AdamW learning rate (paper: 1e-4)."),
     lr_step: int = typer.Option(25, "--lr-step", help="Halve the learning rate every this many epochs."),
-    split: str = typer.Option("object", "--split", help="object | image: how the test split is held out."),
-    size: int = typer.Option(224, "--size", help="Input size."),
-    depth: str = typer.Option("perfect", "--depth", help="Jacquard depth: perfect | stereo."),
-    seed: int = typer.Option(0, "--seed"),
+    split: SplitKind = typer.Option(SplitKind.object, "--split", help="How the test split is held out."),
+    size: int = typer.Option(224, "--size", help="Input size in pixels (multiple of 32)."),
+    depth: DepthKind = typer.Option(DepthKind.perfect, "--depth", help="Jacquard depth image."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the splits, the initialisation and the batches."),
     resume: bool = typer.Option(False, "--resume", help="Continue from RUN_DIR/last.pt."),
     workers: int = typer.Option(0, "--workers", help="DataLoader worker processes."),
     threads: int = typer.Option(0, "--threads", help="torch CPU threads (0 = default)."),
@@ -106,33 +192,33 @@ def train(
     """Train a grasp detector (paper recipe by default)."""
     from gflab.train import TrainConfig, train as run_train
 
-    cfg = TrainConfig(model=model, dataset=dataset, root=str(root), out=str(out), epochs=epochs,
+    cfg = TrainConfig(model=model, dataset=dataset.value, root=str(root), out=str(out), epochs=epochs,
                       batches_per_epoch=batches_per_epoch, batch_size=batch_size, lr=lr, lr_step=lr_step,
-                      split=split, size=size, depth=depth, seed=seed, workers=workers, threads=threads,
+                      split=split.value, size=size, depth=depth.value, seed=seed, workers=workers, threads=threads,
                       max_minutes=max_minutes)
     run_train(cfg, resume=resume)
 
 
-@app.command("eval")
+@app.command("eval", epilog=EPILOG)
 def eval_cmd(
     weights: Optional[Path] = typer.Option(None, "--weights", help="Checkpoint (default: shipped GraspFormer)."),
-    dataset: str = typer.Option("synth", "--dataset", help="jacquard | cornell | synth."),
+    dataset: DatasetKind = typer.Option(DatasetKind.synth, "--dataset", help="Dataset format of --root."),
     root: Path = typer.Option(..., "--root", help="Dataset root."),
-    split: str = typer.Option("test", "--split", help="test (the held-out split) | all (every image)."),
-    split_kind: str = typer.Option("object", "--split-kind", help="object | image (how test was held out)."),
+    split: EvalSplit = typer.Option(EvalSplit.test, "--split", help="test: the held-out split; all: every image."),
+    split_kind: SplitKind = typer.Option(SplitKind.object, "--split-kind", help="How the test split was held out."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write results JSON here."),
     save_overlays: Optional[Path] = typer.Option(None, "--save-overlays", help="Folder for overlay images."),
-    depth: str = typer.Option("perfect", "--depth", help="Jacquard depth: perfect | stereo."),
+    depth: DepthKind = typer.Option(DepthKind.perfect, "--depth", help="Jacquard depth image."),
     seed: int = typer.Option(0, "--seed", help="Split seed (must match training)."),
 ) -> None:
     """Top-1 rectangle-metric accuracy on an untouched split."""
     from gflab.eval import evaluate_cli
 
-    evaluate_cli(weights=weights, dataset=dataset, root=root, split=split, split_kind=split_kind,
-                 json_out=json_out, save_overlays=save_overlays, depth=depth, seed=seed)
+    evaluate_cli(weights=weights, dataset=dataset.value, root=root, split=split.value, split_kind=split_kind.value,
+                 json_out=json_out, save_overlays=save_overlays, depth=depth.value, seed=seed)
 
 
-@app.command()
+@app.command(epilog=EPILOG)
 def models() -> None:
     """List the registered grasp models."""
     from gflab.grasp.registry import list_models
@@ -141,44 +227,44 @@ def models() -> None:
         typer.echo(name)
 
 
-@bench_app.command("models")
+@bench_app.command(epilog=EPILOG, name="models")
 def bench_models(json_out: Optional[Path] = typer.Option(None, "--json", help="Write results JSON here.")) -> None:
     """Parameters, GFLOPs and CPU latency of every model; HIGSA vs softmax attention scaling."""
-    from gflab.grasp.bench import run_model_bench
+    from gflab.bench.models import run_model_bench
 
     run_model_bench(json_out)
 
 
-@bench_app.command("plan")
+@bench_app.command(epilog=EPILOG, name="plan")
 def bench_plan(json_out: Optional[Path] = typer.Option(None, "--json", help="Write results JSON here.")) -> None:
     """Planning time and success rate over a grid of top-down grasps."""
-    from gflab.robot.bench import run_plan_bench
+    from gflab.bench.plan import run_plan_bench
 
     run_plan_bench(json_out)
 
 
-@bench_app.command("sim")
+@bench_app.command(epilog=EPILOG, name="sim")
 def bench_sim(
-    n: int = typer.Option(10, "--n", help="Number of fresh synthetic scenes (trials)."),
-    objects: str = typer.Option("test", "--objects", help="Object split: test (unseen in training) | train."),
+    n: int = typer.Option(10, "--n", min=1, help="Number of fresh synthetic scenes (trials)."),
+    objects: ObjectSet = typer.Option(ObjectSet.test, "--objects", help="Object split: test (unseen in training) or train."),
     seed: int = typer.Option(0, "--seed", help="Seed of the trial set (scene seeds are derived from it)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write results JSON here."),
     weights: Optional[Path] = typer.Option(None, "--weights", help="Model checkpoint (default: the shipped GraspFormer)."),
     keep: Optional[Path] = typer.Option(None, "--keep", help="Keep the scenes and runs in this folder (default: temp)."),
-    n_objects: int = typer.Option(3, "--n-objects", help="Objects per scene (1..8)."),
+    n_objects: int = typer.Option(3, "--n-objects", min=1, max=8, help="Objects per scene."),
     noise: bool = typer.Option(True, "--noise/--no-noise", help="D435i-like depth noise in the captures."),
     oracle: bool = typer.Option(False, "--oracle", help="Use the scenes' reference grasps instead of the model "
                                                        "(upper bound of lifting, planning and replay)."),
-    top_k: int = typer.Option(5, "--top-k", help="Grasp candidates per scene, as `gflab grasp`."),
+    top_k: int = typer.Option(8, "--top-k", min=1, help=TOP_K_HELP),
 ) -> None:
     """Simulated grasp success rate: the full `gflab grasp` chain on N fresh synthetic scenes."""
-    from gflab.bench_sim import run_sim_bench_cli
+    from gflab.bench.sim import run_sim_bench_cli
 
-    run_sim_bench_cli(n, objects, seed, json_out, weights, keep, n_objects=n_objects, noise=noise, oracle=oracle,
+    run_sim_bench_cli(n, objects.value, seed, json_out, weights, keep, n_objects=n_objects, noise=noise, oracle=oracle,
                       top_k=top_k)
 
 
-@bench_app.command("ablation")
+@bench_app.command(epilog=EPILOG, name="ablation")
 def bench_ablation(
     budget_batches: int = typer.Option(600, "--budget-batches", help="Training batches per variant, the same for "
                                        "all (rounded up to even; about 0.5 s each at the defaults on this CPU)."),
@@ -187,32 +273,52 @@ def bench_ablation(
     root: Optional[Path] = typer.Option(None, "--root", help="Synthetic data root with train/ and test/ (default: "
                                                              "data/synth, or a small generated one when absent)."),
     model: str = typer.Option("graspformer_s", "--model", help="GraspFormer variant to ablate."),
-    batch_size: int = typer.Option(16, "--batch-size"),
+    batch_size: int = typer.Option(16, "--batch-size", min=1, help="Images per training batch."),
     lr: float = typer.Option(5e-4, "--lr", help="AdamW learning rate (halved for the second half of the budget)."),
     variants: Optional[str] = typer.Option(None, "--variants", help="Comma-separated subset of the variants."),
     max_test: int = typer.Option(0, "--max-test", help="Evaluate on the first N test images only (0 = all)."),
-    seed: int = typer.Option(0, "--seed"),
+    seed: int = typer.Option(0, "--seed", help="Seed of the initialisation and the batches (the same for all variants)."),
     threads: int = typer.Option(0, "--threads", help="torch CPU threads (0 = default)."),
     keep: Optional[Path] = typer.Option(None, "--keep", help="Keep the variants' run folders here (default: temp)."),
 ) -> None:
     """DCM ablations and HIGSA vs softmax attention: same budget, same data, top-1 accuracy and parameters."""
-    from gflab.bench_ablation import run_ablation_cli
+    from gflab.bench.ablation import run_ablation_cli
 
     run_ablation_cli(budget_batches=budget_batches, size=size, json_out=json_out, root=root, model=model,
                      batch_size=batch_size, lr=lr, variants=variants, max_test=max_test, seed=seed, threads=threads,
                      keep=keep)
 
 
+@bench_app.command(epilog=EPILOG, name="synth")
+def bench_synth(
+    n: int = typer.Option(60, "--n", min=1, help="Scenes of each kind (single object, clutter)."),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Write results JSON here."),
+) -> None:
+    """Throughput of the synthetic data generator (labelled scenes per second, on one core)."""
+    import os
+
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    from gflab.bench.synth import run_synth_bench
+
+    run_synth_bench(n, json_out)
+
+
 def main() -> None:
-    """Console-script entry point: run the app, turning GflabError into a clean message and exit code 2."""
+    """Console-script entry point: exit 1 with one clear line for a gflab error, 130 on Ctrl-C (typer: 2 for usage)."""
+    from typer.exceptions import TyperException
+
     try:
-        app()
+        code = app(standalone_mode=False)
     except GflabError as e:
         typer.secho(f"gflab: error: {e}", fg=typer.colors.RED, err=True)
-        sys.exit(2)
-    except KeyboardInterrupt:
+        sys.exit(EXIT_ERROR)
+    except (KeyboardInterrupt, typer.Abort):
         typer.secho("gflab: interrupted", err=True)
-        sys.exit(130)
+        sys.exit(EXIT_INTERRUPTED)
+    except TyperException as e:  # usage errors (typer's click): exit 2
+        e.show()
+        sys.exit(getattr(e, "exit_code", 2))
+    sys.exit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":

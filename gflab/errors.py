@@ -1,4 +1,14 @@
-"""User-facing errors. Raise these (with the file and the problem in the message) for anything a user can fix."""
+"""User-facing errors. Raise these (with the file and the problem in the message) for anything a user can fix.
+
+The command line exits with status 1 on any of them (2 is left to command-line usage errors, 130 to Ctrl-C).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Sequence
+
+if TYPE_CHECKING:  # pragma: no cover
+    from gflab.types import PlanAttempt
 
 
 class GflabError(Exception):
@@ -35,3 +45,12 @@ class IKError(PlanningError):
 
 class NoGraspError(GflabError):
     """No feasible grasp was found in the capture."""
+
+
+class NoFeasiblePlanError(NoGraspError):
+    """Every grasp candidate failed planning; ``attempts`` (a sequence of :class:`gflab.types.PlanAttempt`) says
+    why each one did."""
+
+    def __init__(self, message: str, attempts: Sequence["PlanAttempt"] = ()) -> None:
+        super().__init__(message)
+        self.attempts: tuple["PlanAttempt", ...] = tuple(attempts)

@@ -1,15 +1,15 @@
 """Helpers for the inspection notebook (``notebooks/inspect_scene.ipynb``): pictures, widgets, text summaries.
 
-The notebook's cells stay thin: they call :mod:`gflab.pipeline` for the work (``run_detect``,
-``plan_first_feasible``, ``sim_objects_for``, ``write_recording``) and this module to show it. Every picture is an
+The notebook's cells stay thin: they call :mod:`gflab.pipeline` for the work (``run_detect``, ``plan_candidates``,
+``replay``) and this module to show it. Every picture is an
 H×W×3 uint8 RGB image drawn with OpenCV and shown as PNG bytes in an :class:`ipywidgets.Image` (no matplotlib).
 Widgets are plain ipywidgets objects: they can be created and driven from Python with no live front end (a headless
 nbclient run just creates them), and :class:`Inspector` re-draws through ``observe`` callbacks when a slider moves.
 
 Typical use (what the notebook does)::
 
-    det = pipeline.run_detect(scene_dir, weights=resolve_weights(), top_k=5)
-    insp = Inspector(det, threshold=0.1, top_k=5); display(insp.widget)
+    det = pipeline.run_detect(scene_dir, weights=resolve_weights(), top_k=8)
+    insp = Inspector(det, threshold=0.1, top_k=8); display(insp.widget)
     outcome = plan_candidate(det, insp.selected)            # plans the selected candidate first
     replay = replay_outcome(det, outcome)                   # SAPIEN replay, None when there is no plan
     export_recording(det, outcome, replay, "runs/notebook/scene01.rrd")
@@ -28,13 +28,13 @@ from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
-from gflab.types import Grasp2D, GraspPlan, GraspPose, ReplayResult
+from gflab.sim.judge import ReplayConfig
+from gflab.types import DetectResult, Grasp2D, GraspPlan, GraspPose, GraspRun, PlanAttempt, ReplayResult
 
 if TYPE_CHECKING:  # pragma: no cover
     import ipywidgets
 
     from gflab.grasp.predictor import PredictionResult
-    from gflab.pipeline import DetectResult, GraspRun
 
 WEIGHTS_ENV = "GFLAB_WEIGHTS"
 """Environment variable that overrides the notebook's weights (a gflab checkpoint path)."""
@@ -286,13 +286,13 @@ def cloud_panel(cloud: Any, T_base_camera: np.ndarray | None = None, pose: Grasp
 # ---------------------------------------------------------------------------------------------------------------
 # candidates, overlay, heat maps
 
-def candidate_indices(det: "DetectResult", threshold: float, top_k: int | None = None) -> list[int]:
+def candidate_indices(det: DetectResult, threshold: float, top_k: int | None = None) -> list[int]:
     """Indices into ``det.poses`` (ranked best first) whose quality is at least ``threshold``, the first ``top_k``."""
     idx = [i for i, p in enumerate(det.poses) if p.quality >= threshold]
     return idx if top_k is None else idx[: max(int(top_k), 0)]
 
 
-def overlay_image(det: "DetectResult", candidates: Sequence[int], selected: int | None = None,
+def overlay_image(det: DetectResult, candidates: Sequence[int], selected: int | None = None,
                   zoom: bool = False, out_width: int = 640) -> np.ndarray:
     """The colour image with the candidate grasps (``det.poses`` indices, drawn with their pipeline rank) and the
     selected one on top in blue (thicker); 2D detections that did not lift to a 6-DoF pose are drawn thin grey.
@@ -382,7 +382,7 @@ def heatmap_panel(prediction: "PredictionResult", threshold: float | None = None
 # ---------------------------------------------------------------------------------------------------------------
 # text
 
-def detection_text(det: "DetectResult") -> str:
+def detection_text(det: DetectResult) -> str:
     """One paragraph about a detection: capture, cloud, weights, decoded and lifted grasps, timings."""
     cap, cl = det.capture, det.cloud
     lines = [f"capture: {cap.path} ({cap.shape[1]}×{cap.shape[0]}, {cap.device or 'unknown device'})",
@@ -398,7 +398,7 @@ def detection_text(det: "DetectResult") -> str:
     return "\n".join(lines)
 
 
-def pose_text(det: "DetectResult", index: int | None) -> str:
+def pose_text(det: DetectResult, index: int | None) -> str:
     """The 6-DoF pose of candidate ``index`` (into ``det.poses``): its 4×4 (base frame when known) and width."""
     if index is None:
         return "no grasp candidate above the threshold"
@@ -414,60 +414,51 @@ def pose_text(det: "DetectResult", index: int | None) -> str:
             f"width_m = {p.width_m:.4f}")
 
 
-@dataclass
+@dataclass(frozen=True)
 class PlanOutcome:
     """A plan for one chosen candidate (see :func:`plan_candidate`).
 
     Attributes:
         plan: the plan, or None when no candidate could be planned (or there was none).
         rank: 1-based rank in ``det.poses`` of the candidate that was planned, or None.
-        attempts: one dict per tried candidate: ``rank`` (in ``det.poses``), ``ok``, and on failure ``reason``
-            ("reach" | "ik" | "collision") and ``error``.
+        attempts: every tried candidate (ranks in ``det.poses``).
         order: ``det.poses`` indices in the order they were tried.
         seconds: planning wall time.
+        det: the detection the plan is expressed in (a virtual mounting is placed per candidate).
     """
 
     plan: GraspPlan | None
     rank: int | None
-    attempts: list[dict[str, Any]] = field(default_factory=list)
-    order: list[int] = field(default_factory=list)
+    attempts: tuple[PlanAttempt, ...] = ()
+    order: tuple[int, ...] = ()
     seconds: float = 0.0
-    det: Any = None  # the detection the plan is expressed in (a virtual mounting is placed per candidate)
+    det: DetectResult | None = None
 
 
-def plan_candidate(det: "DetectResult", selected: int | None, candidates: Sequence[int] | None = None,
-                   max_attempts: int = 8) -> PlanOutcome:
-    """Plan the selected candidate with :func:`gflab.pipeline.plan_first_feasible`, falling back to the other
+def plan_candidate(det: DetectResult, selected: int | None, candidates: Sequence[int] | None = None) -> PlanOutcome:
+    """Plan the selected candidate with :func:`gflab.pipeline.plan_candidates`, falling back to the other
     ``candidates`` (``det.poses`` indices, default all, in rank order) when it is infeasible.
 
     Returns a :class:`PlanOutcome` whose ranks refer to ``det.poses`` (1-based); ``plan`` is None with no
     attempts when ``selected`` is None.
     """
-    from gflab.pipeline import plan_first_feasible
+    from gflab.pipeline import plan_candidates
 
     if selected is None or not det.poses:
         return PlanOutcome(None, None)
     rest = [i for i in (range(len(det.poses)) if candidates is None else candidates) if i != selected]
     order = [int(selected)] + [int(i) for i in rest]
-    sub = dataclasses.replace(det, poses=[det.poses[i] for i in order],
-                              collision_free=[det.collision_free[i] for i in order])
     t0 = time.perf_counter()
-    plan, rank, attempts, used = plan_first_feasible(sub, max_attempts=max_attempts)
+    plan, rank, attempts, used = plan_candidates(det.reordered(order))
     dt = time.perf_counter() - t0
-    attempts = [dict(a, rank=order[a["rank"] - 1] + 1) for a in attempts]
-    det_used = det
-    if used.T_base_camera is not None and used.T_base_camera is not det.T_base_camera:
-        from gflab.pipeline import with_base
-
-        T = used.T_base_camera
-        det_used = dataclasses.replace(det, T_base_camera=T, poses=[with_base(p, T) for p in det.poses],
-                                       cloud=dataclasses.replace(det.cloud, T_base_camera=T))
-    return PlanOutcome(plan, None if rank is None else order[rank - 1] + 1, attempts, order, dt, det_used)
+    attempts = tuple(dataclasses.replace(a, rank=order[a.rank - 1] + 1) for a in attempts)
+    det_used = det if used.T_base_camera is det.T_base_camera else det.rebased(used.T_base_camera)
+    return PlanOutcome(plan, None if rank is None else order[rank - 1] + 1, attempts, tuple(order), dt, det_used)
 
 
 def plan_text(outcome: PlanOutcome) -> str:
     """Duration, phases (start/end/length) and the failed attempts of a :class:`PlanOutcome`."""
-    fails = [f"#{a['rank']}: {a.get('error', a.get('reason'))}" for a in outcome.attempts if not a["ok"]]
+    fails = [f"#{a.rank}: {a.error or a.reason}" for a in outcome.attempts if not a.ok]
     if outcome.plan is None:
         if not outcome.attempts:
             return "plan: no grasp candidate to plan"
@@ -488,23 +479,24 @@ def plan_text(outcome: PlanOutcome) -> str:
 # ---------------------------------------------------------------------------------------------------------------
 # replay and recording
 
-def replay_outcome(det: "DetectResult", outcome: PlanOutcome, seed: int = 0, **kwargs: Any) -> ReplayResult | None:
-    """Replay the planned grasp in SAPIEN (:func:`gflab.sim.replay.replay_plan`) with the objects of
-    :func:`gflab.pipeline.sim_objects_for`; None when there is no plan. ``extra["object_source"]`` says where
-    the objects came from (``"scene.json"`` or ``"clusters"``); kwargs go to ``replay_plan``."""
+def replay_outcome(det: DetectResult, outcome: PlanOutcome, config: ReplayConfig = ReplayConfig()
+                   ) -> ReplayResult | None:
+    """Replay the planned grasp in SAPIEN (:func:`gflab.pipeline.replay`); None when there is no plan. The result's
+    ``extra`` also says where the objects came from (``"object_source"``: ``"scene.json"`` or ``"clusters"``) and
+    how long the replay took (``"notebook_wall_s"``)."""
     if outcome.plan is None:
         return None
-    from gflab.pipeline import sim_objects_for
+    from gflab.sim.objects import objects_for_replay
     from gflab.sim.replay import replay_plan
 
-    objs, src = sim_objects_for(outcome.det if outcome.det is not None else det)
+    d = outcome.det if outcome.det is not None else det
+    objs, src = objects_for_replay(d.geometry(), d.capture.path, calibrated=d.mounting == "capture")
     if not objs:
         return None
     t0 = time.perf_counter()
-    rep = replay_plan(outcome.plan, objs, seed=seed, **kwargs)
-    rep.extra["object_source"] = src
-    rep.extra["notebook_wall_s"] = time.perf_counter() - t0
-    return rep
+    rep = replay_plan(outcome.plan, objs, config=config)
+    return dataclasses.replace(rep, extra={**rep.extra, "object_source": src,
+                                           "notebook_wall_s": time.perf_counter() - t0})
 
 
 def replay_text(replay: ReplayResult | None) -> str:
@@ -521,7 +513,7 @@ def replay_text(replay: ReplayResult | None) -> str:
 
 
 def height_plot(replay: ReplayResult, plan: GraspPlan | None = None, size: tuple[int, int] = (560, 260),
-                min_lift_m: float = 0.05) -> np.ndarray:
+                min_lift_m: float = ReplayConfig().min_lift_m) -> np.ndarray:
     """Object height gain (blue) and finger gap (orange) vs sim time, cm, as an RGB line plot drawn with OpenCV;
     the success height is dashed green, the plan's phase boundaries are grey verticals."""
     import cv2
@@ -574,28 +566,23 @@ def height_plot(replay: ReplayResult, plan: GraspPlan | None = None, size: tuple
     return img
 
 
-def make_run(det: "DetectResult", outcome: PlanOutcome, replay: ReplayResult | None) -> "GraspRun":
-    """A :class:`gflab.pipeline.GraspRun` from the notebook's pieces (timings: detection + plan + replay)."""
-    from gflab.pipeline import GraspRun
-
+def make_run(det: DetectResult, outcome: PlanOutcome, replay: ReplayResult | None) -> GraspRun:
+    """A :class:`gflab.types.GraspRun` from the notebook's pieces (timings: detection + plan + replay)."""
     timings = dict(det.timings)
     if outcome.attempts:
         timings["plan"] = outcome.seconds
     if replay is not None and "notebook_wall_s" in (replay.extra or {}):
         timings["replay"] = float(replay.extra["notebook_wall_s"])
     return GraspRun(outcome.det if outcome.det is not None else det, outcome.plan, outcome.rank, replay,
-                    list(outcome.attempts), timings)
+                    outcome.attempts, timings)
 
 
-def export_recording(det: "DetectResult", outcome: PlanOutcome, replay: ReplayResult | None, path: str | Path,
-                     top_k: int = 5) -> Path:
-    """Write the Rerun recording of the notebook's run with :func:`gflab.pipeline.write_recording`
-    (parent folders created; relative paths under :data:`REPO_ROOT`). Returns the ``.rrd`` path."""
-    from gflab.pipeline import write_recording
+def export_recording(det: DetectResult, outcome: PlanOutcome, replay: ReplayResult | None, path: str | Path) -> Path:
+    """Write the Rerun recording of the notebook's run with :func:`gflab.runs.write_recording` (relative paths
+    under :data:`REPO_ROOT`). Returns the ``.rrd`` path."""
+    from gflab.runs import write_recording
 
-    p = output_path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    return write_recording(make_run(det, outcome, replay), p, top_k=top_k)
+    return write_recording(make_run(det, outcome, replay), output_path(path))
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -620,12 +607,10 @@ class Inspector:
         widget: the whole panel (VBox) to display.
     """
 
-    def __init__(self, det: "DetectResult", threshold: float = 0.1, top_k: int = 5, seed: int = 0,
-                 image_width: int = 640) -> None:
+    def __init__(self, det: DetectResult, threshold: float = 0.1, top_k: int = 8, image_width: int = 640) -> None:
         import ipywidgets as w
 
         self.det = det
-        self.seed = int(seed)
         n = max(len(det.poses), 1)
         self.threshold = w.FloatSlider(value=float(threshold), min=0.0, max=1.0, step=0.01,
                                        description="quality ≥", continuous_update=False)
@@ -704,7 +689,7 @@ class Inspector:
         import html
 
         outcome = plan_candidate(self.det, self.selected, self.candidates)
-        replay = replay_outcome(self.det, outcome, seed=self.seed)
+        replay = replay_outcome(self.det, outcome)
         self.plan_info.value = f"<pre>{html.escape(plan_text(outcome))}\n{html.escape(replay_text(replay))}</pre>"
         self.plan_plot.value = png_bytes(height_plot(replay, outcome.plan)) if replay is not None else b""
         self.last = (outcome, replay)

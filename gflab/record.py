@@ -54,23 +54,30 @@ import rerun.blueprint as rrb
 
 from gflab.errors import GflabError
 from gflab.geometry import R_to_quat_xyzw, transform_points
-from gflab.types import Capture, Grasp2D, GraspPose, JointTrajectory, ReplayResult
+from gflab.types import (Capture, Grasp2D, GraspPlan, GraspPose, JointTrajectory, ReplayFrames, ReplayResult,
+                         SceneGeometry)
 
 __all__ = [
     "STAGES", "Recorder", "default_blueprint", "entity_name",
     "log_stage", "log_sim_time", "log_capture", "log_pointcloud", "log_table_plane", "log_clusters",
     "log_maps", "log_grasps_2d", "log_grasp_pose", "log_grasp_candidates", "log_trajectory",
-    "log_joint_trajectory", "log_replay", "log_replay_result", "replay_frames_from_arrays", "log_summary",
+    "log_joint_trajectory", "log_replay", "log_replay_result", "log_summary", "record_run",
 ]
 
 #: Pipeline stages on the ``stage`` timeline.
 STAGES: dict[str, int] = {"capture": 0, "pointcloud": 1, "detect": 2, "lift": 3, "plan": 4, "replay": 5}
 
-#: Default gripper drawing (metres): finger length along -z from the tcp, pad size, palm stem.
-FINGER_LENGTH = 0.045
-FINGER_TIP = 0.008
-PAD_HALF = (0.004, 0.010, 0.012)
+#: Length of the stem drawn behind the gripper's housing face (metres; a drawing aid only).
 STEM_LENGTH = 0.06
+
+
+def _gripper_drawing() -> tuple[tuple[float, float, float], float, float]:
+    """(pad half extents (3,), fingertip z, housing-face z) of the robot declaration's gripper, tcp frame, metres."""
+    from gflab.robot.spec import robot_spec
+
+    g = robot_spec().gripper
+    half = tuple(float(v) / 2.0 for v in g.pad_size_m)
+    return half, g.pad_length_m / 2.0, -g.palm_gap_m  # type: ignore[return-value]
 
 _RANK_COLORS = np.array([[40, 220, 60], [255, 200, 0], [255, 120, 0], [230, 60, 60], [200, 60, 200],
                          [80, 140, 255]], dtype=np.uint8)
@@ -395,8 +402,9 @@ def log_grasps_2d(rec: RecLike, grasps: Sequence[Grasp2D], *, entity: str = "wor
 def _gripper_outline(width_m: float) -> list[np.ndarray]:
     """Gripper outline in the tcp frame: a U (fingers along -z, palm bar along x) and a stem."""
     w = float(width_m) / 2.0
-    u = np.array([[-w, 0, FINGER_TIP], [-w, 0, -FINGER_LENGTH], [w, 0, -FINGER_LENGTH], [w, 0, FINGER_TIP]])
-    stem = np.array([[0, 0, -FINGER_LENGTH], [0, 0, -FINGER_LENGTH - STEM_LENGTH]])
+    _, tip, palm = _gripper_drawing()
+    u = np.array([[-w, 0, tip], [-w, 0, palm], [w, 0, palm], [w, 0, tip]])
+    stem = np.array([[0, 0, palm], [0, 0, palm - STEM_LENGTH]])
     return [u, stem]
 
 
@@ -410,10 +418,11 @@ def log_grasp_pose(rec: RecLike, T_base_tcp: np.ndarray, width_m: float, *, enti
     s = _stream(rec)
     s.log(entity, _transform(T), rr.TransformAxes3D(axis_length=0.05))
     w = float(width_m) / 2.0
-    hx = PAD_HALF[0]
+    pad_half = _gripper_drawing()[0]
+    hx = pad_half[0]
     text = label or (f"grasp q={quality:.2f} w={width_m * 1000:.0f} mm" if quality is not None
                      else f"grasp w={width_m * 1000:.0f} mm")
-    s.log(f"{entity}/fingers", rr.Boxes3D(half_sizes=[PAD_HALF, PAD_HALF],
+    s.log(f"{entity}/fingers", rr.Boxes3D(half_sizes=[pad_half, pad_half],
                                           centers=[[-w - hx, 0, 0], [w + hx, 0, 0]],
                                           colors=[[40, 220, 60]], fill_mode="solid"))
     s.log(f"{entity}/outline", rr.LineStrips3D(_gripper_outline(width_m), colors=[[40, 220, 60]], radii=0.002,
@@ -524,137 +533,73 @@ def _log_geometry(s: rr.RecordingStream, entity: str, boxes: BoxGeometry | None,
               static=True)
 
 
-def log_replay(rec: RecLike, frames: Sequence[Mapping[str, Any]], *,
+def log_replay(rec: RecLike, frames: ReplayFrames, *, object_height: np.ndarray | None = None,
+               finger_gap: np.ndarray | None = None,
                link_geometry: Mapping[str, BoxGeometry] | None = None,
                link_meshes: Mapping[str, MeshGeometry] | None = None,
                object_geometry: Mapping[str, BoxGeometry] | None = None,
                object_meshes: Mapping[str, MeshGeometry] | None = None,
                robot_entity: str = "world/robot", objects_entity: str = "world/sim_objects",
                stage: int | None = STAGES["replay"]) -> int:
-    """Log a simulated replay frame by frame on the ``sim_time`` timeline (columnar, one chunk per entity).
+    """Log a simulated replay on the ``sim_time`` timeline, column by column (one chunk per entity).
 
     Args:
-        frames: one dict per sample with keys ``"t"`` (s), ``"links"`` ({name: 4×4 T_base_link}),
-            ``"objects"`` ({name: 4×4 T_base_object}) and optionally ``"q"`` ((J,) rad -> plots/joints/q<i>),
-            ``"object_height"`` (m), ``"finger_gap"`` (m), ``"rgb"`` (H×W×3 uint8 sim camera frame -> sim/camera).
-            Links/objects missing from some frames are logged only where present.
+        frames: the replay's recorded poses (:class:`gflab.types.ReplayFrames`): every link and object pose per
+            sample -> ``<robot_entity>/<link>`` and ``<objects_entity>/<object>`` transforms, joint positions ->
+            ``plots/joints/q<i>``, rendered images -> ``sim/camera``.
+        object_height, finger_gap: optional (M,) metres -> ``plots/object_height``, ``plots/finger_gap``.
         link_geometry / object_geometry: name -> [(box half-extents (3,), T_local_box 4×4), ...], static.
         link_meshes / object_meshes: name -> (vertices (V, 3) local frame, faces (F, 3)), static.
         stage: ``stage`` index stamped on every replay row (None: sim_time only).
 
     Returns:
-        The number of frames logged.
+        The number of samples logged.
     """
     s = _stream(rec)
-    n = len(frames)
+    t = np.asarray(frames.t, dtype=np.float64).reshape(-1)
+    n = len(t)
     if n == 0:
         return 0
-    t = np.array([float(f["t"]) for f in frames])
     if not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
         raise ValueError("log_replay: frame times must be finite and non-decreasing")
+    idx = _time_index(t, stage)
 
-    def poses(key: str, root: str, boxes: Mapping[str, BoxGeometry] | None,
+    def poses(names: Sequence[str], Ts: np.ndarray, root: str, boxes: Mapping[str, BoxGeometry] | None,
               meshes: Mapping[str, MeshGeometry] | None, color: Sequence[int]) -> None:
-        names: list[str] = []
-        for f in frames:
-            for k in f.get(key, {}) or {}:
-                if k not in names:
-                    names.append(k)
-        for k in names:
-            rows = [(i, f[key][k]) for i, f in enumerate(frames) if k in (f.get(key) or {})]
-            idx = np.array([i for i, _ in rows])
-            Ts = np.stack([_T(T, f"log_replay {key}[{k!r}]") for _, T in rows])
-            ent = f"{root}/{entity_name(k)}"
-            s.send_columns(ent, indexes=_time_index(t[idx], stage),
-                           columns=rr.Transform3D.columns(translation=Ts[:, :3, 3], mat3x3=Ts[:, :3, :3]))
-            _log_geometry(s, ent, (boxes or {}).get(k), (meshes or {}).get(k), color)
+        for k, name in enumerate(names):
+            Tk = np.asarray(Ts[:, k], dtype=np.float64)
+            if not np.all(np.isfinite(Tk)):
+                raise ValueError(f"log_replay: non-finite pose of {name!r}")
+            ent = f"{root}/{entity_name(name)}"
+            s.send_columns(ent, indexes=idx,
+                           columns=rr.Transform3D.columns(translation=Tk[:, :3, 3], mat3x3=Tk[:, :3, :3]))
+            _log_geometry(s, ent, (boxes or {}).get(name), (meshes or {}).get(name), color)
 
-    poses("links", robot_entity, link_geometry, link_meshes, (170, 170, 185))
-    poses("objects", objects_entity, object_geometry, object_meshes, (230, 140, 40))
-
-    if any("q" in f for f in frames):
-        rows = [(i, np.asarray(f["q"], float).reshape(-1)) for i, f in enumerate(frames) if "q" in f]
-        idx = np.array([i for i, _ in rows])
-        Q = np.stack([q for _, q in rows])
-        for j in range(Q.shape[1]):
-            _scalar_series(s, f"plots/joints/q{j}", t[idx], Q[:, j], f"q{j}", stage)
-    for key in ("object_height", "finger_gap"):
-        rows = [(i, float(f[key])) for i, f in enumerate(frames) if f.get(key) is not None]
-        if rows:
-            idx = np.array([i for i, _ in rows])
-            _scalar_series(s, f"plots/{key}", t[idx], np.array([v for _, v in rows]), key, stage)
-    for i, f in enumerate(frames):
-        if f.get("rgb") is not None:
-            s.set_time("sim_time", duration=float(t[i]))
-            if stage is not None:
-                s.set_time("stage", sequence=stage)
-            s.log("sim/camera", rr.Image(np.asarray(f["rgb"], np.uint8), color_model="RGB"))
+    poses(frames.link_names, frames.link_T, robot_entity, link_geometry, link_meshes, (170, 170, 185))
+    poses(frames.object_names, frames.object_T, objects_entity, object_geometry, object_meshes, (230, 140, 40))
+    Q = np.asarray(frames.q, dtype=np.float64).reshape(n, -1)
+    for j in range(Q.shape[1]):
+        _scalar_series(s, f"plots/joints/q{j}", t, Q[:, j], f"q{j}", stage)
+    for key, values in (("object_height", object_height), ("finger_gap", finger_gap)):
+        if values is not None:
+            v = np.asarray(values, dtype=np.float64).reshape(-1)
+            if len(v) != n:
+                raise ValueError(f"log_replay: {key} has {len(v)} samples, frames have {n}")
+            _scalar_series(s, f"plots/{key}", t, v, key, stage)
+    for ti, img in zip(np.asarray(frames.image_t, float).reshape(-1), frames.images):
+        s.set_time("sim_time", duration=float(ti))
+        if stage is not None:
+            s.set_time("stage", sequence=int(stage))
+        s.log("sim/camera", rr.Image(np.asarray(img, np.uint8), color_model="RGB"))
     return n
-
-
-def replay_frames_from_arrays(arrays: Mapping[str, Any], object_height: np.ndarray | None = None,
-                              finger_gap: np.ndarray | None = None) -> list[dict[str, Any]]:
-    """Turn columnar replay arrays (as in ``ReplayResult.extra["frames"]`` of :mod:`gflab.sim`) into the
-    per-frame dicts of :func:`log_replay`.
-
-    Args:
-        arrays: ``t`` (M,) s, ``link_names`` + ``link_T`` (M, L, 4, 4) T_base_link, ``object_names`` +
-            ``object_T`` (M, K, 4, 4) T_base_object, optionally ``q`` (M, J) rad.
-        object_height, finger_gap: optional (M,) metres.
-    """
-    t = np.asarray(arrays["t"], dtype=np.float64).reshape(-1)
-    M = len(t)
-    link_names = list(arrays.get("link_names", []))
-    object_names = list(arrays.get("object_names", []))
-    link_T = np.asarray(arrays["link_T"]) if link_names else np.zeros((M, 0, 4, 4))
-    obj_T = np.asarray(arrays["object_T"]) if object_names else np.zeros((M, 0, 4, 4))
-    if link_T.shape[:2] != (M, len(link_names)) or obj_T.shape[:2] != (M, len(object_names)):
-        raise ValueError(f"replay arrays: link_T {link_T.shape} / object_T {obj_T.shape} do not match "
-                         f"{M} frames, {len(link_names)} links, {len(object_names)} objects")
-    q = np.asarray(arrays["q"]) if arrays.get("q") is not None else None
-    frames: list[dict[str, Any]] = []
-    for i in range(M):
-        f: dict[str, Any] = {"t": float(t[i]),
-                             "links": {n: link_T[i, j] for j, n in enumerate(link_names)},
-                             "objects": {n: obj_T[i, j] for j, n in enumerate(object_names)}}
-        if q is not None:
-            f["q"] = q[i]
-        if object_height is not None:
-            f["object_height"] = float(object_height[i])
-        if finger_gap is not None:
-            f["finger_gap"] = float(finger_gap[i])
-        frames.append(f)
-    return frames
 
 
 def log_replay_result(rec: RecLike, result: ReplayResult, **kw: Any) -> int:
-    """:func:`log_replay` from a :class:`gflab.types.ReplayResult` whose ``extra["frames"]`` holds the
-    columnar arrays of :func:`replay_frames_from_arrays`; rendered ``extra["images"]`` (with
-    ``extra["image_t"]``, s) go to ``sim/camera``. ``kw`` are passed on (geometry, entities, stage).
-
-    Returns:
-        The number of frames logged.
-    """
-    arrays = (result.extra or {}).get("frames")
-    if arrays is None:
-        raise ValueError("log_replay_result: result.extra has no 'frames' arrays")
-    n_t = len(np.asarray(arrays["t"]).reshape(-1))
-    oh = result.object_height if len(result.object_height) == n_t else None
-    fg = result.finger_gap if len(result.finger_gap) == n_t else None
-    frames = replay_frames_from_arrays(arrays, oh, fg)
-    n = log_replay(rec, frames, **kw)
-    extra = result.extra or {}
-    images = extra.get("images", arrays.get("images"))
-    image_t = extra.get("image_t", arrays.get("image_t"))
-    if images is not None and image_t is not None:
-        s = _stream(rec)
-        stage = kw.get("stage", STAGES["replay"])
-        for ti, img in zip(image_t, images):
-            s.set_time("sim_time", duration=float(ti))
-            if stage is not None:
-                s.set_time("stage", sequence=int(stage))
-            s.log("sim/camera", rr.Image(np.asarray(img, np.uint8), color_model="RGB"))
-    return n
+    """:func:`log_replay` of a :class:`gflab.types.ReplayResult` (its frames, object height and finger gap);
+    ``kw`` are passed on (geometry, entities, stage). Returns the number of samples logged (0 without frames)."""
+    if result.frames is None:
+        return 0
+    return log_replay(rec, result.frames, object_height=result.object_height, finger_gap=result.finger_gap, **kw)
 
 
 # ------------------------------------------------------------------------------------------------------
@@ -732,3 +677,57 @@ def default_blueprint() -> rrb.Blueprint:
         rrb.TimePanel(timeline="sim_time"),
         collapse_panels=False,
     )
+
+
+# ------------------------------------------------------------------------------------------------------
+# the recording of a run
+# ------------------------------------------------------------------------------------------------------
+def record_run(path: str | os.PathLike[str], *, name: str, geometry: SceneGeometry, capture: Capture | None,
+               T_base_camera: np.ndarray | None, candidates: Sequence[GraspPose],
+               maps: Mapping[str, np.ndarray] | None = None, plan: GraspPlan | None = None,
+               chosen: GraspPose | None = None, replay: ReplayResult | None = None,
+               summary: Mapping[str, Any] | None = None) -> Path:
+    """Log every stage of a run into one recording and save it to ``path`` (atomically).
+
+    Args:
+        name: the recording's name (the scene).
+        geometry: cloud, table and objects in the base frame.
+        capture: the capture (camera image and depth), or None when it is not at hand (e.g. a replay of a run
+            whose capture folder moved).
+        T_base_camera: the camera pose in the base frame (identity when None).
+        candidates: the ranked 6-DoF candidates (their image rectangles go on the camera image).
+        maps: the detector's ``quality``/``angle``/``width`` maps.
+        plan, chosen: the executed plan and the candidate it was made for.
+        replay: the physics replay.
+        summary: a (nested) dict shown as the recording's summary document.
+    """
+    from gflab.robot.kinematics import get_robot
+
+    rec = Recorder(recording_name=f"gflab grasp {name}")
+    T = np.eye(4) if T_base_camera is None else np.asarray(T_base_camera, float)
+    log_stage(rec, "capture")
+    if capture is not None:
+        log_capture(rec, capture, T_base_camera=T, jpeg_quality=90)
+    log_stage(rec, "pointcloud")
+    log_pointcloud(rec, geometry.points, geometry.colors)
+    if geometry.table_normal is not None and geometry.table_origin is not None:
+        log_table_plane(rec, geometry.table_normal, geometry.table_origin)
+    log_clusters(rec, list(geometry.object_points))
+    log_stage(rec, "detect")
+    if maps:
+        log_maps(rec, {k: v for k, v in maps.items() if k in ("quality", "angle", "width")})
+    log_grasps_2d(rec, [p.grasp2d for p in candidates])
+    log_stage(rec, "lift")
+    if candidates:
+        log_grasp_candidates(rec, list(candidates))
+    robot = get_robot()
+    if plan is not None:
+        log_grasp_pose(rec, plan.T_base_tcp, plan.width_m, quality=None if chosen is None else chosen.quality)
+        log_stage(rec, "plan")
+        log_joint_trajectory(rec, plan.trajectory, np.array([robot.fk(q)[:3, 3] for q in plan.trajectory.q]))
+    if replay is not None and replay.frames is not None:
+        log_stage(rec, "replay")
+        log_replay_result(rec, replay, link_geometry=robot.spec.link_boxes())
+    if summary:
+        log_summary(rec, summary)
+    return rec.save(path)

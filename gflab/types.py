@@ -16,9 +16,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from gflab.grasp.predictor import PredictionResult
+    from gflab.pointcloud.scene import SceneCloud
 
 
 def wrap_angle(theta: float) -> float:
@@ -251,6 +255,45 @@ class GraspPlan:
     lift_m: float
 
 
+@dataclass(frozen=True, eq=False)
+class ReplayFrames:
+    """What a physics replay recorded, as columns over M recorded samples (base frame, SI units).
+
+    Attributes:
+        t: (M,) trajectory time of each sample, s (0 = trajectory start).
+        q: (M, D) positions of all active joints of the simulated robot (arm then fingers), rad / m.
+        joint_names: (D,) names of those joints.
+        link_names: (L,) robot link names; link_T: (M, L, 4, 4) ``T_base_link``.
+        object_names: (K,) object names; object_T: (M, K, 4, 4) ``T_base_object``.
+        tcp_T: (M, 4, 4) ``T_base_tcp``.
+        images: rendered RGB frames (H×W×3 uint8) of the sim camera, when rendered; image_t: (len(images),) s.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    joint_names: tuple[str, ...]
+    link_names: tuple[str, ...]
+    link_T: np.ndarray
+    object_names: tuple[str, ...]
+    object_T: np.ndarray
+    tcp_T: np.ndarray
+    images: tuple[np.ndarray, ...] = ()
+    image_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def __post_init__(self) -> None:
+        M = len(np.asarray(self.t).reshape(-1))
+        L, K = len(self.link_names), len(self.object_names)
+        for name, arr, shape in (("link_T", self.link_T, (M, L, 4, 4)), ("object_T", self.object_T, (M, K, 4, 4)),
+                                 ("tcp_T", self.tcp_T, (M, 4, 4))):
+            if np.shape(arr) != shape:
+                raise ValueError(f"ReplayFrames.{name}: expected shape {shape}, got {np.shape(arr)}")
+        if np.shape(self.q)[:1] != (M,) or len(self.images) != len(np.asarray(self.image_t).reshape(-1)):
+            raise ValueError("ReplayFrames: q needs one row per sample and image_t one time per image")
+
+    def __len__(self) -> int:
+        return int(len(self.t))
+
+
 @dataclass(frozen=True)
 class ReplayResult:
     """Outcome of a physics replay of a grasp plan.
@@ -261,8 +304,10 @@ class ReplayResult:
         t: (N,) sim time of the logged samples, seconds.
         object_height: (N,) grasped object's centre height above its start, metres.
         finger_gap: (N,) distance between the finger pads, metres.
-        reason: short text, e.g. "ok", "slipped", "not lifted".
+        reason: the judge's outcome (:data:`gflab.sim.judge.REPLAY_OUTCOMES`), e.g. "ok", "slipped", "not lifted".
         object_id: which object the grasp targeted (scene id), if known.
+        frames: the recorded poses (for the recording), or None.
+        extra: scalar diagnostics of the trial (see :func:`gflab.sim.replay.replay_plan`).
     """
 
     success: bool
@@ -272,4 +317,167 @@ class ReplayResult:
     finger_gap: np.ndarray
     reason: str = "ok"
     object_id: str | None = None
+    frames: ReplayFrames | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True, eq=False)
+class SceneGeometry:
+    """The scene as planning, the simulator and the recording see it: points, table and objects in the base frame.
+
+    Made from a detection (:meth:`DetectResult.geometry`) and saved in a run folder (``geometry.npz``, see
+    :mod:`gflab.runs`), so a replay needs neither the weights nor a new detection.
+
+    Attributes:
+        points: (N, 3) the downsampled cloud, base frame, metres; colors: (N, 3) RGB in [0, 1].
+        table_normal: (3,) unit normal of the table plane (up), base frame, or None when no table was found.
+        table_origin: (3,) a point on the table plane, base frame, or None.
+        object_names: one name per object cluster (``cluster_<id>``).
+        object_points: per object, (M_i, 3) its visible points, base frame.
+    """
+
+    points: np.ndarray
+    colors: np.ndarray
+    table_normal: np.ndarray | None
+    table_origin: np.ndarray | None
+    object_names: tuple[str, ...] = ()
+    object_points: tuple[np.ndarray, ...] = ()
+
+    def __post_init__(self) -> None:
+        if len(self.object_names) != len(self.object_points):
+            raise ValueError("SceneGeometry: one name per object point set")
+
+    @property
+    def table_offset(self) -> float:
+        """``n · p`` of the table plane (its height along its normal, metres); 0 without a table."""
+        if self.table_normal is None or self.table_origin is None:
+            return 0.0
+        return float(np.asarray(self.table_normal) @ np.asarray(self.table_origin))
+
+
+@dataclass(frozen=True)
+class PlanAttempt:
+    """One candidate tried by the planner.
+
+    Attributes:
+        rank: the candidate's 1-based rank.
+        ok: it gave a plan.
+        reason: why not ("reach", "ik", "collision", "gripper collides"), None when ok.
+        error: the planner's message, None when ok.
+    """
+
+    rank: int
+    ok: bool
+    reason: str | None = None
+    error: str | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``attempts`` record of ``grasp.json``."""
+        d: dict[str, Any] = {"rank": self.rank, "ok": self.ok}
+        if not self.ok:
+            d.update(reason=self.reason, error=self.error)
+        return d
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> "PlanAttempt":
+        """Inverse of :meth:`to_json`."""
+        return cls(int(d["rank"]), bool(d["ok"]), d.get("reason"), d.get("error"))
+
+
+Mounting = Literal["capture", "virtual", "none"]
+
+
+@dataclass(frozen=True, eq=False)
+class DetectResult:
+    """Everything the detection half of the chain produced (best candidate first).
+
+    Attributes:
+        capture: the capture.
+        cloud: its scene cloud (camera frame; ``T_base_camera`` set once a mounting is known).
+        prediction: the detector's maps and ranked image grasps.
+        poses: the lifted 6-DoF candidates, collision-free ones first, each group in quality order.
+        collision_free: per pose, whether the gripper check found it free.
+        T_base_camera: 4×4 camera pose in the base frame (the capture's, or the virtual mounting), or None.
+        mounting: "capture" (calibrated), "virtual" (placed by gflab) or "none" (no candidate to place it for).
+        weights: the checkpoint used, or "<in-memory>" for a predictor object.
+        timings: seconds per stage so far.
+    """
+
+    capture: Capture
+    cloud: "SceneCloud"
+    prediction: "PredictionResult"
+    poses: tuple[GraspPose, ...]
+    collision_free: tuple[bool, ...]
+    T_base_camera: np.ndarray | None
+    mounting: Mounting
+    weights: str
+    timings: dict[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "poses", tuple(self.poses))
+        object.__setattr__(self, "collision_free", tuple(bool(f) for f in self.collision_free))
+        if len(self.poses) != len(self.collision_free):
+            raise ValueError("DetectResult: one collision flag per pose")
+
+    def rebased(self, T_base_camera: np.ndarray) -> "DetectResult":
+        """The same detection with the robot base at ``T_base_camera`` (4×4): every ``T_base_tcp`` and the cloud's
+        base frame follow; the camera-frame poses are unchanged."""
+        import dataclasses
+
+        T = np.asarray(T_base_camera, dtype=np.float64)
+        poses = tuple(dataclasses.replace(p, T_base_tcp=T @ p.T_camera_tcp) for p in self.poses)
+        return dataclasses.replace(self, T_base_camera=T, poses=poses,
+                                   cloud=dataclasses.replace(self.cloud, T_base_camera=T))
+
+    def reordered(self, order: "list[int]") -> "DetectResult":
+        """The detection with only the poses ``order`` (indices into :attr:`poses`), in that order."""
+        import dataclasses
+
+        return dataclasses.replace(self, poses=tuple(self.poses[i] for i in order),
+                                   collision_free=tuple(self.collision_free[i] for i in order))
+
+    def geometry(self) -> SceneGeometry:
+        """The scene in the base frame (identity mounting when there is none)."""
+        from gflab.geometry import transform_points
+
+        T = np.eye(4) if self.T_base_camera is None else np.asarray(self.T_base_camera, float)
+        plane = self.cloud.plane.transformed(T) if self.cloud.plane is not None else None
+        n = o = None
+        if plane is not None:
+            n = np.asarray(plane.normal, float)
+            o = np.asarray(plane.origin, float)
+            if n[2] < 0:
+                n = -n
+        return SceneGeometry(points=transform_points(T, self.cloud.points), colors=np.asarray(self.cloud.colors),
+                             table_normal=n, table_origin=o,
+                             object_names=tuple(f"cluster_{c.id}" for c in self.cloud.clusters),
+                             object_points=tuple(transform_points(T, np.asarray(c.points, float))
+                                                 for c in self.cloud.clusters))
+
+
+@dataclass(frozen=True, eq=False)
+class GraspRun:
+    """The outcome of the whole chain (:func:`gflab.pipeline.run_grasp`).
+
+    Attributes:
+        detect: the detection, re-based on the mounting the plan was made for.
+        plan: the executed plan, or None.
+        chosen_rank: 1-based rank of the planned candidate, or None.
+        replay: the physics replay, or None (``--no-sim``).
+        attempts: every candidate the planner tried, in order.
+        timings: seconds per stage.
+        out_dir: the run folder, once written.
+    """
+
+    detect: DetectResult
+    plan: GraspPlan | None
+    chosen_rank: int | None
+    replay: ReplayResult | None
+    attempts: tuple[PlanAttempt, ...] = ()
+    timings: dict[str, float] = field(default_factory=dict)
+    out_dir: str | None = None
+
+    @property
+    def chosen_pose(self) -> GraspPose | None:
+        """The planned candidate."""
+        return None if self.chosen_rank is None else self.detect.poses[self.chosen_rank - 1]

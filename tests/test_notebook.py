@@ -101,14 +101,11 @@ def executed(tmp_path_factory):
     return _execute(tmp_path_factory.mktemp("notebook"))
 
 
-ORACLE_PRELUDE = f"""
-import sys
-from pathlib import Path
-sys.path.insert(0, {str(REPO / "tests")!r})
-from test_pipeline import OraclePredictor
+ORACLE_PRELUDE = """
+from gflab.grasp.reference import ReferencePredictor
 import gflab.pipeline as _pipeline
 _run_detect = _pipeline.run_detect
-_pipeline.run_detect = lambda d, **kw: _run_detect(d, **{{**kw, "predictor": OraclePredictor(Path(d))}})
+_pipeline.run_detect = lambda d, **kw: _run_detect(d, **{**kw, "predictor": ReferencePredictor()})
 """
 
 
@@ -162,11 +159,10 @@ def test_notebook_with_candidates_plans_replays_and_plots(tmp_path):
 
 @pytest.fixture(scope="module")
 def oracle_det():
-    from test_pipeline import OraclePredictor
-
+    from gflab.grasp.reference import ReferencePredictor
     from gflab.pipeline import run_detect
 
-    det = run_detect(SCENE, predictor=OraclePredictor(SCENE), top_k=5)
+    det = run_detect(SCENE, predictor=ReferencePredictor(), top_k=5)
     assert len(det.poses) >= 3
     return det
 
@@ -240,7 +236,7 @@ def test_inspector_sliders_follow_threshold_and_candidate(oracle_det):
     ins.candidate.value = 2
     assert ins.selected == 1 and ins.overlay.value != before
     assert "candidate #2" in ins.pose.value and "T_base_tcp" in ins.pose.value
-    ins.threshold.value = 0.95  # the oracle's grasps all have quality 0.9
+    ins.threshold.value = 0.995  # the reference grasps have qualities 0.99, 0.98, ...
     assert ins.candidates == [] and ins.selected is None and ins.candidate.max == 1
     assert "no grasp" in ins.status.value and "no grasp candidate" in ins.pose.value
     ins.plan_button.click()  # what a user's press does; with nothing selected there is nothing to plan
@@ -258,11 +254,11 @@ def test_plan_candidate_maps_ranks_and_replays(oracle_det, tmp_path):
     det = oracle_det
     assert "width_m = " in pose_text(det, 0) and pose_text(det, None).startswith("no grasp")
     first = plan_candidate(det, 0)
-    assert first.plan is not None and first.attempts[0]["rank"] == 1
+    assert first.plan is not None and first.attempts[0].rank == 1
     # plan a later candidate first: its rank (in det.poses) is reported, not its place in the try order
     k = first.rank - 1
     sel = plan_candidate(det, k)
-    assert sel.rank == k + 1 and sel.attempts == [{"rank": k + 1, "ok": True}] and sel.order[0] == k
+    assert sel.rank == k + 1 and [a.to_json() for a in sel.attempts] == [{"rank": k + 1, "ok": True}] and sel.order[0] == k
     assert np.allclose(sel.plan.T_base_tcp, first.plan.T_base_tcp)
     txt = plan_text(sel)
     assert f"candidate #{k + 1}" in txt and all(p in txt for p in ("approach", "close", "lift"))
@@ -270,10 +266,9 @@ def test_plan_candidate_maps_ranks_and_replays(oracle_det, tmp_path):
     assert rep is not None and rep.extra["object_source"] == "scene.json"
     # the same replay as the pipeline's (replays are deterministic within a process); the verdict itself is
     # test_pipeline's business
-    from gflab.pipeline import sim_objects_for
-    from gflab.sim.replay import replay_plan
+    from gflab.pipeline import replay
 
-    ref = replay_plan(sel.plan, sim_objects_for(det)[0], seed=0)
+    ref = replay(sel.det, sel.plan)
     assert (rep.success, rep.reason, rep.object_id) == (ref.success, ref.reason, ref.object_id)
     assert rep.lift_height_m == pytest.approx(ref.lift_height_m, abs=1e-9)
     assert replay_text(rep).startswith(f"replay: {'SUCCESS' if ref.success else 'FAILED'} ({ref.reason})")
@@ -289,7 +284,7 @@ def test_no_grasp_path_still_exports(oracle_det, tmp_path):
     from gflab.notebook import cloud_panel, export_recording, overlay_image, plan_candidate, plan_text, \
         replay_outcome, replay_text
 
-    det = dataclasses.replace(oracle_det, poses=[], collision_free=[])
+    det = dataclasses.replace(oracle_det, poses=(), collision_free=())
     out = plan_candidate(det, None)
     assert out.plan is None and plan_text(out) == "plan: no grasp candidate to plan"
     rep = replay_outcome(det, out)

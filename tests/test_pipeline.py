@@ -1,14 +1,14 @@
 """End-to-end chain tests: capture → cloud → grasps → 6-DoF → plan → replay → outputs.
 
-The chain is exercised with an *oracle* predictor that returns the sample's reference grasps projected into the
-image (so the test checks lifting, planning, replay and outputs independently of any model's accuracy), and with the
-shipped weights through the real CLI.
+The chain is exercised with the reference (oracle) predictor that returns the sample's reference grasps projected into
+the image (so the test checks lifting, planning, replay and outputs independently of any model's accuracy), and with
+the shipped weights through the real CLI in a subprocess.
 """
 
 from __future__ import annotations
 
 import json
-import math
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -16,44 +16,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gflab.geometry import inv_T, transform_points
-from gflab.types import Grasp2D
+from gflab.grasp.reference import ReferencePredictor
 
 REPO = Path(__file__).resolve().parents[1]
 SCENE = REPO / "samples" / "scene01"
-
-
-class OraclePredictor:
-    """Stands in for GraspPredictor: projects scene.json's reference grasps (base frame) into the image."""
-
-    def __init__(self, capture_dir: Path, n: int = 10) -> None:
-        self.doc = json.loads((capture_dir / "scene.json").read_text())
-        self.n = n
-
-    def set_capture(self, capture, cloud=None, policy=None):
-        self.capture = capture
-
-    def predict(self, top_k=5, **_):
-        from gflab.grasp.predictor import ImageTransform, PredictionResult
-
-        cap = self.capture
-        T_cam_base = inv_T(cap.T_base_camera)
-        K = cap.intrinsics
-        out = []
-        for o in self.doc["objects"]:
-            for g in o["grasps_base"][:3]:
-                c = np.asarray(g["center"], float)
-                a = np.asarray(g["axis"], float) * g["width"] / 2
-                ends = transform_points(T_cam_base, np.stack([c - a, c + a]))
-                uv = K.project(ends)
-                d = uv[1] - uv[0]
-                out.append(Grasp2D(tuple(uv.mean(axis=0)), math.atan2(d[1], d[0]), float(np.hypot(*d)),
-                                   10.0, quality=0.9))
-        z = np.zeros((8, 8), np.float32)
-        maps = {"quality": z, "cos": z, "sin": z, "width": z, "angle": z, "width_px": z}
-        tf = ImageTransform(scale=1.0, offset=(0.0, 0.0), original_size=cap.shape, model_size=(8, 8),
-                            crop_box=(0, 0, cap.shape[1], cap.shape[0]))
-        return PredictionResult(out[: max(top_k, 1)], maps, tf, out[: max(top_k, 1)])
 
 
 @pytest.fixture(scope="module")
@@ -61,12 +27,12 @@ def oracle_run(tmp_path_factory):
     from gflab.pipeline import run_grasp
 
     out = tmp_path_factory.mktemp("run") / "scene01"
-    return run_grasp(SCENE, out=out, predictor=OraclePredictor(SCENE), verbose=False, top_k=5), out
+    return run_grasp(SCENE, out=out, predictor=ReferencePredictor(), verbose=False, top_k=5), out
 
 
 def test_chain_writes_all_outputs(oracle_run):
     run, out = oracle_run
-    for f in ("grasp.json", "trajectory.npz", "overlay.png", "run.rrd", "maps.npz"):
+    for f in ("grasp.json", "trajectory.npz", "geometry.npz", "overlay.png", "run.rrd", "maps.npz"):
         assert (out / f).exists(), f
     doc = json.loads((out / "grasp.json").read_text())
     assert doc["mounting"] == "capture"
@@ -102,7 +68,7 @@ def test_recording_has_stages_and_sim_frames(oracle_run):
     norm = {e.lstrip("/") for e in entities}
     for e in ("world/camera/image", "world/points", "world/grasp/best", "world/plan/tcp_path", "maps/quality"):
         assert any(n == e or n.startswith(e + "/") for n in norm), (e, sorted(norm)[:40])
-    n_frames = len(run.replay.extra["frames"]["t"])
+    n_frames = len(run.replay.frames)
     link_rows = [v for k, v in sim_rows.items() if k.count("/") == 3]  # /world/robot/<link>: one pose per frame
     assert link_rows and all(v == n_frames for v in link_rows), (n_frames, dict(sim_rows))
     r = subprocess.run([str(Path(sys.executable).parent / "rerun"), "rrd", "verify", str(out / "run.rrd")],
@@ -113,5 +79,46 @@ def test_recording_has_stages_and_sim_frames(oracle_run):
 def test_bad_scene_dir_is_a_clean_error(tmp_path):
     r = subprocess.run([str(Path(sys.executable).parent / "gflab"), "grasp", str(tmp_path / "nope")],
                        capture_output=True, text=True, timeout=120)
-    assert r.returncode != 0
+    assert r.returncode == 1
     assert "nope" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_top_k_bounds_the_candidates(oracle_run, tmp_path):
+    from gflab.pipeline import run_detect
+
+    det = run_detect(SCENE, predictor=ReferencePredictor(per_object=5), top_k=2)
+    assert len(det.poses) == 2 and len(det.collision_free) == 2
+    run, _ = oracle_run
+    assert len(run.detect.poses) <= 5 and all(a.rank <= 5 for a in run.attempts)
+
+
+def test_replay_needs_only_the_run_folder(oracle_run, tmp_path):
+    """`gflab replay` rebuilds the scene from geometry.npz and the plan from trajectory.npz: it runs with the capture
+    folder gone and no weights, and gives the same verdict as the chain (a replay is deterministic)."""
+    from gflab.pipeline import replay_run
+    from gflab.runs import load_run
+
+    run, out = oracle_run
+    copy = tmp_path / "run"
+    shutil.copytree(out, copy)
+    doc = json.loads((copy / "grasp.json").read_text())
+    doc["scene"] = str(tmp_path / "moved-away")  # the capture is not at hand any more
+    doc["mounting"] = "virtual"  # so the objects come from the saved clusters, not scene.json
+    (copy / "grasp.json").write_text(json.dumps(doc))
+    saved = load_run(copy)
+    assert len(saved.geometry.object_points) == len(run.detect.cloud.clusters)
+    np.testing.assert_allclose(saved.plan.trajectory.q, run.plan.trajectory.q)
+    result = replay_run(copy, verbose=False)
+    assert json.loads((copy / "grasp.json").read_text())["sim"]["success"] == result.success
+    assert (copy / "run.rrd").stat().st_size > 0
+
+
+def test_cli_grasp_on_the_bundled_sample(tmp_path):
+    """`gflab grasp samples/scene01` with the shipped weights, as a user runs it: exit 0 and a complete run folder."""
+    out = tmp_path / "run"
+    r = subprocess.run([str(Path(sys.executable).parent / "gflab"), "grasp", str(SCENE), "--out", str(out)],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    doc = json.loads((out / "grasp.json").read_text())
+    assert doc["chosen"] is not None and doc["sim"] is not None and doc["weights"].endswith(".pt")
+    assert "SUCCESS" in r.stdout or "FAILED" in r.stdout

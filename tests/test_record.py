@@ -17,7 +17,7 @@ from rerun.chunk import RrdReader  # noqa: E402
 from gflab import record  # noqa: E402
 from gflab.errors import GflabError  # noqa: E402
 from gflab.geometry import look_at, make_T, rot_z  # noqa: E402
-from gflab.types import CameraIntrinsics, Capture, Grasp2D, GraspPose  # noqa: E402
+from gflab.types import CameraIntrinsics, Capture, Grasp2D, GraspPose, ReplayFrames, ReplayResult  # noqa: E402
 
 N_FRAMES = 37
 LINKS = ["base_link", "link1", "link2", "link3", "link4", "link5", "link6", "finger left"]
@@ -33,14 +33,15 @@ def _fake_capture(H: int = 48, W: int = 64) -> Capture:
     return Capture(color, depth, intr, T_base_camera=look_at([0.3, 0.0, 0.6], [0.3, 0.0, 0.0]))
 
 
-def _fake_frames(n: int = N_FRAMES) -> list[dict]:
-    frames = []
-    for i in range(n):
-        t = i * 0.01
-        links = {name: make_T(rot_z(0.1 * i + j), [0.05 * j, 0.0, 0.1 * j]) for j, name in enumerate(LINKS)}
-        frames.append({"t": t, "links": links, "objects": {"obj 0": make_T(p=[0.3, 0.0, 0.02 + 0.001 * i])},
-                       "q": np.full(6, 0.01 * i), "object_height": 0.001 * i, "finger_gap": 0.05})
-    return frames
+def _fake_frames(n: int = N_FRAMES, n_images: int = 0) -> ReplayFrames:
+    t = np.arange(n) * 0.01
+    link_T = np.stack([[make_T(rot_z(0.1 * i + j), [0.05 * j, 0.0, 0.1 * j]) for j in range(len(LINKS))]
+                       for i in range(n)])
+    object_T = np.stack([[make_T(p=[0.3, 0.0, 0.02 + 0.001 * i])] for i in range(n)])
+    return ReplayFrames(t=t, q=np.stack([np.full(6, 0.01 * i) for i in range(n)]), joint_names=tuple(f"j{k}" for k in range(6)),
+                        link_names=tuple(LINKS), link_T=link_T, object_names=("obj 0",), object_T=object_T,
+                        tcp_T=link_T[:, -1].copy(), images=tuple(np.zeros((8, 8, 3), np.uint8) for _ in range(n_images)),
+                        image_t=np.linspace(0.0, 0.1, n_images))
 
 
 def _write_run(path: Path) -> record.Recorder:
@@ -71,7 +72,8 @@ def _write_run(path: Path) -> record.Recorder:
     geom = {"link1": [(np.array([0.02, 0.02, 0.1]), make_T(rot_z(0.5), [0, 0, 0.1]))]}
     mesh = {"obj 0": (np.array([[0, 0, 0], [0.02, 0, 0], [0, 0.02, 0], [0, 0, 0.02]], float),
                       np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]]))}
-    assert record.log_replay(rec, _fake_frames(), link_geometry=geom, object_meshes=mesh) == N_FRAMES
+    assert record.log_replay(rec, _fake_frames(), object_height=0.001 * np.arange(N_FRAMES),
+                             finger_gap=np.full(N_FRAMES, 0.05), link_geometry=geom, object_meshes=mesh) == N_FRAMES
     record.log_summary(rec, {"best": {"quality": 0.93, "center": (32, 24)}, "sim": {"success": True}})
     rec.save(path)
     return rec
@@ -132,7 +134,7 @@ def test_transform_round_trip(run_rrd: Path) -> None:
     row = int(np.argmin(np.abs(np.array(times) - 0.05)))
     mat = np.array(rb.column("Transform3D:mat3x3").to_pylist()[row][0]).reshape(3, 3, order="F")
     trans = np.array(rb.column("Transform3D:translation").to_pylist()[row][0])
-    T = _fake_frames()[5]["links"]["link2"]
+    T = _fake_frames().link_T[5, LINKS.index("link2")]
     np.testing.assert_allclose(mat, T[:3, :3], atol=1e-6)
     np.testing.assert_allclose(trans, T[:3, 3], atol=1e-6)
     assert set(rb.column("stage").to_pylist()) == {record.STAGES["replay"]}
@@ -192,16 +194,9 @@ def test_summary_markdown() -> None:
 
 
 def test_replay_result_adapter(tmp_path: Path) -> None:
-    """The columnar arrays of gflab.sim's ReplayResult log the same frames as the per-frame dicts."""
-    from gflab.types import ReplayResult
-
-    fr = _fake_frames(12)
-    arrays = {"t": np.array([f["t"] for f in fr]), "q": np.stack([f["q"] for f in fr]),
-              "link_names": LINKS, "link_T": np.stack([[f["links"][n] for n in LINKS] for f in fr]),
-              "object_names": ["obj 0"], "object_T": np.stack([[f["objects"]["obj 0"]] for f in fr])}
-    res = ReplayResult(True, 0.05, arrays["t"], np.linspace(0, 0.05, 12), np.full(12, 0.04),
-                       extra={"frames": arrays, "images": [np.zeros((8, 8, 3), np.uint8)] * 2,
-                              "image_t": np.array([0.0, 0.1])})
+    """A ReplayResult's frames, object height, finger gap and rendered images all reach the recording."""
+    fr = _fake_frames(12, n_images=2)
+    res = ReplayResult(True, 0.05, fr.t, np.linspace(0, 0.05, 12), np.full(12, 0.04), frames=fr)
     rec = record.Recorder()
     assert record.log_replay_result(rec, res) == 12
     rec.save(tmp_path / "r.rrd")

@@ -1,13 +1,13 @@
 """A box model of the parallel-jaw gripper, its collision check against the scene, and collision-aware ranking.
 
-The model, in the tcp frame (z = approach, x = closing direction, origin between the pads at mid-height), follows
-:mod:`gflab.robot.description` (EG2-4C2-like) when it is installed:
+The model, in the tcp frame (z = approach, x = closing direction, origin between the pads at mid-height), is the
+gripper of the robot declaration (:class:`gflab.robot.spec.GripperSpec`; the RM65-B's EG2-4C2-like gripper):
 
 - two **fingers**: boxes of the pad's thickness (x) and width (y), inner faces at ``x = ±opening/2``, from the
   pad tips (``z = +pad_z/2``) back to the housing (``z = -palm_gap``) — the pads plus the finger links;
 - the **palm** (housing): a box ``palm_size`` centred on the z axis, from ``z = -palm_gap`` back.
 
-``opening = min(width_m + 2 · clearance, stroke)`` (the fingers open a little wider than the object).
+``opening = min(width_m + open_margin, stroke)``: the opening the planner commands and the simulator drives.
 
 A grasp collides when more than ``max_points`` scene points (the downsampled :class:`SceneCloud` cloud, camera
 frame) lie inside the boxes, or when a box corner is below the table plane. Points strictly between the fingers
@@ -26,6 +26,7 @@ from gflab.types import GraspPose
 
 if TYPE_CHECKING:  # pragma: no cover
     from gflab.pointcloud.plane import TablePlane
+    from gflab.robot.spec import GripperSpec
     from gflab.pointcloud.scene import SceneCloud
 
 
@@ -38,30 +39,32 @@ class GripperModel:
         pad_size: (x thickness, y width, z length) of a finger pad.
         palm_size: (x, y, z) of the housing box.
         palm_gap: distance from the tcp back (−z) to the housing's face.
-        clearance: extra opening on each side beyond the grasp width at approach.
+        open_margin: the jaw opens this much wider than the grasp width (both sides together).
     """
 
-    stroke: float = 0.085
-    pad_size: tuple[float, float, float] = (0.008, 0.018, 0.040)
-    palm_size: tuple[float, float, float] = (0.090, 0.0256, 0.097)
-    palm_gap: float = 0.028
-    clearance: float = 0.005
+    stroke: float
+    pad_size: tuple[float, float, float]
+    palm_size: tuple[float, float, float]
+    palm_gap: float
+    open_margin: float
+
+    @classmethod
+    def from_spec(cls, g: "GripperSpec") -> "GripperModel":
+        """The boxes of a gripper declaration."""
+        return cls(stroke=float(g.stroke_m), pad_size=tuple(float(v) for v in g.pad_size_m),
+                   palm_size=tuple(float(v) for v in g.housing_size_m), palm_gap=g.palm_gap_m,
+                   open_margin=float(g.open_margin_m))
 
     @classmethod
     def default(cls) -> "GripperModel":
-        """The robot description's gripper (``gflab.robot.description``), or the class defaults without it."""
-        try:
-            from gflab.robot import description as D
+        """The gripper of the default robot (:func:`gflab.robot.spec.robot_spec`)."""
+        from gflab.robot.spec import robot_spec
 
-            return cls(stroke=float(D.GRIPPER_STROKE_M), pad_size=tuple(float(v) for v in D.PAD_SIZE_M),
-                       palm_size=tuple(float(v) for v in D.HOUSING_SIZE_M),
-                       palm_gap=float(D.TCP_IN_GRIPPER_M - D.HOUSING_SIZE_M[2]))
-        except (ImportError, AttributeError):
-            return cls()
+        return cls.from_spec(robot_spec().gripper)
 
     def opening(self, width_m: float) -> float:
-        """Pad opening used for a grasp of ``width_m``: ``min(width_m + 2·clearance, stroke)``."""
-        return float(min(width_m + 2.0 * self.clearance, self.stroke))
+        """Pad opening used for a grasp of ``width_m``: ``min(width_m + open_margin, stroke)`` (as the planner)."""
+        return float(min(max(float(width_m), 0.0) + self.open_margin, self.stroke))
 
     def boxes(self, opening: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """name → (centre (3,), half extents (3,)) of the finger and palm boxes in the tcp frame."""

@@ -24,8 +24,7 @@ Rules (all in the camera frame, metres; ``n`` = table normal towards the camera,
    ``T_base_camera``, otherwise ``T_base_tcp = T_camera_tcp`` (identity mounting placeholder; the pipeline
    replaces it with the virtual mounting of :mod:`gflab.robot.mounting`).
 
-The gripper's stroke and pad length come from :mod:`gflab.robot.description` when it is installed
-(``GRIPPER_STROKE_M``, ``PAD_SIZE_M``), else 0.085 m and 0.04 m.
+The gripper's stroke and pad length come from the robot declaration (:func:`gflab.robot.spec.robot_spec`).
 """
 
 from __future__ import annotations
@@ -42,28 +41,18 @@ if TYPE_CHECKING:  # pragma: no cover
     from gflab.pointcloud.plane import TablePlane
     from gflab.pointcloud.scene import SceneCloud
 
-FALLBACK_STROKE_M = 0.085
-FALLBACK_PAD_LENGTH_M = 0.04
-
-
 def gripper_stroke() -> float:
-    """Max jaw opening, metres: ``gflab.robot.description.GRIPPER_STROKE_M`` or 0.085 m."""
-    try:
-        from gflab.robot.description import GRIPPER_STROKE_M
+    """Max jaw opening of the robot declaration's gripper, metres."""
+    from gflab.robot.spec import robot_spec
 
-        return float(GRIPPER_STROKE_M)
-    except (ImportError, AttributeError):
-        return FALLBACK_STROKE_M
+    return float(robot_spec().gripper.stroke_m)
 
 
 def pad_length() -> float:
-    """Finger pad length along the approach, metres: ``PAD_SIZE_M[2]`` of the robot description or 0.04 m."""
-    try:
-        from gflab.robot.description import PAD_SIZE_M
+    """Finger pad length along the approach of the robot declaration's gripper, metres."""
+    from gflab.robot.spec import robot_spec
 
-        return float(PAD_SIZE_M[2])
-    except (ImportError, AttributeError, IndexError, TypeError):
-        return FALLBACK_PAD_LENGTH_M
+    return robot_spec().gripper.pad_length_m
 
 
 def _object_pixels(capture: Capture, cloud: "SceneCloud | None", iu: int, iv: int, r: int

@@ -2,7 +2,7 @@
 
 Modules (heavy libraries – Pinocchio, coal, TOPP-RA – are imported inside functions):
 
-* :mod:`~gflab.robot.description` – gflab's own URDF (``robot_urdf_path(visual=True)``), joint and link
+* :mod:`~gflab.robot.rm65b` – gflab's own URDF (``robot_urdf_path(visual=True)``), joint and link
   names, limits (``V_MAX``, ``A_MAX``), ``Q_HOME``, gripper stroke and tcp offset;
 * :mod:`~gflab.robot.kinematics` – Pinocchio FK and Jacobians (``get_robot()``, ``fk``, ``jacobian``);
 * :mod:`~gflab.robot.ik` – damped-least-squares IK with seeds, limits and the gripper's 180° twin;
@@ -10,5 +10,4 @@ Modules (heavy libraries – Pinocchio, coal, TOPP-RA – are imported inside fu
 * :mod:`~gflab.robot.timing` – TOPP-RA (``ParametrizeConstAccel``) timing and 100 Hz sampling;
 * :mod:`~gflab.robot.planning` – ``plan_grasp(grasp, scene, q_start) -> GraspPlan``;
 * :mod:`~gflab.robot.mounting` – ``virtual_mounting(...) -> T_base_camera`` for uncalibrated captures;
-* :mod:`~gflab.robot.bench` – ``run_plan_bench(json_path)`` behind ``gflab bench plan``.
 """

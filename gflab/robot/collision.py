@@ -17,12 +17,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from gflab.errors import PlanningError
-from gflab.robot import description as desc
 from gflab.robot.kinematics import RobotModel, get_robot
+
+if TYPE_CHECKING:  # pragma: no cover
+    from gflab.types import SceneGeometry
 
 TABLE_SIZE_M = (4.0, 4.0, 0.2)
 MODES = ("free", "grasp", "carry")
@@ -82,6 +85,32 @@ class PlanningScene:
                 raise PlanningError(f"table normal {self.table_normal} is not a direction", reason="collision")
             object.__setattr__(self, "table_normal", n / norm)
 
+    @classmethod
+    def from_geometry(cls, geometry: "SceneGeometry", target_point: np.ndarray | None = None,
+                      target_radius_m: float = 0.03) -> "PlanningScene":
+        """The table plane and one proxy per object of a captured scene (base frame).
+
+        Each object's proxy is the convex hull of its visible points and their projections onto the table (the
+        camera sees the top and one side; the object is taken to stand on the table). The target is the object whose
+        bounding box lies within ``target_radius_m`` of ``target_point`` (3,) (the grasp's tcp), the nearest one.
+        """
+        n = np.array([0.0, 0.0, 1.0]) if geometry.table_normal is None else np.asarray(geometry.table_normal, float)
+        offset = geometry.table_offset
+        obstacles = []
+        for name, pts in zip(geometry.object_names, geometry.object_points):
+            pts = np.asarray(pts, float)
+            foot = pts - ((pts @ n) - offset)[:, None] * n[None, :]
+            obstacles.append(Obstacle(name, np.concatenate([pts, foot])))
+        target = None
+        if obstacles and target_point is not None:
+            p = np.asarray(target_point, float).reshape(3)
+            d = [float(np.linalg.norm(np.maximum(np.maximum(o.vertices.min(axis=0) - p, 0), p - o.vertices.max(axis=0))))
+                 for o in obstacles]
+            k = int(np.argmin(d))
+            if d[k] < target_radius_m:
+                target = obstacles[k].name
+        return cls(table_normal=n, table_offset=offset, obstacles=obstacles, target=target)
+
 
 def _convex_from_points(points: np.ndarray):
     """``coal.Convex`` hull of (N, 3) points; flat or tiny clusters are thickened by 1 mm first."""
@@ -100,8 +129,12 @@ def _convex_from_points(points: np.ndarray):
     return coal.Convex.convexHull(v, False, "")
 
 
-def _link_tree_parents() -> dict[str, str]:
-    return {j.child: j.parent for j in desc.joint_specs()}
+def _link_tree_parents(urdf_path) -> dict[str, str]:
+    """child link -> parent link of every joint of a URDF."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(urdf_path).getroot()
+    return {j.find("child").get("link"): j.find("parent").get("link") for j in root.iter("joint")}
 
 
 @lru_cache(maxsize=1)
@@ -115,7 +148,8 @@ def disabled_link_pairs() -> frozenset[frozenset[str]]:
     import pinocchio as pin
 
     robot = get_robot()
-    parents = _link_tree_parents()
+    spec = robot.spec
+    parents = _link_tree_parents(robot.urdf_path)
     geom_links = {robot.model.frames[g.parentFrame].name for g in robot.collision_model.geometryObjects}
 
     def solid_parent(link: str) -> str | None:
@@ -125,12 +159,12 @@ def disabled_link_pairs() -> frozenset[frozenset[str]]:
         return p
 
     pairs = {frozenset((link, solid_parent(link))) for link in geom_links if solid_parent(link)}
-    pairs.add(frozenset(desc.FINGER_LINKS))
+    pairs.add(frozenset(spec.gripper.finger_links))
     gm = robot.collision_model.copy()
     gm.addAllCollisionPairs()
     gd = pin.GeometryData(gm)
-    for opening in (0.0, desc.GRIPPER_STROKE_M):
-        pin.computeCollisions(robot.model, robot.data, gm, gd, robot.full_q(desc.Q_HOME, opening), False)
+    for opening in (0.0, spec.gripper.stroke_m):
+        pin.computeCollisions(robot.model, robot.data, gm, gd, robot.full_q(spec.q_home, opening), False)
         for k, cp in enumerate(gm.collisionPairs):
             if gd.collisionResults[k].isCollision():
                 a = robot.model.frames[gm.geometryObjects[cp.first].parentFrame].name
@@ -194,7 +228,7 @@ class CollisionChecker:
             if target_idx is not None and target_idx in (cp.first, cp.second):
                 self._target_pairs.append(k)
                 other = cp.first if cp.second == target_idx else cp.second
-                if self.link_of[other] in desc.FINGER_LINKS:
+                if self.link_of[other] in self.robot.spec.gripper.finger_links:
                     self._target_finger_pairs.append(k)
         self._mode = "free"
 

@@ -15,17 +15,8 @@ import math
 import numpy as np
 
 from gflab.errors import IKError
-from gflab.robot import description as desc
 from gflab.robot.kinematics import RobotModel, get_robot
 
-#: Fixed extra seeds (rad): elbow-up configurations reaching down at 0.22, 0.30 and 0.40 m, and the
-#: wrist-flipped home. Joint 1 is turned towards the target's azimuth before use.
-_EXTRA_SEEDS = np.array([
-    desc.Q_HOME,
-    [0.0, -0.329, -2.100, 0.0, -0.713, 0.0],
-    [0.0, -0.915, -1.008, 0.0, -1.218, 0.0],
-    [0.0, -0.48476, -0.55147, math.pi, 2.10537, math.pi],
-])
 
 
 def _solve_from(robot: RobotModel, T_target, q0: np.ndarray, max_iter: int, tol_pos: float, tol_rot: float,
@@ -100,10 +91,10 @@ def solve_ik(
     import pinocchio as pin
 
     robot = robot or get_robot()
-    q_ref = np.asarray(desc.Q_HOME if q_ref is None else q_ref, float)
+    q_ref = np.asarray(robot.spec.q_home if q_ref is None else q_ref, float)
     T = pin.SE3(np.asarray(T_base_tcp, float))
     if seeds is None:
-        extra = _EXTRA_SEEDS.copy()
+        extra = np.array(robot.spec.ik_seeds, float).reshape(-1, robot.spec.dof)
         extra[:, 0] = np.clip(math.atan2(T.translation[1], T.translation[0]), robot.q_lower[0], robot.q_upper[0])
     else:
         extra = np.asarray(seeds, float).reshape(-1, 6)

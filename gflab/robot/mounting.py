@@ -8,19 +8,31 @@ The rule (documented in the README/DESIGN as gflab's convention):
   (``-y`` of the OpenCV camera frame) projected onto the table, or along ``camera_up_hint`` when given –
   so an oblique camera looks at the robot from across the table and does not see it from behind;
 * its x axis **faces the objects**: it points from the base origin to the objects' centre projected on
-  the table, at :data:`MOUNT_DISTANCE_M` = 0.30 m, the middle of the RM65-B's top-down reach band
-  (0.20–0.42 m from the base axis with the 13 cm tool).
+  the table, at the robot's ``ReachModel.mount_distance_m`` (0.30 m for the RM65-B, the middle of its top-down
+  reach band, 0.20–0.42 m from the base axis with the 13 cm tool);
+* :func:`place_virtual_robot` searches the side it stands on: first beyond the objects along the image's up
+  direction (the usual far side of a table seen by a camera), then turning in 30° steps both ways around the grasp;
+  the first position with :data:`BASE_CLEARANCE_M` of free table around the base axis (no object point closer) is
+  used, else the one with the most clearance.
 """
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from gflab.errors import PlanningError
-from gflab.geometry import inv_T, make_T
+from gflab.errors import NoGraspError, PlanningError
+from gflab.geometry import inv_T, make_T, transform_points
+from gflab.robot.spec import robot_spec
 
-#: Horizontal distance from the base axis to the objects' centre, metres.
-MOUNT_DISTANCE_M = 0.30
+if TYPE_CHECKING:  # pragma: no cover
+    from gflab.pointcloud.scene import SceneCloud
+
+#: Horizontal distance from the base axis to the objects' centre, metres (the default robot's).
+MOUNT_DISTANCE_M = robot_spec().reach.mount_distance_m
+#: Horizontal clearance between the virtual robot's base axis and any object point, metres (the base is ~0.1 m wide).
+BASE_CLEARANCE_M = 0.13
 
 
 def virtual_mounting(
@@ -30,7 +42,7 @@ def virtual_mounting(
     camera_up_hint: np.ndarray | None = None,
     distance_m: float = MOUNT_DISTANCE_M,
 ) -> np.ndarray:
-    """``T_base_camera`` (4×4) of a virtual RM65-B mounting, all inputs in the camera frame (metres).
+    """``T_base_camera`` (4×4) of a virtual robot mounting, all inputs in the camera frame (metres).
 
     Args:
         table_normal_cam: (3,) normal of the table plane (either sign; it is turned to face the camera).
@@ -68,3 +80,38 @@ def virtual_mounting(
     y = np.cross(n, x)
     T_camera_base = make_T(np.stack([x, y, n], axis=1), p_base)
     return inv_T(T_camera_base)
+
+
+def place_virtual_robot(cloud: "SceneCloud", target_camera: np.ndarray, distance_m: float | None = None
+                        ) -> np.ndarray:
+    """Virtual ``T_base_camera`` (4×4) for a capture without one: the base on the table plane, ``target_camera``
+    (3,) (the grasp's tcp position, camera frame, metres) at ``distance_m`` (default the robot's mount distance)
+    from its axis, on the first free side of the table (see the module docstring).
+
+    Raises:
+        NoGraspError: the cloud has no table plane (there is nothing to stand the robot on).
+    """
+    if cloud.plane is None:
+        raise NoGraspError("no table plane found: cannot place the virtual robot (give T_base_camera in camera.json)")
+    distance_m = robot_spec().reach.mount_distance_m if distance_m is None else float(distance_m)
+    target = np.asarray(target_camera, float).reshape(3)
+    n = np.asarray(cloud.plane.normal, float)
+    p0 = np.asarray(cloud.plane.origin, float)
+    up = np.array([0.0, -1.0, 0.0])
+    up = up - (up @ n) * n
+    up /= np.linalg.norm(up)
+    side = np.cross(n, up)
+    pts = np.concatenate([np.asarray(c.points, float) for c in cloud.clusters]) if cloud.clusters else np.zeros((0, 3))
+    best, best_clear = None, -1.0
+    for k in (0, 1, -1, 2, -2, 3, -3, 4, -4, 5, -5, 6):
+        a = np.radians(30.0 * k)
+        T = virtual_mounting(n, p0, target, camera_up_hint=np.cos(a) * up + np.sin(a) * side, distance_m=distance_m)
+        if not len(pts):
+            return T
+        pb = transform_points(T, pts)
+        clear = float(np.min(np.hypot(pb[:, 0], pb[:, 1])))
+        if clear >= BASE_CLEARANCE_M:
+            return T
+        if clear > best_clear:
+            best, best_clear = T, clear
+    return best

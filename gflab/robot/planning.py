@@ -1,9 +1,10 @@
-"""Grasp planning for the RM65-B: a recipe of pre-grasp, approach, close, lift, hold and retreat.
+"""Grasp planning for the arm of :mod:`gflab.robot.spec` (the RM65-B): a recipe of pre-grasp, approach, close, lift, hold and retreat.
 
 ``plan_grasp(grasp, scene, q_start)`` reads like the recipe it runs:
 
-1. **reach** – the wrist centre (joint 5, 0.274 m behind the tcp along its z) must lie within the
-   shoulder's reach band (0.183–0.466 m from joint 2); the jaw opening must fit the stroke.
+1. **reach** – the wrist centre (for the RM65-B joint 5, 0.274 m behind the tcp along its z) must lie within the
+   shoulder's reach band (0.183–0.466 m from joint 2; :class:`~gflab.robot.spec.ReachModel`); the grasp width must
+   fit the stroke.
 2. **grasp IK** – damped-least-squares IK of the tcp pose (several seeds, the gripper's 180° twin
    included), candidates sorted by distance to ``q_start``; the first that yields a full plan wins.
 3. **approach** – a straight line along the tcp z axis ending at the grasp, up to ``approach_m`` long;
@@ -34,19 +35,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from gflab.errors import IKError, PlanningError
-from gflab.robot import description as desc
 from gflab.robot.collision import CollisionChecker, PlanningScene
 from gflab.robot.ik import ik_step_track, solve_ik
 from gflab.robot.kinematics import RobotModel, get_robot
+from gflab.robot.spec import RobotSpec
 from gflab.robot.timing import Segment, dwell, make_path, sample_segments, time_path
 from gflab.types import GraspPlan, GraspPose, JointTrajectory
-
-#: Shoulder (joint 2) height above the base, and the upper-arm / forearm lengths, metres.
-SHOULDER_Z_M = 0.2405
-UPPER_ARM_M = 0.256
-FOREARM_M = 0.210
-WRIST_TO_FLANGE_M = 0.144
-
 
 @dataclass(frozen=True)
 class PlannerSettings:
@@ -54,10 +48,10 @@ class PlannerSettings:
 
     Attributes:
         approach_m / min_approach_m: desired and shortest acceptable straight approach.
-        lift_m / min_lift_m: desired and shortest acceptable straight lift.
+        lift_m / min_lift_m: desired and shortest acceptable straight lift; ``min_lift_m`` is the replay judge's
+            success height (:attr:`gflab.sim.judge.ReplayConfig.min_lift_m`; the pipeline passes that value).
         cart_step_m: spacing of the IK waypoints along the straight lines.
         tcp_speed / tcp_acc: tcp speed (m/s) and acceleration (m/s²) caps on the approach and lift.
-        open_margin_m: extra jaw opening over the grasp width at approach.
         settle_s: dwell after the gripper command reaches 0; hold_s: dwell after the lift.
         via_up_m: height of the pre-grasp via point above the pre-grasp pose when the direct move collides.
         check_step_rad: largest joint step between collision checks along joint-space moves.
@@ -68,11 +62,10 @@ class PlannerSettings:
     approach_m: float = 0.10
     min_approach_m: float = 0.03
     lift_m: float = 0.10
-    min_lift_m: float = 0.03
+    min_lift_m: float = 0.05
     cart_step_m: float = 0.005
     tcp_speed: float = 0.10
     tcp_acc: float = 0.5
-    open_margin_m: float = 0.02
     settle_s: float = 0.4
     hold_s: float = 0.5
     via_up_m: float = 0.15
@@ -85,23 +78,24 @@ DEFAULT_SETTINGS = PlannerSettings()
 
 
 # ---------------------------------------------------------------------------------------------------
-def _check_reach(T: np.ndarray, width: float) -> None:
-    """Raise PlanningError("reach") when the wrist centre lies outside the arm's reach band."""
-    p_wrist = T[:3, 3] - (desc.TCP_OFFSET_M + WRIST_TO_FLANGE_M) * T[:3, 2]
-    d = float(np.linalg.norm(p_wrist - np.array([0.0, 0.0, SHOULDER_Z_M])))
-    q3 = desc.Q_UPPER[2]
-    d_min = math.sqrt(UPPER_ARM_M**2 + FOREARM_M**2 + 2 * UPPER_ARM_M * FOREARM_M * math.cos(q3))
-    d_max = UPPER_ARM_M + FOREARM_M
+def _check_reach(spec: RobotSpec, T: np.ndarray, width: float) -> None:
+    """Raise PlanningError("reach") when the wrist centre lies outside the arm's reach band or the grasp is wider
+    than the stroke."""
+    r = spec.reach
+    p_wrist = T[:3, 3] - (spec.tcp_offset_m + r.wrist_to_flange_m) * T[:3, 2]
+    d = float(np.linalg.norm(p_wrist - np.array([0.0, 0.0, r.shoulder_z_m])))
+    d_min = math.sqrt(r.upper_arm_m**2 + r.forearm_m**2 + 2 * r.upper_arm_m * r.forearm_m * math.cos(r.elbow_limit_rad))
+    d_max = r.upper_arm_m + r.forearm_m
     p = T[:3, 3]
-    r = float(np.hypot(p[0], p[1]))
+    radius = float(np.hypot(p[0], p[1]))
     if d > d_max - 1e-4 or d < d_min + 1e-4:
         raise PlanningError(
-            f"reach: the grasp at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m (base frame, {r:.3f} m from the base "
+            f"reach: the grasp at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m (base frame, {radius:.3f} m from the base "
             f"axis) puts the wrist centre {d:.3f} m from the shoulder; the arm reaches {d_min:.3f}–{d_max:.3f} m",
             reason="reach")
-    if width > desc.GRIPPER_STROKE_M:
+    if not spec.gripper.fits(width):
         raise PlanningError(f"reach: grasp width {width * 1000:.1f} mm exceeds the gripper stroke "
-                            f"{desc.GRIPPER_STROKE_M * 1000:.0f} mm", reason="reach")
+                            f"{spec.gripper.stroke_m * 1000:.0f} mm", reason="reach")
 
 
 def _cartesian_line(robot: RobotModel, checker: CollisionChecker, q0: np.ndarray, pose_at, length: float,
@@ -185,7 +179,7 @@ def plan_grasp(
     Args:
         grasp: the grasp; ``grasp.T_base_tcp`` (4×4, base frame) and ``grasp.width_m`` (m) are used.
         scene: table and object proxies in the base frame (default: the table plane z = 0 only).
-        q_start: (6,) current arm configuration, rad (default ``Q_HOME``); the retreat returns there.
+        q_start: (6,) current arm configuration, rad (default the robot's ``q_home``); the retreat returns there.
         settings: recipe numbers (:class:`PlannerSettings`).
 
     Returns:
@@ -198,7 +192,8 @@ def plan_grasp(
     """
     robot = robot or get_robot()
     scene = scene if scene is not None else PlanningScene()
-    q_start = np.asarray(desc.Q_HOME if q_start is None else q_start, float).reshape(6)
+    spec = robot.spec
+    q_start = np.asarray(spec.q_home if q_start is None else q_start, float).reshape(spec.dof)
     T = np.asarray(grasp.T_base_tcp, float)
     rigid = T.shape == (4, 4) and np.all(np.isfinite(T)) and np.allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-6)
     if not rigid:
@@ -206,8 +201,8 @@ def plan_grasp(
     if not robot.within_limits(q_start):
         raise PlanningError(f"ik: q_start {np.round(q_start, 3).tolist()} is outside the joint limits", reason="ik")
     width = float(grasp.width_m)
-    _check_reach(T, width)
-    opening = float(min(max(width, 0.0) + settings.open_margin_m, desc.GRIPPER_STROKE_M))
+    _check_reach(spec, T, width)
+    opening = spec.gripper.opening(width)
 
     checker = CollisionChecker(scene, robot)
     checker.set_mode("free")
@@ -264,7 +259,7 @@ def _plan_from(robot: RobotModel, checker: CollisionChecker, grasp: GraspPose, q
         P[2, 3] += h
         return P
 
-    closed = max(min(width, desc.GRIPPER_STROKE_M), 0.0)
+    closed = max(min(width, robot.spec.gripper.stroke_m), 0.0)
     d_lift, q_lift, cause, why = _cartesian_line(robot, checker, q_grasp, lift_pose, s.lift_m, s.cart_step_m,
                                                  closed, s.max_jump_rad)
     if d_lift[-1] < s.min_lift_m - 1e-9:
@@ -285,7 +280,7 @@ def _plan_from(robot: RobotModel, checker: CollisionChecker, grasp: GraspPose, q
     ret_wps = _joint_move("retreat", checker, robot, q_lift[-1], q_start, closed, s, T_ret_via)
 
     # timing
-    close_s = max(0.2, opening / desc.GRIPPER_SPEED_MPS)
+    close_s = max(0.2, opening / robot.spec.gripper.speed_mps)
     segments = [
         _time_joint_move("pregrasp", pre_wps),
         time_path("approach", q_app[::-1], approach_m - d_app[::-1], path_vel=s.tcp_speed, path_acc=s.tcp_acc),

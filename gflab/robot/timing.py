@@ -2,7 +2,7 @@
 
 Each motion segment is a joint path ``q(s)`` (a cubic spline through waypoints, ``s`` its parameter)
 timed from rest to rest by TOPP-RA under the joint velocity and acceleration limits
-(:data:`~gflab.robot.description.V_MAX`, :data:`~gflab.robot.description.A_MAX`, each scaled by a
+(:data:`~gflab.robot.rm65b.V_MAX`, :data:`~gflab.robot.rm65b.A_MAX`, each scaled by a
 small safety factor because constraints are enforced at grid points only), with the
 ``ParametrizeConstAccel`` parametriser (the spline parametriser overshoots the acceleration limits).
 Each timed segment is then checked at 400 Hz against the full limits; where the path bends between
@@ -19,7 +19,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from gflab.errors import PlanningError
-from gflab.robot import description as desc
 
 #: Fractions of the limits handed to TOPP-RA (constraints hold exactly at grid points only).
 VEL_SAFETY = 0.98
@@ -96,8 +95,8 @@ def time_path(
     *,
     path_vel: float | None = None,
     path_acc: float | None = None,
-    v_max: np.ndarray = desc.V_MAX,
-    a_max: np.ndarray = desc.A_MAX,
+    v_max: np.ndarray | None = None,
+    a_max: np.ndarray | None = None,
     n_grid: int | None = None,
 ) -> Segment:
     """Time a joint path through waypoints ``qs`` (M, 6) from rest to rest with TOPP-RA.
@@ -107,7 +106,7 @@ def time_path(
         qs: waypoints (M, 6), rad; M ≥ 2.
         ss: path parameters (M,) increasing (e.g. Cartesian arc length in metres); default 0..1.
         path_vel, path_acc: optional bounds on ds/dt and d²s/dt² (e.g. tcp speed m/s for arc length).
-        v_max, a_max: (6,) joint limits, rad/s and rad/s².
+        v_max, a_max: (6,) joint limits, rad/s and rad/s² (default: the robot declaration's).
         n_grid: TOPP-RA grid points (default from the path length).
 
     Raises:
@@ -117,6 +116,12 @@ def time_path(
 
     qs = np.asarray(qs, float)
     ss = np.linspace(0.0, 1.0, len(qs)) if ss is None else np.asarray(ss, float)
+    if v_max is None or a_max is None:
+        from gflab.robot.spec import robot_spec
+
+        spec = robot_spec()
+        v_max = spec.v_max if v_max is None else v_max
+        a_max = spec.a_max if a_max is None else a_max
     vlim = np.asarray(v_max, float) * VEL_SAFETY
     alim = np.asarray(a_max, float) * ACC_SAFETY
     if path_vel is not None or path_acc is not None:

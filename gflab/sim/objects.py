@@ -16,11 +16,14 @@ import json
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
 from gflab.errors import CaptureError, GflabError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from gflab.types import SceneGeometry
 
 log = logging.getLogger(__name__)
 
@@ -234,3 +237,17 @@ def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float 
         out.append(SimObject(name=name, T_base_object=T, vertices=v - origin, density=density,
                              friction=friction, meta={"source": "cluster", "n_points": int(len(pts))}))
     return out
+
+
+def objects_for_replay(geometry: "SceneGeometry", capture_dir: str | Path | None = None, *,
+                       calibrated: bool = False) -> tuple[list[SimObject], str]:
+    """The objects to put on the table for a replay, and where they came from (``"scene.json"`` or ``"clusters"``).
+
+    A synthetic capture with a calibrated ``T_base_camera`` has true meshes in ``scene.json`` (base frame): those are
+    used. Otherwise each object cluster of ``geometry`` (base frame) is rebuilt by :func:`objects_from_clusters` on
+    the table plane at base height ``z = 0`` (the simulator's table).
+    """
+    if calibrated and capture_dir is not None and (Path(capture_dir) / "scene.json").exists():
+        return objects_from_scene_json(capture_dir), "scene.json"
+    return objects_from_clusters(list(geometry.object_points), table_z=0.0, names=list(geometry.object_names)), \
+        "clusters"

@@ -9,16 +9,11 @@ The recipe (one fresh scene per trial, so a replay is deterministic):
    ``qf``; the gripper leader gets ``opening / 2`` (the follower is a ``<mimic>``); closing on an object
    saturates at the leader's force limit;
 3. hold the last lift configuration for ``hold_s``;
-4. success = the target rose at least ``min_lift_m`` AND both fingers still touch it.
+4. the measurements (:class:`gflab.sim.judge.GraspEvidence`) go to :func:`gflab.sim.judge.judge_grasp`, which gives
+   the verdict and its reason (the outcomes are listed there).
 
-The retreat after the lift is not simulated (the verdict is taken at the end of the hold).
-
-Reasons (checked in this order): ``"unstable"`` (non-finite state); ``"ok"``; ``"wrong object"`` (at the end
-of the close both fingers touch another object, not the target); ``"missed"`` (the two fingers are not
-both on the target at the end of the close, or the jaw closed to less than :data:`MIN_GRIP_GAP_M`: closed on
-nothing, or pushed it away); ``"slipped"`` (gripped
-and raised at least ``min_lift_m`` at some time, then dropped or lost by the end of the hold); ``"not
-lifted"`` (gripped but never raised ``min_lift_m``: too heavy for the grip, slid out).
+The retreat after the lift is not simulated (the verdict is taken at the end of the hold). The physics settings and
+the success threshold are one :class:`gflab.sim.judge.ReplayConfig`.
 
 The target is the object flagged ``is_target``, else the object whose convex hull is nearest the plan's
 grasp pose ``plan.T_base_tcp``.
@@ -39,17 +34,10 @@ import numpy as np
 
 from gflab.errors import GflabError
 from gflab.geometry import make_T, pq_wxyz_to_T, quat_wxyz_to_R
+from gflab.sim.judge import GraspEvidence, ReplayConfig, judge_grasp
 from gflab.sim.objects import SimObject
 from gflab.sim.scene import SimRobot, SimScene, build_scene, vulkan_available
-from gflab.types import GraspPlan, JointTrajectory, ReplayResult
-
-MIN_LIFT_M = 0.05
-"""Minimum height gain (m) of the target for a success."""
-CONTACT_SEPARATION_M = 1e-3
-"""A contact point closer than this (m) counts as touching."""
-MIN_GRIP_GAP_M = 1e-3
-"""A jaw closed to less than this (m) at the end of the close holds nothing between its pads (fingers touching the
-target with their outer faces or tips do not grip it)."""
+from gflab.types import GraspPlan, JointTrajectory, ReplayFrames, ReplayResult
 
 
 def _phase(traj: JointTrajectory, *keys: str) -> tuple[float, float] | None:
@@ -103,8 +91,8 @@ def pick_target(objects: list[SimObject], T_base_tcp: np.ndarray) -> int:
     return int(np.argmin(d))
 
 
-def _finger_contacts(sim: SimScene) -> dict[str, set[str]]:
-    """Entity name -> the finger links touching it now (contact points within ``CONTACT_SEPARATION_M``)."""
+def _finger_contacts(sim: SimScene, separation_m: float) -> dict[str, set[str]]:
+    """Entity name -> the finger links touching it now (contact points closer than ``separation_m``)."""
     fingers = {lk.name for lk in sim.finger_links}
     out: dict[str, set[str]] = {}
     for c in sim.scene.get_contacts():
@@ -112,7 +100,7 @@ def _finger_contacts(sim: SimScene) -> dict[str, set[str]]:
         if (a in fingers) == (b in fingers):
             continue
         finger, other = (a, b) if a in fingers else (b, a)
-        if any(pt.separation < CONTACT_SEPARATION_M for pt in c.points):
+        if any(pt.separation < separation_m for pt in c.points):
             out.setdefault(other, set()).add(finger)
     return out
 
@@ -132,10 +120,8 @@ def _interp(t_query: np.ndarray, t: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.stack([np.interp(t_query, t, y[:, k]) for k in range(y.shape[1])], axis=1)
 
 
-def replay_plan(plan: GraspPlan, objects: list[SimObject], *, seed: int = 0, timestep: float = 1 / 500,
-                hold_s: float = 1.0, render: bool = False, record_every: int = 5,
-                robot: SimRobot | None = None, min_lift_m: float = MIN_LIFT_M, settle_s: float = 0.2,
-                pose_noise_m: float = 0.0, grip_force_n: float | None = None, table_z: float = 0.0,
+def replay_plan(plan: GraspPlan, objects: list[SimObject], *, config: ReplayConfig = ReplayConfig(), seed: int = 0,
+                render: bool = False, robot: SimRobot | None = None, table_z: float = 0.0,
                 image_every: int = 10, image_size: tuple[int, int] = (160, 120)) -> ReplayResult:
     """Simulate a grasp plan and say whether the object was lifted and held.
 
@@ -143,26 +129,17 @@ def replay_plan(plan: GraspPlan, objects: list[SimObject], *, seed: int = 0, tim
         plan: the planned grasp; ``plan.trajectory`` (100 Hz samples, q (N, 6) rad, gripper (N,) opening m)
             is tracked up to the end of its lift phase; ``plan.T_base_tcp`` picks the target object.
         objects: bodies on the table (base frame; the table top is z = ``table_z``).
-        seed: seeds the object pose perturbation (only used when ``pose_noise_m`` > 0); the same seed
+        config: physics settings and the success threshold (:class:`gflab.sim.judge.ReplayConfig`).
+        seed: seeds the object pose perturbation (only used when ``config.pose_noise_m`` > 0); the same seed
             gives bit-identical results.
-        timestep: physics step, s.
-        hold_s: hold duration after the lift, s.
         render: also render RGB frames (uint8, ``image_size``) every ``image_every`` records into
-            ``extra["images"]`` when a Vulkan device exists (``extra["render_error"]`` says why not).
-        record_every: physics steps between recorded frames.
-        robot: URDF and joint names (default: the project's RM65-B description).
-        min_lift_m: height gain needed for success, m.
-        settle_s: objects settle this long before the trajectory starts (not recorded), s.
-        pose_noise_m: std of a random xy shift of every object (yaw noise = pose_noise_m / 0.05 rad).
-        grip_force_n: gripper leader force limit, N (default: the URDF effort).
+            ``frames.images`` when a Vulkan device exists (``extra["render_error"]`` says why not).
+        robot: URDF and joint names (default: :meth:`SimRobot.default`, the robot declaration).
 
     Returns:
         ReplayResult: ``t`` (M,) trajectory time of the recorded frames (0 = trajectory start), the
-        target's centre-of-mass height gain ``object_height`` (M,) m, ``finger_gap`` (M,) m. ``extra``:
-        ``"frames"`` — a dict of arrays for the recording: ``t`` (M,) s, ``q`` (M, dof) rad (all active
-        joints), ``joint_names``, ``link_names``, ``link_T`` (M, L, 4, 4) ``T_base_link``,
-        ``object_names``, ``object_T`` (M, K, 4, 4) ``T_base_object``, ``tcp_T`` (M, 4, 4); plus
-        ``images`` (list of (H, W, 3) uint8) and ``image_t`` when rendered; scalars ``steps``,
+        target's centre-of-mass height gain ``object_height`` (M,) m, ``finger_gap`` (M,) m, the recorded poses
+        ``frames`` (:class:`gflab.types.ReplayFrames`). ``extra``: scalars ``steps``,
         ``wall_s``, ``steps_per_s``, ``max_lift_m``, ``gap_at_close_m``, ``touching_at_close``,
         ``touching_at_end``, ``object_mass_kg``, ``grip_force_n``, ``arm_tracking_err_max_rad``,
         ``tcp_err_at_grasp_m``, ``phase_t`` (t_close_end, t_lift_end); ``approach_contact`` (None, or
@@ -173,6 +150,8 @@ def replay_plan(plan: GraspPlan, objects: list[SimObject], *, seed: int = 0, tim
     """
     if not objects:
         raise GflabError("replay_plan needs at least one object")
+    timestep, hold_s, settle_s = config.timestep, config.hold_s, config.settle_s
+    record_every, pose_noise_m, sep = config.record_every, config.pose_noise_m, config.contact_separation_m
     if record_every < 1:
         raise GflabError(f"record_every must be >= 1, got {record_every}")
     traj = plan.trajectory
@@ -209,7 +188,7 @@ def replay_plan(plan: GraspPlan, objects: list[SimObject], *, seed: int = 0, tim
         render, render_error = False, "no Vulkan device"
     sim = build_scene(objects, robot, q_traj[0], float(g_traj[0]), timestep=timestep, table_z=table_z,
                       render=render, camera_target=np.asarray(plan.T_base_tcp)[:3, 3],
-                      image_size=image_size, grip_force_n=grip_force_n)
+                      image_size=image_size, grip_force_n=config.grip_force_n)
     scene, art = sim.scene, sim.robot
     target_body = sim.object_bodies[i_target]
     target_name = objects[i_target].name
@@ -265,7 +244,7 @@ def replay_plan(plan: GraspPlan, objects: list[SimObject], *, seed: int = 0, tim
             a, b = c.bodies[0].entity.name, c.bodies[1].entity.name
             if target_name in (a, b):
                 other = b if a == target_name else a
-                if other in robot_links and any(pt.separation < CONTACT_SEPARATION_M for pt in c.points):
+                if other in robot_links and any(pt.separation < sep for pt in c.points):
                     hits.append(other)
         return min(hits) if hits else None
 
@@ -302,7 +281,7 @@ def replay_plan(plan: GraspPlan, objects: list[SimObject], *, seed: int = 0, tim
         if i == i_close_start:
             p_com_close_start = com()
         if i == i_close:
-            contacts_close = _finger_contacts(sim)
+            contacts_close = _finger_contacts(sim, sep)
             gap_close = _finger_gap(sim, qpos)
         if i == i_grasp_tcp:
             T_tcp_grasp = pq_wxyz_to_T(sim.tcp_link.entity_pose.p, sim.tcp_link.entity_pose.q)
@@ -332,38 +311,28 @@ def replay_plan(plan: GraspPlan, objects: list[SimObject], *, seed: int = 0, tim
     n_steps_total = n_settle + i + 1
     rec = slice(0, r)
     touching_close = contacts_close.get(target_name, set())
-    touching_end = _finger_contacts(sim).get(target_name, set()) if not unstable else set()
-    jaw_holds = bool(gap_close > MIN_GRIP_GAP_M)  # NaN (never reached the close) -> False
+    touching_end = _finger_contacts(sim, sep).get(target_name, set()) if not unstable else set()
+    jaw_holds = bool(gap_close > config.min_grip_gap_m)  # NaN (never reached the close) -> False
     gripped_other = sorted(n for n, f in contacts_close.items() if n != target_name and len(f) == 2
                            and n in {o.name for o in objects}) if jaw_holds else []
     lift = float(rec_h[r - 1]) if r else 0.0
     max_lift = float(np.nanmax(rec_h[rec])) if r else 0.0
-
-    if unstable:
-        success, reason = False, "unstable"
-    elif lift >= min_lift_m and len(touching_end) == 2:
-        success, reason = True, "ok"
-    elif len(touching_close) < 2 or not jaw_holds:
-        # the jaw did not close on the target: it closed on another object, or on nothing (fully closed)
-        success, reason = False, "wrong object" if gripped_other else "missed"
-    elif max_lift >= min_lift_m:
-        success, reason = False, "slipped"  # raised, then dropped or lost during the lift/hold
-    else:
-        success, reason = False, "not lifted"  # gripped, but it slid out / stayed on the table
+    success, reason = judge_grasp(GraspEvidence(
+        unstable=unstable, lift_m=lift, max_lift_m=max_lift, touching_at_close=frozenset(touching_close),
+        touching_at_end=frozenset(touching_end), gap_at_close_m=gap_close, gripped_other=tuple(gripped_other)), config)
 
     wall = time.perf_counter() - wall0
     link_T = _to_T(rec_lp[rec], rec_lq[rec])
     tcp_k = sim.link_names.index(sim.tcp_link.name)
-    frames: dict[str, Any] = {
-        "t": rec_t[rec].copy(), "q": rec_q[rec].copy(), "joint_names": list(sim.joint_names),
-        "link_names": list(sim.link_names), "link_T": link_T,
-        "object_names": [o.name for o in objects], "object_T": _to_T(rec_op[rec], rec_oq[rec]),
-        "tcp_T": link_T[:, tcp_k].copy(),
-    }
+    frames = ReplayFrames(
+        t=rec_t[rec].copy(), q=rec_q[rec].copy(), joint_names=tuple(sim.joint_names),
+        link_names=tuple(sim.link_names), link_T=link_T, object_names=tuple(o.name for o in objects),
+        object_T=_to_T(rec_op[rec], rec_oq[rec]), tcp_T=link_T[:, tcp_k].copy(),
+        images=tuple(images) if render else (), image_t=np.asarray(image_t if render else [], float))
     tcp_err = (float(np.linalg.norm(T_tcp_grasp[:3, 3] - np.asarray(plan.T_base_tcp)[:3, 3]))
                if T_tcp_grasp is not None else float("nan"))
     extra: dict[str, Any] = {
-        "frames": frames, "steps": n_steps_total, "wall_s": wall, "steps_per_s": n_steps_total / max(wall, 1e-9),
+        "steps": n_steps_total, "wall_s": wall, "steps_per_s": n_steps_total / max(wall, 1e-9),
         "max_lift_m": max_lift, "gap_at_close_m": gap_close, "touching_at_close": sorted(touching_close),
         "touching_at_end": sorted(touching_end), "gripped_other_at_close": gripped_other, "object_mass_kg": float(target_body.mass),
         "grip_force_n": sim.grip_force_n, "arm_tracking_err_max_rad": max_err, "tcp_err_at_grasp_m": tcp_err,
@@ -371,12 +340,11 @@ def replay_plan(plan: GraspPlan, objects: list[SimObject], *, seed: int = 0, tim
         "object_masses_kg": sim.info["object_masses_kg"], "approach_contact": approach_contact,
         "target_shift_before_close_m": float(np.linalg.norm(p_com_close_start - p_com0)),
     }
-    if render:
-        extra["images"], extra["image_t"] = images, np.asarray(image_t)
     if render_error:
         extra["render_error"] = render_error
     return ReplayResult(success=success, lift_height_m=lift, t=rec_t[rec].copy(), object_height=rec_h[rec].copy(),
-                        finger_gap=rec_gap[rec].copy(), reason=reason, object_id=target_name, extra=extra)
+                        finger_gap=rec_gap[rec].copy(), reason=reason, object_id=target_name, frames=frames,
+                        extra=extra)
 
 
 def _to_T(p: np.ndarray, q_wxyz: np.ndarray) -> np.ndarray:
@@ -396,4 +364,4 @@ def _replace_pose(o: SimObject, T: np.ndarray) -> SimObject:
     return replace(o, T_base_object=T)
 
 
-__all__ = ["replay_plan", "pick_target", "plan_times", "MIN_LIFT_M"]
+__all__ = ["replay_plan", "pick_target", "plan_times"]

@@ -20,13 +20,16 @@ import logging
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from gflab.errors import GflabError
 from gflab.geometry import T_to_pq_wxyz, look_at, make_T
 from gflab.sim.objects import SimObject
+
+if TYPE_CHECKING:  # pragma: no cover
+    from gflab.robot.spec import RobotSpec
 
 log = logging.getLogger(__name__)
 
@@ -71,24 +74,19 @@ class SimRobot:
     stroke_m: float | None = None
 
     @classmethod
+    def from_spec(cls, spec: "RobotSpec") -> "SimRobot":
+        """The simulated counterpart of a robot declaration (:class:`gflab.robot.spec.RobotSpec`)."""
+        g = spec.gripper
+        return cls(urdf_path=str(spec.urdf_path(visual=False)), arm_joints=tuple(spec.arm_joints),
+                   gripper_joint=g.joint, follower_joint=g.mimic_joint, finger_links=g.finger_links,
+                   tcp_link=spec.tcp_link, render_urdf_path=str(spec.urdf_path(visual=True)), stroke_m=g.stroke_m)
+
+    @classmethod
     def default(cls) -> "SimRobot":
-        """The project's own RM65-B + gripper description (``gflab.robot.description``)."""
-        try:
-            from gflab.robot import description as d
-        except ImportError as e:  # pragma: no cover - only before the robot package exists
-            raise GflabError(f"gflab.robot.description is not available ({e}); pass robot=SimRobot(...)") from e
-        follower = getattr(d, "GRIPPER_MIMIC_JOINT", None) or "finger_right_joint"
-        fingers = tuple(getattr(d, "FINGER_LINKS", ("finger_left", "finger_right")))
-        return cls(
-            urdf_path=str(d.robot_urdf_path(visual=False)),
-            arm_joints=tuple(d.ARM_JOINTS),
-            gripper_joint=str(d.GRIPPER_JOINT),
-            follower_joint=follower,
-            finger_links=(str(fingers[0]), str(fingers[1])),
-            tcp_link=str(d.TCP_LINK),
-            render_urdf_path=str(d.robot_urdf_path(visual=True)),
-            stroke_m=float(getattr(d, "GRIPPER_STROKE_M", 0.0)) or None,
-        )
+        """The default robot of :func:`gflab.robot.spec.robot_spec` (the RM65-B)."""
+        from gflab.robot.spec import robot_spec
+
+        return cls.from_spec(robot_spec())
 
 
 def urdf_joint_limits(urdf_path: str | Path) -> dict[str, dict[str, float]]:
@@ -253,13 +251,10 @@ def _auto_pieces(v: np.ndarray, f: np.ndarray, name: str) -> tuple[list[np.ndarr
             continue
         convex = comp.is_watertight and abs(comp.volume) >= CONVEX_RATIO * hull.volume
         if not convex:
-            try:
-                parts, ran = _checked_coacd(comp, name)
-                if parts:
-                    pieces.extend(parts)
-                    continue
-            except ImportError:
-                log.warning("object %s: a concave part and no coacd installed; using its convex hull", name)
+            parts, ran = _checked_coacd(comp, name)
+            if parts:
+                pieces.extend(parts)
+                continue
         pieces.append(np.asarray(hull.vertices, np.float64))
     return pieces, ran
 

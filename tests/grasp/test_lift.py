@@ -127,7 +127,7 @@ def test_camera_ray_fallback_without_plane() -> None:
 def test_gripper_constants_follow_robot_description() -> None:
     g = GripperModel.default()
     try:
-        from gflab.robot.description import GRIPPER_STROKE_M
+        from gflab.robot.rm65b import GRIPPER_STROKE_M
     except ImportError:
         GRIPPER_STROKE_M = 0.085
     assert g.stroke == gripper_stroke() == GRIPPER_STROKE_M

@@ -7,7 +7,7 @@ import pytest
 
 from gflab.errors import PlanningError
 from gflab.geometry import make_T, rot_x
-from gflab.robot import description as desc
+from gflab.robot import rm65b as desc
 from gflab.robot.collision import CollisionChecker, Obstacle, PlanningScene, disabled_link_pairs
 from gflab.robot.ik import solve_ik
 

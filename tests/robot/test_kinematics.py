@@ -7,7 +7,7 @@ import pytest
 
 from gflab.errors import IKError, PlanningError
 from gflab.geometry import make_T, rot_x, rot_z, rotation_angle
-from gflab.robot import description as desc
+from gflab.robot import rm65b as desc
 from gflab.robot.ik import solve_ik, symmetric_twins
 from gflab.robot.kinematics import fk, get_robot, jacobian
 

@@ -7,8 +7,8 @@ import pytest
 
 from gflab.errors import PlanningError
 from gflab.geometry import make_T, rot_x, rot_z, rotation_angle
-from gflab.robot import description as desc
-from gflab.robot.bench import top_down_grasp
+from gflab.robot import rm65b as desc
+from gflab.bench.plan import top_down_grasp
 from gflab.robot.collision import CollisionChecker, Obstacle, PlanningScene
 from gflab.robot.kinematics import get_robot
 from gflab.robot.planning import plan_grasp

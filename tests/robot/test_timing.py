@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from gflab.robot import description as desc
+from gflab.robot import rm65b as desc
 from gflab.robot.timing import dwell, evaluate, sample_segments, time_path
 
 

@@ -117,7 +117,7 @@ def _plan(T_grasp: np.ndarray, width: float, q_home: np.ndarray, ik_line, ik_sol
 
 def rm65_topdown_plan(p_grasp: np.ndarray, yaw: float = 0.0, width: float = 0.06, **kw) -> GraspPlan:
     """A top-down grasp plan for the project's RM65-B URDF: tcp at ``p_grasp`` (base frame, m)."""
-    from gflab.robot import description as d
+    from gflab.robot import rm65b as d
 
     ik = _IK(str(d.robot_urdf_path(visual=False)), d.TCP_LINK, d.ARM_JOINTS)
     T_grasp = make_T(topdown_R(yaw), p_grasp)
@@ -143,11 +143,11 @@ def replay_digest(result, objects) -> dict:
             h.update(np.ascontiguousarray(a, np.float64).tobytes())
         return h.hexdigest()[:16]
 
-    x, f = result.extra, result.extra["frames"]
+    x, f = result.extra, result.frames
     return {
         "success": bool(result.success), "reason": result.reason, "object_id": result.object_id,
         "lift_height_m": float(result.lift_height_m), "gap_at_close_m": float(x["gap_at_close_m"]),
         "approach_contact": x["approach_contact"],
-        "frames": sha(f["q"], f["link_T"], f["object_T"], result.object_height, result.finger_gap),
+        "frames": sha(f.q, f.link_T, f.object_T, result.object_height, result.finger_gap),
         "shapes": {o.name: sha(*convex_pieces(o)) for o in objects},
     }

@@ -23,7 +23,7 @@ import trimesh
 from gflab.geometry import make_T
 from gflab.sim import SimObject, objects_from_scene_json, replay_plan
 from gflab.sim import scene as sim_scene
-from sim_plans import cube_vertices, replay_digest, rm65_topdown_plan
+from tests.sim.sim_plans import cube_vertices, replay_digest, rm65_topdown_plan
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
@@ -33,9 +33,8 @@ YAW_RND280 = 0.181
 
 CHILD = """
 import json, pickle, sys
-sys.path.insert(0, {here!r})
 from gflab.sim import replay_plan
-from sim_plans import replay_digest
+from tests.sim.sim_plans import replay_digest
 d = pickle.load(open(sys.argv[1], "rb"))
 r = replay_plan(d["plan"], d["objects"], seed=0)
 print("DIGEST " + json.dumps(replay_digest(r, d["objects"])))
@@ -44,7 +43,7 @@ print("DIGEST " + json.dumps(replay_digest(r, d["objects"])))
 
 def _child(job: Path, env_extra: dict[str, str]) -> dict:
     env = dict(os.environ, **env_extra)
-    p = subprocess.run([sys.executable, "-c", CHILD.format(here=str(HERE)), str(job)], capture_output=True, text=True,
+    p = subprocess.run([sys.executable, "-c", CHILD, str(job)], capture_output=True, text=True,
                        env=env, timeout=120, cwd=str(REPO))
     assert p.returncode == 0, p.stderr[-3000:]
     line = [ln for ln in p.stdout.splitlines() if ln.startswith("DIGEST ")]

@@ -8,7 +8,7 @@ import pytest
 from gflab.geometry import make_T
 from gflab.sim import SimObject, replay_plan
 from gflab.types import Grasp2D, GraspPose
-from sim_plans import cube_vertices, topdown_R
+from tests.sim.sim_plans import cube_vertices, topdown_R
 
 planning = pytest.importorskip("gflab.robot.planning")
 collision = pytest.importorskip("gflab.robot.collision")

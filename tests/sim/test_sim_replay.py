@@ -9,8 +9,8 @@ import pytest
 
 from gflab.errors import GflabError
 from gflab.geometry import make_T
-from gflab.sim import SimObject, objects_from_clusters, replay_plan, vulkan_available
-from sim_plans import cube_vertices, rm65_topdown_plan
+from gflab.sim import ReplayConfig, SimObject, objects_from_clusters, replay_plan, vulkan_available
+from tests.sim.sim_plans import cube_vertices, rm65_topdown_plan
 
 CUBE_AT = np.array([0.30, 0.0, 0.02])  # a 4 cm cube resting on the table, 30 cm in front of the base
 
@@ -49,28 +49,28 @@ def test_frames_match_pinocchio_kinematics(good_result):
     """The recorded link poses agree with Pinocchio FK of the recorded joint positions."""
     import pinocchio as pin
 
-    from gflab.robot import description as d
+    from gflab.robot import rm65b as d
 
-    f = good_result.extra["frames"]
-    M = len(f["t"])
-    assert f["link_T"].shape == (M, len(f["link_names"]), 4, 4)
-    assert f["object_T"].shape == (M, 1, 4, 4) and f["q"].shape == (M, len(f["joint_names"]))
+    f = good_result.frames
+    M = len(f.t)
+    assert f.link_T.shape == (M, len(f.link_names), 4, 4)
+    assert f.object_T.shape == (M, 1, 4, 4) and f.q.shape == (M, len(f.joint_names))
     model = pin.buildModelFromUrdf(str(d.robot_urdf_path(visual=False)))
     data = model.createData()
     fid = model.getFrameId(d.TCP_LINK)
     for k in range(0, M, max(1, M // 7)):
         q = pin.neutral(model)
-        for name, v in zip(f["joint_names"], f["q"][k]):
+        for name, v in zip(f.joint_names, f.q[k]):
             jid = model.getJointId(name)
             q[model.joints[jid].idx_q] = v
         pin.framesForwardKinematics(model, data, q)
-        np.testing.assert_allclose(f["tcp_T"][k], data.oMf[fid].homogeneous, atol=2e-5)
+        np.testing.assert_allclose(f.tcp_T[k], data.oMf[fid].homogeneous, atol=2e-5)
     # the follower finger mimics the driven one (SAPIEN builds the URDF <mimic> as a fixed tendon)
-    jn = f["joint_names"]
-    gap_l, gap_r = f["q"][:, jn.index(d.GRIPPER_JOINT)], f["q"][:, jn.index(d.GRIPPER_MIMIC_JOINT)]
+    jn = f.joint_names
+    gap_l, gap_r = f.q[:, jn.index(d.GRIPPER_JOINT)], f.q[:, jn.index(d.GRIPPER_MIMIC_JOINT)]
     assert np.max(np.abs(gap_l - gap_r)) < 1e-3
     # the object is carried by the tool: at the end it sits between the pads (tcp frame, x = closing)
-    p_tcp = np.linalg.solve(f["tcp_T"][-1], f["object_T"][-1, 0][:, 3])[:3]
+    p_tcp = np.linalg.solve(f.tcp_T[-1], f.object_T[-1, 0][:, 3])[:3]
     assert abs(p_tcp[0]) < 0.005 and abs(p_tcp[1]) < 0.01
 
 
@@ -87,22 +87,22 @@ def test_replay_is_deterministic(good_plan, good_result):
     assert r2.success == good_result.success and r2.reason == good_result.reason
     np.testing.assert_array_equal(r2.object_height, good_result.object_height)
     np.testing.assert_array_equal(r2.finger_gap, good_result.finger_gap)
-    np.testing.assert_array_equal(r2.extra["frames"]["link_T"], good_result.extra["frames"]["link_T"])
-    np.testing.assert_array_equal(r2.extra["frames"]["object_T"], good_result.extra["frames"]["object_T"])
+    np.testing.assert_array_equal(r2.frames.link_T, good_result.frames.link_T)
+    np.testing.assert_array_equal(r2.frames.object_T, good_result.frames.object_T)
 
 
 def test_seeded_pose_noise_is_reproducible(good_plan):
-    a = replay_plan(good_plan, [cube()], seed=3, pose_noise_m=0.005)
-    b = replay_plan(good_plan, [cube()], seed=3, pose_noise_m=0.005)
-    c = replay_plan(good_plan, [cube()], seed=4, pose_noise_m=0.005)
-    np.testing.assert_array_equal(a.extra["frames"]["object_T"], b.extra["frames"]["object_T"])
-    assert not np.array_equal(a.extra["frames"]["object_T"][0], c.extra["frames"]["object_T"][0])
+    a = replay_plan(good_plan, [cube()], seed=3, config=ReplayConfig(pose_noise_m=0.005))
+    b = replay_plan(good_plan, [cube()], seed=3, config=ReplayConfig(pose_noise_m=0.005))
+    c = replay_plan(good_plan, [cube()], seed=4, config=ReplayConfig(pose_noise_m=0.005))
+    np.testing.assert_array_equal(a.frames.object_T, b.frames.object_T)
+    assert not np.array_equal(a.frames.object_T[0], c.frames.object_T[0])
 
 
 def test_grip_force_obeys_coulomb_friction(good_plan):
     """0.2 kg at mu 0.8 with each finger pressing F/2: it holds iff 2 * 0.8 * F/2 > 0.2 * 9.81 (F > 2.45 N)."""
-    weak = replay_plan(good_plan, [cube(mass=0.2)], grip_force_n=1.5)
-    strong = replay_plan(good_plan, [cube(mass=0.2)], grip_force_n=4.0)
+    weak = replay_plan(good_plan, [cube(mass=0.2)], config=ReplayConfig(grip_force_n=1.5))
+    strong = replay_plan(good_plan, [cube(mass=0.2)], config=ReplayConfig(grip_force_n=4.0))
     assert not weak.success and weak.reason == "not lifted"
     assert weak.extra["touching_at_close"] == ["finger_left", "finger_right"]  # it was gripped, then slid
     assert strong.success
@@ -113,9 +113,9 @@ def test_target_is_the_object_nearest_the_grasp():
     plan = rm65_topdown_plan(CUBE_AT + [0.0, 0.12, 0.01], yaw=0.0, width=0.06)
     r = replay_plan(plan, [cube(), other])
     assert r.object_id == "left_cube" and r.success
-    assert r.extra["frames"]["object_T"].shape[1] == 2
+    assert r.frames.object_T.shape[1] == 2
     # the other cube stayed on the table
-    z_still = r.extra["frames"]["object_T"][:, 0, 2, 3]
+    z_still = r.frames.object_T[:, 0, 2, 3]
     assert np.ptp(z_still) < 1e-3
 
 
@@ -134,8 +134,8 @@ def test_cluster_object_is_grasped():
 @pytest.mark.skipif(not vulkan_available(), reason="no Vulkan device for SAPIEN cameras")
 def test_render_frames_when_vulkan_exists(good_plan, good_result):
     r = replay_plan(good_plan, [cube()], render=True, image_every=25, image_size=(96, 72))
-    imgs = r.extra["images"]
-    assert len(imgs) >= 3 and len(imgs) == len(r.extra["image_t"])
+    imgs = r.frames.images
+    assert len(imgs) >= 3 and len(imgs) == len(r.frames.image_t)
     assert all(im.shape == (72, 96, 3) and im.dtype == np.uint8 for im in imgs)
     assert np.std(imgs[0].astype(float)) > 5  # not a blank frame
     assert not np.array_equal(imgs[0], imgs[-1])  # the robot moved

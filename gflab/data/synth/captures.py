@@ -64,9 +64,7 @@ def make_capture_scene(out_dir: Path, seed: int, split: str = "test", n_objects:
     out_dir = Path(out_dir)
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0xCA97, {"train": 1, "test": 2, "all": 3}[split]]))
     pool = list_objects(split)
-    from gflab.robot.description import GRIPPER_STROKE_M
-
-    spec = Lb.GripperSpec(max_open=GRIPPER_STROKE_M)  # reference grasps for the robot's own gripper
+    spec = Lb.LabelGripper.for_robot()  # reference grasps for the robot's own gripper
 
     def in_band(o) -> bool:
         v = o.world_vertices()[:, :2]

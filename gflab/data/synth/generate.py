@@ -51,7 +51,7 @@ class SynthConfig:
     p_single: float = 0.6
     clutter_objects: tuple[int, int] = (2, 6)
     nthreads: int = 1
-    max_open: float = 0.085
+    max_open: float | None = None  # None: the robot declaration's stroke
 
 
 def scene_id(split: str, index: int) -> str:
@@ -106,7 +106,7 @@ def build_scene_folder(folder: Path, sid: str, index: int, cfg: SynthConfig,
     rng = _scene_rng(cfg, index)
     kind = cfg.kind if cfg.kind != "mixed" else ("single" if rng.random() < cfg.p_single else "clutter")
     order = objects_order if objects_order is not None else _object_order(cfg)
-    spec = Lb.GripperSpec(max_open=cfg.max_open)
+    spec = Lb.LabelGripper.for_robot(cfg.max_open)
     folder.mkdir(parents=True, exist_ok=True)
     views: list[dict[str, Any]] = []
     obj_meta: list[dict[str, Any]] = []
@@ -213,7 +213,7 @@ def _init_worker() -> None:
 
 def generate_dataset(out: Path, n_scenes: int, split: str, seed: int, jobs: int = 1, kind: str = "mixed",
                      size: int = 224, renderer: str = "auto", noise: bool = True, views: int = 1,
-                     progress: bool | None = None, max_open: float = 0.085) -> None:
+                     progress: bool | None = None, max_open: float | None = None) -> None:
     """Generate (or complete) a labelled synthetic dataset in the Jacquard layout (see module docstring).
 
     Args:
@@ -227,8 +227,8 @@ def generate_dataset(out: Path, n_scenes: int, split: str, seed: int, jobs: int 
         renderer: ``auto`` (= open3d), ``open3d`` (ray casting) or ``sapien`` (needs Vulkan).
         noise: stereo-like noise and holes in ``*_stereo_depth.tiff`` and sensor noise in the RGB.
         views: images per scene folder.
-        max_open: gripper stroke the labels assume, metres (0.085 m: a generic parallel-jaw gripper, what the
-            shipped weights were trained with; gflab's RM65-B gripper opens 0.066 m).
+        max_open: gripper stroke the labels assume, metres; None (default): the robot declaration's (0.066 m for
+            the RM65-B's gripper). The shipped weights were trained with 0.085 m (a generic parallel-jaw gripper).
         progress: show a rich progress bar (default: when stderr is a terminal and ``GFLAB_NO_PROGRESS``
             is unset).
 
@@ -254,14 +254,14 @@ def generate_dataset(out: Path, n_scenes: int, split: str, seed: int, jobs: int 
         if not sapien_available():
             raise DatasetError("renderer sapien needs a Vulkan device (mesa-vulkan-drivers >= 25); use open3d")
     renderer = "open3d" if renderer == "auto" else renderer
-    if not 0.01 <= max_open <= 0.3:
+    if max_open is not None and not 0.01 <= max_open <= 0.3:
         raise DatasetError(f"max_open={max_open} m: use a gripper stroke between 0.01 and 0.3 m")
     cfg = SynthConfig(split=split, seed=int(seed), kind=kind, size=int(size), renderer=renderer, noise=bool(noise),
-                      views=int(views), max_open=float(max_open))
+                      views=int(views), max_open=None if max_open is None else float(max_open))
     out.mkdir(parents=True, exist_ok=True)
     options = {"split": cfg.split, "seed": cfg.seed, "kind": cfg.kind, "size": cfg.size, "renderer": cfg.renderer,
                "noise": cfg.noise, "views": cfg.views}
-    if cfg.max_open != SynthConfig.max_open:  # recorded only when not the default (older manifests lack it)
+    if cfg.max_open is not None:  # recorded only when it overrides the robot's stroke (older manifests lack it)
         options["max_open"] = cfg.max_open
     man_path = out / "manifest.json"
     old: dict[str, Any] = {}

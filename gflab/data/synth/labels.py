@@ -32,13 +32,23 @@ from .scene import Camera, TableScene
 
 
 @dataclass(frozen=True)
-class GripperSpec:
-    """Parallel-jaw gripper geometry used for the labels (metres)."""
+class LabelGripper:
+    """The parallel-jaw gripper the labels are made for (metres), and the labelling tolerances.
 
-    max_open: float = 0.085
-    finger_thickness: float = 0.008
-    jaw: float = 0.02
-    finger_length: float = 0.05
+    Its geometry comes from the robot declaration (:meth:`for_robot`: stroke, pad thickness and width, finger
+    length from the pad tips back to the housing); the other fields are how strict the labels are.
+
+    Attributes:
+        max_open: the stroke; finger_thickness, jaw: a pad's thickness (closing direction) and width;
+        finger_length: from the pad tips back to the housing (what may reach down beside an object).
+        tip_below_contact, table_clearance, min_depth, mu, approach_clearance, min_clearance, pad_tol: see the
+            module docstring (``mu`` is the friction coefficient of the cone test).
+    """
+
+    max_open: float
+    finger_thickness: float
+    jaw: float
+    finger_length: float
     tip_below_contact: float = 0.004
     table_clearance: float = 0.002
     min_depth: float = 0.01
@@ -46,6 +56,17 @@ class GripperSpec:
     approach_clearance: float = 0.01
     min_clearance: float = 0.002
     pad_tol: float = 0.003
+
+    @classmethod
+    def for_robot(cls, max_open: float | None = None, robot: str | None = None) -> "LabelGripper":
+        """The gripper of the robot declaration (:func:`gflab.robot.spec.robot_spec`); ``max_open`` overrides its
+        stroke (e.g. labels for a wider generic gripper)."""
+        from gflab.robot.spec import DEFAULT_ROBOT, robot_spec
+
+        g = robot_spec(robot or DEFAULT_ROBOT).gripper
+        return cls(max_open=float(g.stroke_m if max_open is None else max_open),
+                   finger_thickness=float(g.pad_size_m[0]), jaw=float(g.pad_size_m[1]),
+                   finger_length=float(g.pad_length_m / 2.0 + g.palm_gap_m))
 
     @property
     def cone_half_angle(self) -> float:
@@ -114,7 +135,7 @@ def _top_z(rs, xy: np.ndarray, nthreads: int, z0: float = 2.0) -> np.ndarray:
     return np.where(np.isfinite(h["t"]), z0 - h["t"], -np.inf)
 
 
-def antipodal_grasps(scene: TableScene, k: int, rng: np.random.Generator, spec: GripperSpec = GripperSpec(),
+def antipodal_grasps(scene: TableScene, k: int, rng: np.random.Generator, spec: LabelGripper | None = None,
                      n_seeds: int = 1500, max_grasps: int = 300, rs_world=None, nthreads: int = 1,
                      dedupe_xy: float = 0.003, dedupe_deg: float = 10.0) -> Grasps3D:
     """Antipodal top-down grasps on ``scene.objects[k]`` (see the module docstring for the tests).
@@ -126,6 +147,7 @@ def antipodal_grasps(scene: TableScene, k: int, rng: np.random.Generator, spec: 
         dedupe_xy / dedupe_deg: grasps whose centres fall in the same ``dedupe_xy`` cell and whose
             angles fall in the same ``dedupe_deg`` bin count once (they give the same image rectangle).
     """
+    spec = spec or LabelGripper.for_robot()
     import open3d as o3d
     import trimesh
 
@@ -232,9 +254,10 @@ def antipodal_grasps(scene: TableScene, k: int, rng: np.random.Generator, spec: 
     return Grasps3D(np.full(len(first), k), M[first], D[first], w[first], depth[first])
 
 
-def scene_grasps(scene: TableScene, rng: np.random.Generator, spec: GripperSpec = GripperSpec(),
+def scene_grasps(scene: TableScene, rng: np.random.Generator, spec: LabelGripper | None = None,
                  rs_world=None, nthreads: int = 1, **kw) -> Grasps3D:
     """:func:`antipodal_grasps` for every object of the scene, concatenated."""
+    spec = spec or LabelGripper.for_robot()
     from .render import build_raycasting_scene
 
     rs_world = build_raycasting_scene(scene) if rs_world is None else rs_world
@@ -242,7 +265,7 @@ def scene_grasps(scene: TableScene, rng: np.random.Generator, spec: GripperSpec 
                             for k in range(len(scene.objects))])
 
 
-def project_grasps(g: Grasps3D, camera: Camera, spec: GripperSpec = GripperSpec(), margin: float = 0.004,
+def project_grasps(g: Grasps3D, camera: Camera, spec: LabelGripper | None = None, margin: float = 0.004,
                    ids: np.ndarray | None = None) -> tuple[list[Grasp2D], np.ndarray]:
     """Image rectangles of 3D grasps seen by ``camera``.
 
@@ -254,6 +277,7 @@ def project_grasps(g: Grasps3D, camera: Camera, spec: GripperSpec = GripperSpec(
     Returns:
         (grasps, index): the rectangles and the indices into ``g`` they came from.
     """
+    spec = spec or LabelGripper.for_robot()
     if len(g) == 0:
         return [], np.zeros(0, int)
     k = camera.intrinsics

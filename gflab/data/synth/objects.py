@@ -34,10 +34,8 @@ PROC_KINDS = ("box", "cylinder", "capsule", "ellipsoid", "sphere", "L", "T", "U"
 
 def pybullet_data_dir() -> Path:
     """Folder of ``pybullet_data`` (ships with the ``pybullet`` wheel)."""
-    try:
-        import pybullet_data
-    except ImportError as e:  # pragma: no cover - pybullet is a dependency
-        raise DatasetError("pybullet_data is missing: install the `pybullet` package") from e
+    import pybullet_data
+
     return Path(pybullet_data.getDataPath())
 
 

@@ -24,9 +24,7 @@ The whole run takes about a minute on two cores.
 from __future__ import annotations
 
 import contextlib
-import json
 import os
-import platform
 import statistics
 import sys
 import time
@@ -36,6 +34,7 @@ from typing import Any, Callable, Iterator, Sequence
 import torch
 from torch import nn
 
+from gflab.bench.report import machine_info, write_report
 from gflab.grasp.attention import HIGSA, MSA
 from gflab.grasp.registry import create_model, list_models
 
@@ -176,20 +175,6 @@ def bench_attention(inputs: Sequence[tuple[str, int, int]] = ATTENTION_INPUTS, d
     return rows
 
 
-def machine_info() -> dict[str, Any]:
-    """Platform, CPU, torch version and thread count of this run."""
-    cpu = platform.processor() or ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"platform": platform.platform(), "cpu": cpu, "cpu_count": os.cpu_count(),
-            "torch": torch.__version__, "threads": torch.get_num_threads(), "python": platform.python_version()}
-
-
 def _print_tables(result: dict[str, Any]) -> None:
     from rich.console import Console
     from rich.table import Table
@@ -260,9 +245,5 @@ def run_model_bench(json_path: Path | None = None, models: Sequence[str] | None 
     if print_table:
         _print_tables(result)
     if json_path is not None:
-        json_path = Path(json_path)
-        json_path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = json_path.with_name(f".{json_path.name}.tmp")
-        tmp.write_text(json.dumps(result, indent=2))
-        os.replace(tmp, json_path)
+        write_report(result, json_path)
     return result

@@ -2,7 +2,7 @@
 
 import json
 
-from gflab.robot import bench
+from gflab.bench import plan as bench
 
 
 def test_plan_bench_small_grid(tmp_path, monkeypatch):

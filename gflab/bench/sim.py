@@ -33,24 +33,23 @@ JSON (``--json PATH``, written atomically)::
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import platform
 import shutil
 import tempfile
 import time
 from dataclasses import asdict, dataclass, field
-from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from gflab.errors import DatasetError, GflabError, NoGraspError
+from gflab.bench.report import machine_info, report_console, utc_now, write_report
+from gflab.errors import DatasetError, GflabError, NoFeasiblePlanError, NoGraspError
+from gflab.sim.judge import REPLAY_FAILURES
+from gflab.types import PlanAttempt
 
-CLASSES = ("success", "no grasp found", "unreachable", "collision", "slipped", "not lifted", "missed",
-           "wrong object", "unstable", "error")
+CLASSES = ("success", "no grasp found", "unreachable", "collision", *REPLAY_FAILURES, "error")
 SAMPLE_SEEDS = frozenset({101, 202, 303})  # seeds of samples/scene01..03: never used for trials
 PLANNING_CLASS = {"reach": "unreachable", "ik": "unreachable", "collision": "collision"}
 
@@ -108,9 +107,9 @@ def scene_seeds(seed: int, n: int) -> list[int]:
     return out
 
 
-def planning_class(attempts: list[dict[str, Any]]) -> str:
+def planning_class(attempts: "list[PlanAttempt] | tuple[PlanAttempt, ...]") -> str:
     """The failure class of a run whose every candidate failed planning (see the module docstring)."""
-    reasons = [PLANNING_CLASS.get(str(a.get("reason")), "unreachable") for a in attempts if not a.get("ok")]
+    reasons = [PLANNING_CLASS.get(str(a.reason), "unreachable") for a in attempts if not a.ok]
     if not reasons:
         return "unreachable"
     counts = {r: reasons.count(r) for r in reasons}
@@ -118,74 +117,7 @@ def planning_class(attempts: list[dict[str, Any]]) -> str:
     return next(r for r in reasons if counts[r] == best)  # ties: the best-ranked candidate's reason
 
 
-def _attempts_from_error(e: NoGraspError) -> list[dict[str, Any]] | None:
-    """The planning attempts behind a NoGraspError of :func:`gflab.pipeline.run_grasp`, or None when it was raised
-    before planning. Uses ``e.attempts`` when the pipeline attaches it, else the "#rank: reason" list of its message."""
-    import re
-
-    att = getattr(e, "attempts", None)
-    if att is not None:
-        return list(att)
-    msg = str(e)
-    if "failed planning" not in msg:
-        return None
-    return [{"rank": int(r), "ok": False, "reason": why} for r, why in re.findall(r"#(\d+): (\w+)", msg)]
-
-
-class ReferencePredictor:
-    """A stand-in for :class:`gflab.grasp.predictor.GraspPredictor` that returns the capture's reference grasps.
-
-    It projects ``scene.json``'s reference antipodal grasps (base frame; the best ``per_object`` of every object,
-    interleaved across objects) into the image with the capture's ``T_base_camera``. With it, ``bench sim``
-    measures lifting, planning and the replay with a perfect detector (an upper bound that separates detector
-    errors from the rest of the chain); it is also what the tests use, so they do not depend on a model.
-    """
-
-    def __init__(self, per_object: int = 3, width_margin: float = 1.2, jaw_px: float = 10.0) -> None:
-        self.per_object, self.width_margin, self.jaw_px = per_object, width_margin, jaw_px
-        self.capture = None
-
-    def set_capture(self, capture, cloud=None, policy=None) -> None:
-        if capture.scene is None or capture.T_base_camera is None:
-            raise GflabError(f"{capture.path}: the reference predictor needs scene.json and T_base_camera")
-        self.capture = capture
-
-    def predict(self, top_k: int = 5, **_: Any):
-        from gflab.geometry import inv_T, transform_points
-        from gflab.grasp.predictor import ImageTransform, PredictionResult
-        from gflab.types import Grasp2D
-
-        cap = self.capture
-        if cap is None:
-            raise RuntimeError("call set_capture before predict")
-        T_camera_base = inv_T(cap.T_base_camera)
-        K = cap.intrinsics
-        per_obj = []
-        for o in cap.scene.get("objects", []):
-            gs = []
-            for g in o.get("grasps_base", [])[: self.per_object]:
-                c = np.asarray(g["center"], float)
-                a = np.asarray(g["axis"], float) * float(g["width"]) / 2.0
-                uv = K.project(transform_points(T_camera_base, np.stack([c - a, c + a])))
-                d = uv[1] - uv[0]
-                gs.append((tuple(uv.mean(axis=0)), math.atan2(d[1], d[0]), float(np.hypot(*d)) * self.width_margin))
-            per_obj.append(gs)
-        out: list[Grasp2D] = []
-        for i in range(self.per_object):
-            for gs in per_obj:
-                if i < len(gs):
-                    c, ang, w = gs[i]
-                    out.append(Grasp2D(c, ang, w, self.jaw_px, quality=round(0.99 - 0.01 * len(out), 4)))
-        out = out[: max(int(top_k), 1)]
-        z = np.zeros((8, 8), np.float32)
-        maps = {"quality": z, "cos": z, "sin": z, "width": z, "angle": z, "width_px": z}
-        h, w = cap.shape
-        tf = ImageTransform(scale=1.0, offset=(0.0, 0.0), original_size=(h, w), model_size=(8, 8),
-                            crop_box=(0, 0, w, h))
-        return PredictionResult(out, maps, tf, list(out))
-
-
-def run_trial(scene_dir: Path, out_dir: Path, seed: int, predictor, top_k: int = 5, gen_s: float = 0.0) -> SceneTrial:
+def run_trial(scene_dir: Path, out_dir: Path, seed: int, predictor, top_k: int = 8, gen_s: float = 0.0) -> SceneTrial:
     """Run the ``gflab grasp`` chain on one capture folder and classify the outcome.
 
     Never raises for a failed trial: an unexpected exception in the chain is returned as class ``error`` with the
@@ -195,37 +127,27 @@ def run_trial(scene_dir: Path, out_dir: Path, seed: int, predictor, top_k: int =
     t0 = time.perf_counter()
     name = Path(scene_dir).name
     try:
-        run = run_grasp(scene_dir, out=out_dir, predictor=predictor, top_k=top_k, sim=True, seed=0, verbose=False)
+        run = run_grasp(scene_dir, out=out_dir, predictor=predictor, top_k=top_k, sim=True, verbose=False)
+    except NoFeasiblePlanError as e:
+        why = ", ".join(f"#{a.rank} {a.reason}" for a in e.attempts)
+        return SceneTrial(seed, name, False, planning_class(e.attempts), f"planning failed: {why}",
+                          time.perf_counter() - t0, gen_s, attempts=[a.to_json() for a in e.attempts])
     except NoGraspError as e:
-        wall = time.perf_counter() - t0
-        att = _attempts_from_error(e)
-        if att is None:
-            return SceneTrial(seed, name, False, "no grasp found", str(e), wall, gen_s, n_candidates=0)
-        why = ", ".join(f"#{a['rank']} {a['reason']}" for a in att)
-        return SceneTrial(seed, name, False, planning_class(att), f"planning failed: {why}", wall, gen_s,
-                          attempts=att)
+        return SceneTrial(seed, name, False, "no grasp found", str(e), time.perf_counter() - t0, gen_s,
+                          n_candidates=0)
     except Exception as e:  # noqa: BLE001 - one broken trial must not lose a long benchmark; it is counted as "error"
         return SceneTrial(seed, name, False, "error", f"{type(e).__name__}: {e}", time.perf_counter() - t0, gen_s)
     wall = time.perf_counter() - t0
     rp = run.replay
     cls = "success" if rp.success else (rp.reason if rp.reason in CLASSES else "error")
     return SceneTrial(seed, name, bool(rp.success), cls, rp.reason, wall, gen_s, float(rp.lift_height_m),
-                      run.chosen_rank, len(run.detect.poses), list(run.attempts), rp.object_id,
+                      run.chosen_rank, len(run.detect.poses), [a.to_json() for a in run.attempts], rp.object_id,
                       {k: round(v, 3) for k, v in run.timings.items()})
-
-
-def _machine() -> dict[str, Any]:
-    try:
-        from gflab.grasp.bench import machine_info
-
-        return machine_info()
-    except ImportError:  # pragma: no cover - torch missing
-        return {"platform": platform.platform(), "cpu_count": os.cpu_count(), "python": platform.python_version()}
 
 
 def run_sim_bench(n: int = 10, objects: str = "test", seed: int = 0, weights: str | Path | None = None,
                   keep: str | Path | None = None, predictor=None, n_objects: int = 3, noise: bool = True,
-                  top_k: int = 5, progress: bool | None = None, max_regenerate: int | None = None) -> dict[str, Any]:
+                  top_k: int = 8, progress: bool | None = None, max_regenerate: int | None = None) -> dict[str, Any]:
     """Generate ``n`` synthetic captures and run the full grasp chain on each; returns the JSON document.
 
     Args:
@@ -234,7 +156,7 @@ def run_sim_bench(n: int = 10, objects: str = "test", seed: int = 0, weights: st
             GraspFormer, :func:`gflab.weights.default_weights`); ignored when ``predictor`` is given.
         keep: folder to keep the scenes (``KEEP/scenes/``) and runs (``KEEP/runs/``) in; default a temporary folder
             removed at the end.
-        predictor: any object with GraspPredictor's ``set_capture``/``predict`` (e.g. :class:`ReferencePredictor`).
+        predictor: any :class:`gflab.grasp.protocol.Predictor` (e.g. :class:`gflab.grasp.reference.ReferencePredictor`).
         n_objects: objects per scene (1..8). noise: D435i-like depth noise in the captures. top_k: as ``gflab grasp``.
         progress: rich progress bar on stderr (default: when stderr is a terminal).
         max_regenerate: how many seeds may be replaced because no layout was found (default n).
@@ -257,9 +179,9 @@ def run_sim_bench(n: int = 10, objects: str = "test", seed: int = 0, weights: st
         raise GflabError(f"--n-objects {n_objects}: use 1..8")
     if predictor is None:
         from gflab.grasp.predictor import GraspPredictor
-        from gflab.pipeline import _weights_path
+        from gflab.pipeline import resolve_weights
 
-        wpath = _weights_path(weights)
+        wpath = resolve_weights(weights)
         predictor = GraspPredictor.from_checkpoint(wpath)
         wdesc, pdesc = str(wpath), "GraspPredictor"
     else:
@@ -318,30 +240,11 @@ def run_sim_bench(n: int = 10, objects: str = "test", seed: int = 0, weights: st
         "objects": objects, "n_objects": n_objects, "noise": noise, "seed": seed, "top_k": top_k,
         "weights": wdesc, "predictor": pdesc, "regenerated": regenerated,
         "kept": None if keep is None else str(Path(keep).resolve()),
-        "machine": _machine(), "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "machine": machine_info(), "date": utc_now(),
         "command": f"gflab bench sim --n {n} --objects {objects} --seed {seed}"
                    + ("" if n_objects == 3 else f" --n-objects {n_objects}")
                    + ("" if noise else " --no-noise") + (" --oracle" if pdesc == "ReferencePredictor" else ""),
     }
-
-
-def write_json_atomic(doc: dict[str, Any], path: str | Path) -> Path:
-    """Write ``doc`` as JSON to ``path`` through a temporary file in the same folder (no half-written file)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(doc, indent=2))
-    os.replace(tmp, path)
-    return path
-
-
-def report_console():
-    """A rich Console for the result tables: the terminal's width, or 160 columns when piped to a file."""
-    import sys
-
-    from rich.console import Console
-
-    return Console() if sys.stdout.isatty() else Console(width=160)
 
 
 def print_sim_tables(doc: dict[str, Any], console=None) -> None:
@@ -373,14 +276,20 @@ def print_sim_tables(doc: dict[str, Any], console=None) -> None:
               f"(weights: {doc['weights'] or doc['predictor']})")
 
 
+def _reference():
+    from gflab.grasp.reference import ReferencePredictor
+
+    return ReferencePredictor()
+
+
 def run_sim_bench_cli(n: int, objects: str, seed: int, json_out: Path | None, weights: Path | None,
                       keep: Path | None, n_objects: int = 3, noise: bool = True, oracle: bool = False,
-                      top_k: int = 5) -> dict[str, Any]:
+                      top_k: int = 8) -> dict[str, Any]:
     """`gflab bench sim`: run, print the tables, optionally write the JSON."""
     doc = run_sim_bench(n=n, objects=objects, seed=seed, weights=weights, keep=keep, n_objects=n_objects,
-                        noise=noise, top_k=top_k, predictor=ReferencePredictor() if oracle else None)
+                        noise=noise, top_k=top_k, predictor=_reference() if oracle else None)
     con = report_console()
     print_sim_tables(doc, con)
     if json_out is not None:
-        con.print(f"wrote {write_json_atomic(doc, json_out)}")
+        con.print(f"wrote {write_report(doc, json_out)}")
     return doc

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import torch
 
-from gflab.grasp.bench import count_flops, peak_memory_mb, run_model_bench
+from gflab.bench.models import count_flops, peak_memory_mb, run_model_bench
 
 
 def test_count_flops_known_answer() -> None:
@@ -49,7 +49,7 @@ def test_run_model_bench_small(tmp_path: Path) -> None:
 
 
 def test_msa_skipped_over_memory_limit() -> None:
-    from gflab.grasp.bench import bench_attention
+    from gflab.bench.models import bench_attention
 
     rows = bench_attention([("640x480", 480, 640)], msa_limit_gb=0.5, repeats=1)
     assert rows[0]["msa_ms"] is None and rows[0]["msa_peak_mb"] is None

@@ -1,6 +1,6 @@
 """`gflab bench sim`: fresh synthetic scenes through the whole grasp chain, outcomes classified and counted.
 
-The chain runs with :class:`gflab.bench_sim.ReferencePredictor` (the scenes' reference grasps projected into the
+The chain runs with :class:`gflab.grasp.reference.ReferencePredictor` (the scenes' reference grasps projected into the
 image, the CLI's ``--oracle``), so these tests check generation, classification, tables and JSON independently of
 any model's accuracy. Planning failures are provoked by moving the robot base away from the objects.
 """
@@ -15,10 +15,12 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from gflab.bench_sim import (CLASSES, SAMPLE_SEEDS, ReferencePredictor, _attempts_from_error, planning_class,
-                             run_sim_bench, run_trial, scene_seeds)
+from gflab.bench.sim import CLASSES, SAMPLE_SEEDS, planning_class, run_sim_bench, run_trial, scene_seeds
 from gflab.cli import app
-from gflab.errors import GflabError, NoGraspError
+from gflab.errors import GflabError
+from gflab.grasp.reference import ReferencePredictor
+from gflab.sim.judge import REPLAY_FAILURES
+from gflab.types import PlanAttempt
 
 
 @pytest.fixture(scope="module")
@@ -51,11 +53,10 @@ def test_json_classes_add_up(cli_run):
 
 def test_reference_grasps_lift_in_sim(cli_run):
     doc, _, _ = cli_run
-    # the scenes' own antipodal grasps through lift → plan → replay: the object rises
-    assert doc["success"] >= 1, doc["scenes"]
+    # the scenes' own antipodal grasps through lift → plan → replay: the object rises in every scene
+    assert doc["success"] == doc["n"] == 2, doc["scenes"]
     for s in doc["scenes"]:
-        if s["success"]:
-            assert s["lift_height_m"] >= 0.05 and s["chosen_rank"] >= 1 and s["reason"] == "ok"
+        assert s["lift_height_m"] >= 0.05 and s["chosen_rank"] >= 1 and s["reason"] == "ok"
 
 
 def test_table_printed(cli_run):
@@ -110,21 +111,15 @@ def test_no_candidate_is_no_grasp_found(cli_run, tmp_path):
 
 
 def test_planning_class_majority_and_ties():
-    att = [{"rank": 1, "ok": False, "reason": "reach"}, {"rank": 2, "ok": False, "reason": "collision"},
-           {"rank": 3, "ok": False, "reason": "collision"}]
+    att = [PlanAttempt(1, False, "reach"), PlanAttempt(2, False, "collision"), PlanAttempt(3, False, "collision")]
     assert planning_class(att) == "collision"
     assert planning_class(att[:2]) == "unreachable"  # tie: the best-ranked candidate's reason
-    assert planning_class([{"rank": 1, "ok": False, "reason": "ik"}]) == "unreachable"
+    assert planning_class([PlanAttempt(1, False, "ik")]) == "unreachable"
     assert planning_class([]) == "unreachable"
 
 
-def test_attempts_parsed_from_pipeline_message():
-    e = NoGraspError("s: no feasible grasp: every candidate failed planning (#1: reach; #2: collision; #3: ik)")
-    assert [(a["rank"], a["reason"]) for a in _attempts_from_error(e)] == [(1, "reach"), (2, "collision"), (3, "ik")]
-    assert _attempts_from_error(NoGraspError("s: no feasible grasp: the detector found no grasp")) is None
-    e2 = NoGraspError("whatever")
-    e2.attempts = [{"rank": 1, "ok": False, "reason": "collision"}]
-    assert _attempts_from_error(e2) == e2.attempts
+def test_classes_are_the_judges_outcomes():
+    assert set(REPLAY_FAILURES) <= set(CLASSES) and "ok" not in CLASSES and CLASSES[0] == "success"
 
 
 def test_scene_seeds_derived_and_stable():

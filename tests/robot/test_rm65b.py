@@ -7,7 +7,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from gflab.robot import description as desc
+from gflab.robot import rm65b as desc
 
 REF = ("robots", "realman", "RM65", "urdf", "RM65-B")
 
@@ -25,7 +25,7 @@ def official_meshes(shared):
 def test_assets_match_generator():
     for visual in (True, False):
         assert desc.robot_urdf_path(visual).read_text() == desc.build_urdf(visual), (
-            "URDF asset out of date: run `python -m gflab.robot.description`")
+            "URDF asset out of date: run `python -m gflab.robot.rm65b`")
 
 
 def test_urdf_structure():

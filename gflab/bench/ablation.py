@@ -43,10 +43,10 @@ import tempfile
 import time
 from contextlib import nullcontext
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+from gflab.bench.report import machine_info, report_console, utc_now, write_report
 from gflab.errors import DatasetError, GflabError
 
 
@@ -109,7 +109,7 @@ def ensure_data(root: str | Path | None, size: int, seed: int = 0, scenes: dict[
     Raises:
         DatasetError: ``root`` is missing or lacks ``train/`` or ``test/``.
     """
-    from gflab.train import synth_roots
+    from gflab.data.factory import synth_roots
 
     if root is not None:
         if not Path(root).exists():
@@ -140,9 +140,10 @@ def run_variant(variant: Variant, data_root: Path, run_dir: Path, *, model: str 
                 budget_batches: int = 600, batch_size: int = 16, size: int = 128, lr: float = 5e-4, seed: int = 0,
                 threads: int = 0, max_test: int = 0, depth: str = "perfect", test_base=None) -> dict[str, Any]:
     """Train one variant with the shared budget and evaluate it on the test split; returns its table row."""
+    from gflab.data.factory import open_dataset, synth_roots
     from gflab.eval import evaluate_model
     from gflab.grasp.checkpoint import load_checkpoint
-    from gflab.train import TrainConfig, open_dataset, synth_roots, train
+    from gflab.train import TrainConfig, train
 
     epochs = 2 if budget_batches >= 2 else 1
     cfg = TrainConfig(model=model, dataset="synth", root=str(data_root), out=str(run_dir), epochs=epochs,
@@ -190,8 +191,8 @@ def run_ablation(budget_batches: int = 600, size: int = 128, root: str | Path | 
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+    from gflab.data.factory import open_dataset, synth_roots
     from gflab.grasp.registry import is_model
-    from gflab.train import open_dataset, synth_roots
 
     if budget_batches < 1:
         raise GflabError(f"--budget-batches {budget_batches}: need at least 1")
@@ -231,8 +232,6 @@ def run_ablation(budget_batches: int = 600, size: int = 128, root: str | Path | 
 
     by = {r["name"]: r for r in rows}
     ratio = (by["baseline"]["attn_params"] / by["msa"]["attn_params"]) if {"baseline", "msa"} <= set(by) else None
-    from gflab.bench_sim import _machine
-
     cmd = f"gflab bench ablation --budget-batches {budget_batches} --size {size}"
     if model != "graspformer_s":
         cmd += f" --model {model}"
@@ -244,15 +243,13 @@ def run_ablation(budget_batches: int = 600, size: int = 128, root: str | Path | 
         "model": model, "budget_batches": budget_batches, "batch_size": batch_size, "size": size, "lr": lr,
         "seed": seed, "depth": depth, "root": None if generated else str(data_root), "generated_data": generated,
         "n_train_images": n_train, "n_test_images": len(test_base), "max_test": max_test,
-        "machine": _machine(), "date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "command": cmd,
+        "machine": machine_info(), "date": utc_now(), "command": cmd,
     }
 
 
 def print_ablation_table(doc: dict[str, Any], console=None) -> None:
     """The ablation table (rich): accuracy, parameters (model, attention, GTBs, DCMs), train/eval time."""
     from rich.table import Table
-
-    from gflab.bench_sim import report_console
 
     con = console or report_console()
     tab = Table(title=f"gflab bench ablation — {doc['model']}, {doc['budget_batches']} batches × {doc['batch_size']} "
@@ -275,12 +272,10 @@ def run_ablation_cli(budget_batches: int, size: int, json_out: Path | None, root
                      model: str = "graspformer_s", batch_size: int = 16, lr: float = 5e-4, variants: str | None = None,
                      max_test: int = 0, seed: int = 0, threads: int = 0, keep: Path | None = None) -> dict[str, Any]:
     """`gflab bench ablation`: run, print the table, optionally write the JSON."""
-    from gflab.bench_sim import report_console, write_json_atomic
-
     doc = run_ablation(budget_batches=budget_batches, size=size, root=root, model=model, batch_size=batch_size,
                        lr=lr, variants=variants, max_test=max_test, seed=seed, threads=threads, keep=keep)
     con = report_console()
     print_ablation_table(doc, con)
     if json_out is not None:
-        con.print(f"wrote {write_json_atomic(doc, json_out)}")
+        con.print(f"wrote {write_report(doc, json_out)}")
     return doc

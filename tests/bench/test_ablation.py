@@ -11,7 +11,7 @@ import json
 import pytest
 from typer.testing import CliRunner
 
-from gflab.bench_ablation import VARIANT_NAMES, ensure_data, param_counts, select_variants
+from gflab.bench.ablation import VARIANT_NAMES, ensure_data, param_counts, select_variants
 from gflab.cli import app
 from gflab.errors import DatasetError, GflabError
 
@@ -113,7 +113,7 @@ def test_data_root_checked_or_generated(tmp_path, data_root):
 
 
 def test_bad_options_are_clean_errors(data_root):
-    from gflab.bench_ablation import run_ablation
+    from gflab.bench.ablation import run_ablation
 
     with pytest.raises(GflabError, match="--size"):
         run_ablation(budget_batches=2, size=50, root=data_root)

@@ -7,13 +7,12 @@ a 3 × 3 × 4 cm box target under the fingers, from ``Q_HOME``. Goal: median ≤
 
 from __future__ import annotations
 
-import json
-import platform
 import time
 from pathlib import Path
 
 import numpy as np
 
+from gflab.bench.report import machine_info, write_report
 from gflab.errors import PlanningError
 
 
@@ -46,8 +45,10 @@ def run_plan_bench(json_path: Path | None = None) -> dict:
     from rich.console import Console
     from rich.table import Table
 
-    from gflab.robot import description as desc
     from gflab.robot.planning import plan_grasp
+    from gflab.robot.spec import robot_spec
+
+    spec = robot_spec()
 
     grid = grasp_grid()
     t0 = time.perf_counter()
@@ -64,8 +65,8 @@ def run_plan_bench(json_path: Path | None = None) -> dict:
             dt = time.perf_counter() - t
             tr = plan.trajectory
             rows.append(dict(radius=r, azimuth=a, yaw=y, ok=True, reason="ok", ms=dt * 1e3,
-                             duration_s=tr.duration, vel_ratio=float(np.max(np.abs(tr.qd) / desc.V_MAX)),
-                             acc_ratio=float(np.max(np.abs(tr.qdd) / desc.A_MAX)),
+                             duration_s=tr.duration, vel_ratio=float(np.max(np.abs(tr.qd) / spec.v_max)),
+                             acc_ratio=float(np.max(np.abs(tr.qdd) / spec.a_max)),
                              approach_m=plan.approach_m, lift_m=plan.lift_m))
         except PlanningError as e:
             dt = time.perf_counter() - t
@@ -91,7 +92,7 @@ def run_plan_bench(json_path: Path | None = None) -> dict:
         "max_acc_ratio": max((row["acc_ratio"] for row in okrows), default=None),
         "median_duration_s": float(np.median([row["duration_s"] for row in okrows])) if okrows else None,
         "goal_median_ms": 50.0,
-        "cpu": platform.processor() or platform.machine(),
+        "machine": machine_info(),
         "per_radius": {},
         "rows": rows,
     }
@@ -114,10 +115,5 @@ def run_plan_bench(json_path: Path | None = None) -> dict:
                   f"(goal ≤ 50 ms: {goal}); max |qd|/vmax {result['max_vel_ratio']}, "
                   f"max |qdd|/amax {result['max_acc_ratio']}; failures {reasons or 'none'}")
     if json_path is not None:
-        json_path = Path(json_path)
-        json_path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = json_path.with_suffix(json_path.suffix + ".tmp")
-        tmp.write_text(json.dumps(result, indent=2))
-        tmp.replace(json_path)
-        console.print(f"wrote {json_path}")
+        console.print(f"wrote {write_report(result, json_path)}")
     return result
