@@ -8,7 +8,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
-    from gflab.types import DetectResult, GraspRun, ReplayResult
+    from gflab.results import DetectResult, GraspRun
+    from gflab.types import ReplayResult
 
 
 def replay_line(replay: "ReplayResult") -> str:

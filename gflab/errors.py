@@ -5,10 +5,7 @@ The command line exits with status 1 on any of them (2 is left to command-line u
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Sequence
-
-if TYPE_CHECKING:  # pragma: no cover
-    from gflab.types import PlanAttempt
+from typing import Any, Sequence
 
 
 class GflabError(Exception):
@@ -51,6 +48,6 @@ class NoFeasiblePlanError(NoGraspError):
     """Every grasp candidate failed planning; ``attempts`` (a sequence of :class:`gflab.types.PlanAttempt`) says
     why each one did."""
 
-    def __init__(self, message: str, attempts: Sequence["PlanAttempt"] = ()) -> None:
+    def __init__(self, message: str, attempts: Sequence[Any] = ()) -> None:
         super().__init__(message)
-        self.attempts: tuple["PlanAttempt", ...] = tuple(attempts)
+        self.attempts: tuple[Any, ...] = tuple(attempts)

@@ -29,7 +29,8 @@ from typing import TYPE_CHECKING, Any, Sequence
 import numpy as np
 
 from gflab.sim.judge import ReplayConfig
-from gflab.types import DetectResult, Grasp2D, GraspPlan, GraspPose, GraspRun, PlanAttempt, ReplayResult
+from gflab.results import DetectResult, GraspRun
+from gflab.types import Grasp2D, GraspPlan, GraspPose, PlanAttempt, ReplayResult
 
 if TYPE_CHECKING:  # pragma: no cover
     import ipywidgets
@@ -567,7 +568,7 @@ def height_plot(replay: ReplayResult, plan: GraspPlan | None = None, size: tuple
 
 
 def make_run(det: DetectResult, outcome: PlanOutcome, replay: ReplayResult | None) -> GraspRun:
-    """A :class:`gflab.types.GraspRun` from the notebook's pieces (timings: detection + plan + replay)."""
+    """A :class:`gflab.results.GraspRun` from the notebook's pieces (timings: detection + plan + replay)."""
     timings = dict(det.timings)
     if outcome.attempts:
         timings["plan"] = outcome.seconds

@@ -25,7 +25,8 @@ from typing import TYPE_CHECKING, Iterator
 
 from gflab.errors import GflabError, NoFeasiblePlanError, NoGraspError, PlanningError
 from gflab.sim.judge import ReplayConfig
-from gflab.types import DetectResult, GraspPlan, GraspRun, PlanAttempt, ReplayResult
+from gflab.results import DetectResult, GraspRun
+from gflab.types import GraspPlan, PlanAttempt, ReplayResult
 
 if TYPE_CHECKING:  # pragma: no cover
     from gflab.grasp.protocol import Predictor

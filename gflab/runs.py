@@ -27,7 +27,8 @@ import numpy as np
 
 from gflab.errors import GflabError
 from gflab.fileio import atomic_dir, atomic_path, atomic_write_json
-from gflab.types import Grasp2D, GraspPlan, GraspPose, GraspRun, JointTrajectory, PlanAttempt, ReplayResult, SceneGeometry
+from gflab.results import GraspRun
+from gflab.types import Grasp2D, GraspPlan, GraspPose, JointTrajectory, PlanAttempt, ReplayResult, SceneGeometry
 
 
 def replay_json(replay: ReplayResult | None) -> dict[str, Any] | None:

@@ -391,15 +391,10 @@ def robot_urdf_path(visual: bool = True) -> Path:
 
 def write_assets(out_dir: Path = ASSETS_DIR) -> list[Path]:
     """(Re)write both URDF files under ``out_dir`` (temp file then rename); returns their paths."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for visual, name in ((True, URDF_VISUAL), (False, URDF_PHYSICS)):
-        p = out_dir / name
-        tmp = p.with_suffix(".urdf.tmp")
-        tmp.write_text(build_urdf(visual))
-        tmp.replace(p)
-        paths.append(p)
-    return paths
+    from gflab.fileio import atomic_write_text
+
+    return [atomic_write_text(out_dir / name, build_urdf(visual))
+            for visual, name in ((True, URDF_VISUAL), (False, URDF_PHYSICS))]
 
 
 def _spec():

@@ -290,18 +290,14 @@ def _cache_load(key: str) -> list[np.ndarray] | None:
 
 
 def _cache_store(key: str, pieces: list[np.ndarray]) -> None:
-    import os
-    import tempfile
+    from gflab.fileio import atomic_path
 
     d = cache_dir()
     if d is None:
         return
     try:
-        d.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{key}.", suffix=".npz", dir=d)
-        with os.fdopen(fd, "wb") as fh:
+        with atomic_path(d / f"{key}.npz") as tmp, open(tmp, "wb") as fh:
             np.savez(fh, n=len(pieces), **{f"p{i}": p for i, p in enumerate(pieces)})
-        os.replace(tmp, d / f"{key}.npz")
     except OSError as e:  # read-only home etc.: the cache is an optimisation only
         log.warning("cannot write the decomposition cache in %s: %s", d, e)
 

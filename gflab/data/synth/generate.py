@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from gflab.fileio import atomic_write_json
 from gflab.errors import DatasetError
 
 KINDS = ("single", "clutter", "mixed")
@@ -170,9 +171,7 @@ def build_scene_folder(folder: Path, sid: str, index: int, cfg: SynthConfig,
         "depth": "camera z-depth in metres (float32 TIFF); stereo: 0 = invalid",
         "gripper": asdict(spec), "objects": obj_meta, "views": views,
     }
-    tmp = folder / "scene.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=1))
-    os.replace(tmp, folder / "scene.json")
+    atomic_write_json(folder / "scene.json", summary, indent=1)
     return summary
 
 
@@ -350,9 +349,7 @@ def _write_manifest(out: Path, options: dict[str, Any], summaries: dict[str, dic
         "objects_used": objs_used,
         "scenes": {k: summaries[k] for k in ids},
     }
-    tmp = out / "manifest.json.tmp"
-    tmp.write_text(json.dumps(manifest, indent=1))
-    os.replace(tmp, out / "manifest.json")
+    atomic_write_json(out / "manifest.json", manifest, indent=1)
 
 
 def read_grasps_txt(path: Path) -> list:

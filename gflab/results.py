@@ -1,0 +1,115 @@
+"""What the chain's halves return: :class:`DetectResult` (detection up to the 6-DoF candidates) and :class:`GraspRun`
+(the whole chain). They hold the stages' own values (the capture, the scene cloud, the detector's prediction), so this
+module sits above :mod:`gflab.types`, :mod:`gflab.pointcloud` and :mod:`gflab.grasp` (imported for typing only).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+
+from gflab.types import Capture, GraspPlan, GraspPose, PlanAttempt, ReplayResult, SceneGeometry
+
+if TYPE_CHECKING:  # pragma: no cover
+    from gflab.grasp.predictor import PredictionResult
+    from gflab.pointcloud.scene import SceneCloud
+
+Mounting = Literal["capture", "virtual", "none"]
+
+
+@dataclass(frozen=True, eq=False)
+class DetectResult:
+    """Everything the detection half of the chain produced (best candidate first).
+
+    Attributes:
+        capture: the capture.
+        cloud: its scene cloud (camera frame; ``T_base_camera`` set once a mounting is known).
+        prediction: the detector's maps and ranked image grasps.
+        poses: the lifted 6-DoF candidates, collision-free ones first, each group in quality order.
+        collision_free: per pose, whether the gripper check found it free.
+        T_base_camera: 4×4 camera pose in the base frame (the capture's, or the virtual mounting), or None.
+        mounting: "capture" (calibrated), "virtual" (placed by gflab) or "none" (no candidate to place it for).
+        weights: the checkpoint used, or "<in-memory>" for a predictor object.
+        timings: seconds per stage so far.
+    """
+
+    capture: Capture
+    cloud: "SceneCloud"
+    prediction: "PredictionResult"
+    poses: tuple[GraspPose, ...]
+    collision_free: tuple[bool, ...]
+    T_base_camera: np.ndarray | None
+    mounting: Mounting
+    weights: str
+    timings: dict[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "poses", tuple(self.poses))
+        object.__setattr__(self, "collision_free", tuple(bool(f) for f in self.collision_free))
+        if len(self.poses) != len(self.collision_free):
+            raise ValueError("DetectResult: one collision flag per pose")
+
+    def rebased(self, T_base_camera: np.ndarray) -> "DetectResult":
+        """The same detection with the robot base at ``T_base_camera`` (4×4): every ``T_base_tcp`` and the cloud's
+        base frame follow; the camera-frame poses are unchanged."""
+        import dataclasses
+
+        T = np.asarray(T_base_camera, dtype=np.float64)
+        poses = tuple(dataclasses.replace(p, T_base_tcp=T @ p.T_camera_tcp) for p in self.poses)
+        return dataclasses.replace(self, T_base_camera=T, poses=poses,
+                                   cloud=dataclasses.replace(self.cloud, T_base_camera=T))
+
+    def reordered(self, order: "list[int]") -> "DetectResult":
+        """The detection with only the poses ``order`` (indices into :attr:`poses`), in that order."""
+        import dataclasses
+
+        return dataclasses.replace(self, poses=tuple(self.poses[i] for i in order),
+                                   collision_free=tuple(self.collision_free[i] for i in order))
+
+    def geometry(self) -> SceneGeometry:
+        """The scene in the base frame (identity mounting when there is none)."""
+        from gflab.geometry import transform_points
+
+        T = np.eye(4) if self.T_base_camera is None else np.asarray(self.T_base_camera, float)
+        plane = self.cloud.plane.transformed(T) if self.cloud.plane is not None else None
+        n = o = None
+        if plane is not None:
+            n = np.asarray(plane.normal, float)
+            o = np.asarray(plane.origin, float)
+            if n[2] < 0:
+                n = -n
+        return SceneGeometry(points=transform_points(T, self.cloud.points), colors=np.asarray(self.cloud.colors),
+                             table_normal=n, table_origin=o,
+                             object_names=tuple(f"cluster_{c.id}" for c in self.cloud.clusters),
+                             object_points=tuple(transform_points(T, np.asarray(c.points, float))
+                                                 for c in self.cloud.clusters))
+
+
+@dataclass(frozen=True, eq=False)
+class GraspRun:
+    """The outcome of the whole chain (:func:`gflab.pipeline.run_grasp`).
+
+    Attributes:
+        detect: the detection, re-based on the mounting the plan was made for.
+        plan: the executed plan, or None.
+        chosen_rank: 1-based rank of the planned candidate, or None.
+        replay: the physics replay, or None (``--no-sim``).
+        attempts: every candidate the planner tried, in order.
+        timings: seconds per stage.
+        out_dir: the run folder, once written.
+    """
+
+    detect: DetectResult
+    plan: GraspPlan | None
+    chosen_rank: int | None
+    replay: ReplayResult | None
+    attempts: tuple[PlanAttempt, ...] = ()
+    timings: dict[str, float] = field(default_factory=dict)
+    out_dir: str | None = None
+
+    @property
+    def chosen_pose(self) -> GraspPose | None:
+        """The planned candidate."""
+        return None if self.chosen_rank is None else self.detect.poses[self.chosen_rank - 1]

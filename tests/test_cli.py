@@ -1,0 +1,31 @@
+"""The command line tells the truth: choices listed and checked by the parser, exit codes as documented."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+GFLAB = str(Path(sys.executable).parent / "gflab")
+
+
+def _run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([GFLAB, *args], capture_output=True, text=True, timeout=120)
+
+
+def test_exit_codes():
+    assert _run("--help").returncode == 0
+    bad_choice = _run("bench", "sim", "--objects", "nope")
+    assert bad_choice.returncode == 2 and "'nope' is not one of 'test', 'train'" in bad_choice.stderr
+    assert _run("no-such-command").returncode == 2
+    assert _run("grasp", "--top-k", "0", "samples/scene01").returncode == 2  # below the option's minimum
+    missing = _run("replay", "/nonexistent/run")
+    assert missing.returncode == 1 and "grasp.json: not found" in missing.stderr and "Traceback" not in missing.stderr
+
+
+def test_help_lists_choices_and_exit_codes():
+    out = _run("eval", "--help").stdout
+    assert "jacquard" in out and "cornell" in out and "synth" in out and "Exit codes" in out
+    grasp_help = _run("grasp", "--help").stdout
+    assert "--seed" not in grasp_help  # it changed nothing observable: removed
+    assert "planning" in grasp_help  # --top-k says what it controls
