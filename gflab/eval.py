@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -35,9 +37,46 @@ def predict_top1(model, config: dict[str, Any], x) -> "list":
     return res
 
 
-def evaluate_model(model, config: dict[str, Any], base, indices: list[int], progress: bool = True,
-                   overlay_dir: Path | None = None, mode: str = "polygon") -> dict[str, Any]:
-    """Top-1 accuracy of ``model`` on ``base[indices]``; returns {"accuracy", "n", "correct", "per_object", "items"}."""
+def progress_enabled() -> bool:
+    """Progress bars only when stderr is a terminal and ``GFLAB_NO_PROGRESS`` is unset."""
+    import sys
+
+    return sys.stderr.isatty() and os.environ.get("GFLAB_NO_PROGRESS") is None
+
+
+@contextmanager
+def eval_progress(total: int, enabled: bool | None = None) -> Iterator[Callable[[], None]]:
+    """A rich progress bar on stderr for ``total`` images; yields ``advance()`` (call once per image).
+
+    ``enabled=None`` shows it when :func:`progress_enabled`; a disabled bar draws nothing.
+    """
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    show = progress_enabled() if enabled is None else bool(enabled)
+    with Progress(TextColumn("evaluating"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  TimeRemainingColumn(), console=Console(stderr=True), disable=not show, transient=False) as prog:
+        task = prog.add_task("eval", total=total)
+        yield lambda: prog.advance(task)
+
+
+def evaluate_model(model, config: dict[str, Any], base, indices: list[int],
+                   progress: bool | Callable[[], None] = True, overlay_dir: Path | None = None,
+                   mode: str = "polygon") -> dict[str, Any]:
+    """Top-1 accuracy of ``model`` on ``base[indices]``; returns {"accuracy", "n", "correct", "per_object", "items"}.
+
+    Args:
+        model: a grasp network (B×4×S×S → dict of four B×1×S×S maps); evaluated in eval mode on its device.
+        config: its checkpoint config ("size", "width_norm").
+        base: a base dataset of :class:`gflab.data.common.GraspSample`; ``indices``: which of its images.
+        progress: True = a progress bar on stderr (when :func:`progress_enabled`), False = none, or a callable
+            called once per image (a caller's shared bar, see :func:`eval_progress`).
+        overlay_dir: write one overlay PNG per image there.
+        mode: IoU mode of :func:`gflab.grasp.metric.grasp_matches` ("polygon" or "raster").
+    """
+    if progress is True:
+        with eval_progress(len(indices)) as advance:
+            return evaluate_model(model, config, base, indices, progress=advance, overlay_dir=overlay_dir, mode=mode)
     import torch
 
     from gflab.data.dataset import eval_view
@@ -49,13 +88,11 @@ def evaluate_model(model, config: dict[str, Any], base, indices: list[int], prog
     device = next(model.parameters()).device
     per_obj: dict[str, list[int]] = {}
     items = []
-    it = indices
-    if progress:
-        from rich.progress import track
-
-        it = track(indices, description="evaluating", disable=not os.isatty(1))
+    advance = progress if callable(progress) else None
     skipped = 0
-    for i in it:
+    for i in indices:
+        if advance is not None:
+            advance()
         sample = base[i]
         if not sample.grasps:  # nothing to match against: not counted (reported as "skipped")
             skipped += 1
@@ -76,52 +113,53 @@ def evaluate_model(model, config: dict[str, Any], base, indices: list[int], prog
 
             cv2.imwrite(str(overlay_dir / f"{sample.object_id}_{sample.image_id}.png"), img[..., ::-1])
     model.train(was_training)
-    correct = sum(it["correct"] for it in items)
+    correct = sum(item["correct"] for item in items)
     n = len(items)
     return {"accuracy": correct / n if n else float("nan"), "n": n, "correct": int(correct),
             "per_object": {k: float(np.mean(v)) for k, v in sorted(per_obj.items())}, "items": items,
             "skipped_no_ground_truth": skipped}
 
 
+def _combine(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """Pool the results of :func:`evaluate_model` on several subsets into one (image-wise accuracy)."""
+    if len(results) == 1:
+        return results[0]
+    n = sum(r["n"] for r in results)
+    c = sum(r["correct"] for r in results)
+    per_obj: dict[str, float] = {}
+    for r in results:
+        per_obj.update(r["per_object"])
+    return {"accuracy": c / n if n else float("nan"), "n": n, "correct": c, "per_object": dict(sorted(per_obj.items())),
+            "items": [it for r in results for it in r["items"]],
+            "skipped_no_ground_truth": sum(r["skipped_no_ground_truth"] for r in results)}
+
+
 def evaluate_cli(weights: Path | None, dataset: str, root: Path, split: str = "test", split_kind: str = "object",
                  json_out: Path | None = None, save_overlays: Path | None = None, depth: str = "perfect",
                  seed: int = 0) -> dict[str, Any]:
-    """`gflab eval`: load a checkpoint (default: shipped), pick the split, evaluate, print and optionally save JSON."""
+    """`gflab eval`: load a checkpoint (default: shipped), pick the split, evaluate, print and optionally save JSON.
+
+    The split comes from :func:`gflab.data.make_dataset` with the training defaults (test fraction 0.1) and
+    ``seed``: ``split="test"`` is the held-out test split ``split_kind``-wise (for a synthetic root: ``test/``
+    object-wise, held-out scenes of ``train/`` image-wise), ``split="all"`` every image of the root(s).
+    """
     from rich.console import Console
     from rich.table import Table
 
+    from gflab.data.factory import DatasetConfig, make_dataset
     from gflab.grasp.checkpoint import load_checkpoint
-    from gflab.train import open_dataset, split_indices, synth_imagewise_test, synth_roots
     from gflab.weights import default_weights
 
-    wpath = Path(weights) if weights is not None else default_weights()
-    model, config = load_checkpoint(wpath)
     if split not in ("test", "all"):
         raise GflabError(f"unknown split {split!r}; use test or all")
-    roots = synth_roots(root) if dataset == "synth" else None
-    if roots is not None:
-        # object-wise: the test/ root (unseen objects); image-wise: held-out scenes of the train/ root
-        if split == "test" and split_kind == "object":
-            base = open_dataset(dataset, roots[1], depth)
-            indices = list(range(len(base)))
-        elif split == "test" and split_kind == "image":
-            base = open_dataset(dataset, roots[0], depth)
-            indices = synth_imagewise_test(base, 0.1, seed)
-        else:
-            base = open_dataset(dataset, roots[1], depth)
-            indices = list(range(len(base)))
-            tr = open_dataset(dataset, roots[0], depth)
-            res_tr = evaluate_model(model, config, tr, list(range(len(tr))), overlay_dir=save_overlays)
-    else:
-        base = open_dataset(dataset, root, depth)
-        _, indices = split_indices(base, "all" if split == "all" else split_kind, 0.1, seed)
-    res = evaluate_model(model, config, base, indices, overlay_dir=save_overlays)
-    if roots is not None and split == "all":
-        n = res["n"] + res_tr["n"]
-        c = res["correct"] + res_tr["correct"]
-        res = {"accuracy": c / n if n else float("nan"), "n": n, "correct": c,
-               "per_object": {**res_tr["per_object"], **res["per_object"]}, "items": res_tr["items"] + res["items"],
-               "skipped_no_ground_truth": res["skipped_no_ground_truth"] + res_tr["skipped_no_ground_truth"]}
+    wpath = Path(weights) if weights is not None else default_weights()
+    model, config = load_checkpoint(wpath)
+    splits = make_dataset(DatasetConfig(kind=dataset, root=str(root), depth=depth, split=split_kind, seed=seed))
+    subsets = splits.subsets(split)
+    total = sum(len(s) for s in subsets)
+    with eval_progress(total) as advance:
+        res = _combine([evaluate_model(model, config, s.base, s.indices, overlay_dir=save_overlays,
+                                       progress=advance) for s in subsets])
     con = Console()
     tab = Table(title=f"top-1 rectangle metric — {dataset} {split} ({wpath.name})")
     tab.add_column("object")

@@ -4,8 +4,9 @@ Defaults follow the paper's recipe: smooth-L1 on the four maps (summed), AdamW w
 100 epochs of 200 batches of 32 images at 224×224. Batches are drawn at random (with replacement) from the training
 items each epoch, so an "epoch" is ``batches_per_epoch`` batches whatever the dataset size, as in the paper.
 
-Splits: the test split is held out first (image-wise or object-wise, seeded) and never touched here; a validation
-split is carved from the remaining training items only, and picks ``best.pt``. For gflab's synthetic data, a root
+Splits come from :func:`gflab.data.make_dataset` (the same call ``gflab eval`` makes): the test split is held out
+first (image-wise or object-wise, seeded) and never touched here; a validation split is carved from the remaining
+training items only, and picks ``best.pt``. For gflab's synthetic data, a root
 holding ``train/`` and ``test/`` folders is split object-wise by the generator: training and validation use
 ``train/`` only.
 
@@ -26,12 +27,15 @@ import random
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gflab.errors import DatasetError, GflabError
+from gflab.errors import DatasetError
 from gflab.grasp.maps import DEFAULT_WIDTH_NORM, MAP_KEYS
+
+if TYPE_CHECKING:  # pragma: no cover
+    from gflab.data.factory import DatasetConfig
 
 
 @dataclass
@@ -63,80 +67,13 @@ class TrainConfig:
     model_kwargs: dict[str, Any] = field(default_factory=dict)
 
 
-# ---------------------------------------------------------------------------------------------------------------
-# data
+def dataset_config(cfg: TrainConfig) -> "DatasetConfig":
+    """The :class:`gflab.data.DatasetConfig` of a training run (its dataset, split and validation fields)."""
+    from gflab.data.factory import DatasetConfig
 
-def open_dataset(kind: str, root: str | Path, depth: str = "perfect"):
-    """The base dataset (items with rgb, depth, grasps) for ``kind`` in {"jacquard", "synth", "cornell"}."""
-    root = Path(root)
-    if not root.exists():
-        raise DatasetError(f"{root}: dataset root does not exist")
-    if kind in ("jacquard", "synth"):
-        from gflab.data.jacquard import JacquardDataset
-
-        return JacquardDataset(root, depth=depth)
-    if kind == "cornell":
-        from gflab.data.cornell import CornellDataset
-
-        return CornellDataset(root)
-    raise GflabError(f"unknown dataset {kind!r}; use jacquard, cornell or synth")
-
-
-def synth_roots(root: str | Path) -> tuple[Path, Path] | None:
-    """(train_root, test_root) when ``root`` holds gflab synthetic ``train/`` and ``test/`` folders, else None."""
-    root = Path(root)
-    if (root / "train").is_dir() and (root / "test").is_dir():
-        return root / "train", root / "test"
-    return None
-
-
-def synth_imagewise_test(base, test_fraction: float = 0.1, seed: int = 0) -> list[int]:
-    """The synthetic *image-wise* test split: whole scene folders of the ``train/`` root held out (seeded).
-
-    Its images show training objects in scenes never trained on; ``train`` never uses them. (The object-wise test
-    split is the separate ``test/`` root, whose objects never appear in ``train/``.)
-    """
-    from gflab.data.splits import object_split
-
-    _, te = object_split(base.object_ids, test_fraction=test_fraction, seed=seed)
-    return [int(i) for i in te]
-
-
-def split_indices(base, split: str, test_fraction: float, seed: int) -> tuple[list[int], list[int]]:
-    """(train, test) indices of a base dataset, image-wise or object-wise, seeded; ``split='all'`` → ([], all)."""
-    from gflab.data.splits import image_split, object_split
-
-    n = len(base)
-    if split == "all":
-        return [], list(range(n))
-    if split == "image":
-        tr, te = image_split(n, test_fraction=test_fraction, seed=seed)
-    elif split == "object":
-        tr, te = object_split([oid for oid, _ in base.items], test_fraction=test_fraction, seed=seed)
-    else:
-        raise GflabError(f"unknown split {split!r}; use object, image or all")
-    return list(tr), list(te)
-
-
-def training_items(cfg: TrainConfig):
-    """(base dataset, train indices, validation indices) for a config; the test split is excluded here."""
-    from gflab.data.splits import validation_split
-
-    roots = synth_roots(cfg.root) if cfg.dataset == "synth" else None
-    if roots is not None:
-        base = open_dataset(cfg.dataset, roots[0], cfg.depth)
-        held = set(synth_imagewise_test(base, cfg.test_fraction, cfg.seed))
-        train_idx = [i for i in range(len(base)) if i not in held]
-    else:
-        base = open_dataset(cfg.dataset, cfg.root, cfg.depth)
-        train_idx, _ = split_indices(base, cfg.split, cfg.test_fraction, cfg.seed)
-    if len(train_idx) < 2:
-        raise DatasetError(f"{cfg.root}: only {len(train_idx)} training images; need at least 2")
-    by_object = roots is not None or cfg.split == "object"
-    tr, va = validation_split(train_idx, fraction=cfg.val_fraction, seed=cfg.seed,
-                              object_ids_per_item=base.object_ids if by_object else None)
-    va = list(va)[: cfg.max_val_items]
-    return base, list(tr), va
+    return DatasetConfig(kind=cfg.dataset, root=str(cfg.root), depth=cfg.depth, split=cfg.split,
+                         test_fraction=cfg.test_fraction, seed=cfg.seed, val_fraction=cfg.val_fraction,
+                         max_val_items=cfg.max_val_items)
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -169,13 +106,39 @@ def model_config(cfg: TrainConfig, base_desc: str) -> dict[str, Any]:
     }
 
 
+def restore_training_state(path: str | Path, model, opt, sched) -> tuple[int, float]:
+    """Load a ``last.pt`` written by :func:`train` into ``model``, the optimizer ``opt`` and the scheduler ``sched``.
+
+    Returns (the epoch to start from, the best validation accuracy so far). A checkpoint without optimizer or
+    scheduler state (e.g. a ``best.pt``) restores the weights only.
+
+    Raises: CheckpointError for a missing/corrupt file or weights that do not fit ``model``.
+    """
+    from gflab.grasp.checkpoint import load_state_into, read_checkpoint
+
+    ck = read_checkpoint(path, map_location="cpu")
+    load_state_into(model, ck["state_dict"], path)
+    ex = ck.get("extra") or {}
+    if "optimizer" in ex:
+        opt.load_state_dict(ex["optimizer"])
+    if "scheduler" in ex:
+        sched.load_state_dict(ex["scheduler"])
+    return int(ex.get("epoch", -1)) + 1, float(ex.get("best_acc", -1.0))
+
+
 def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
-    """Run (or resume) a training run; returns the final summary (best validation accuracy, epochs done, paths)."""
+    """Run (or resume) a training run.
+
+    Returns the final summary: ``best_val_acc``, ``epochs`` (the metrics rows of the epochs run now), ``last`` and
+    ``best`` (checkpoint paths), ``seconds``, ``stopped_early`` and ``weights_digest`` (:func:`weights_digest` of
+    this process's final weights; equal on every DDP rank).
+    """
     import torch
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
     from torch.utils.data import DataLoader, RandomSampler
 
     from gflab.data.dataset import GraspMapDataset
+    from gflab.data.factory import make_dataset
     from gflab.eval import evaluate_model
     from gflab.grasp.checkpoint import save_checkpoint
     from gflab.grasp.registry import create_model
@@ -197,7 +160,10 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
 
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
-    base, tr_idx, va_idx = training_items(cfg)
+    splits = make_dataset(dataset_config(cfg))
+    base, tr_idx, va_idx = splits.train.base, splits.train.indices, splits.val.indices
+    if len(tr_idx) < 2:
+        raise DatasetError(f"{cfg.root}: only {len(tr_idx)} training images; need at least 2")
     desc = f"{cfg.dataset}:{cfg.root} ({len(tr_idx)} train / {len(va_idx)} val images)"
     mcfg = model_config(cfg, desc)
 
@@ -207,15 +173,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
     start_epoch, best_acc, history = 0, -1.0, []
     last_path, best_path = out / "last.pt", out / "best.pt"
     if resume and last_path.exists():
-        ck = torch.load(last_path, map_location="cpu", weights_only=True)
-        model.load_state_dict(ck["state_dict"])
-        ex = ck.get("extra") or {}
-        if "optimizer" in ex:
-            opt.load_state_dict(ex["optimizer"])
-        if "scheduler" in ex:
-            sched.load_state_dict(ex["scheduler"])
-        start_epoch = int(ex.get("epoch", -1)) + 1
-        best_acc = float(ex.get("best_acc", -1.0))
+        start_epoch, best_acc = restore_training_state(last_path, model, opt, sched)
         if rank == 0:
             print(f"[gflab] resuming {last_path} at epoch {start_epoch} (best val acc {best_acc:.3f})")
     elif resume and rank == 0:
@@ -234,6 +192,10 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
     metrics_path = out / "metrics.csv"
     stopped_early = False
     for epoch in range(start_epoch, cfg.epochs):
+        # every epoch's randomness is a function of (seed, rank, epoch) only, so a resumed run repeats the epochs
+        # an uninterrupted run would have done (with workers=0 bit for bit; workers' seeds come from torch's RNG)
+        _seed_epoch(seed, epoch)
+        train_ds.set_epoch(epoch)
         gen = torch.Generator().manual_seed(seed * 100003 + epoch)
         sampler = RandomSampler(train_ds, replacement=True, num_samples=cfg.batches_per_epoch * cfg.batch_size,
                                 generator=gen)
@@ -303,7 +265,35 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
         dist.barrier()
         dist.destroy_process_group()
     return {"best_val_acc": best_acc, "epochs": history, "last": str(last_path), "best": str(best_path),
-            "seconds": time.time() - t_start, "stopped_early": stopped_early}
+            "seconds": time.time() - t_start, "stopped_early": stopped_early, "weights_digest": weights_digest(model)}
+
+
+def _seed_epoch(seed: int, epoch: int) -> None:
+    """Seed Python's, numpy's and torch's global RNGs from (seed, epoch)."""
+    import torch
+
+    s = (int(seed) * 100003 + int(epoch) * 7919 + 1) % (2**31 - 1)
+    random.seed(s)
+    np.random.seed(s)
+    torch.manual_seed(s)
+
+
+def weights_digest(model) -> str:
+    """SHA-256 (hex) of a model's parameters (names, shapes, float32 bytes, in name order).
+
+    Equal digests mean bit-identical weights, e.g. on every DDP rank after training. Buffers (BatchNorm running
+    statistics) are left out: DDP syncs them from rank 0 before each forward, so they legitimately differ after the
+    last step.
+    """
+    import hashlib
+
+    h = hashlib.sha256()
+    for name, p in sorted(model.named_parameters(), key=lambda kv: kv[0]):
+        a = p.detach().float().cpu().contiguous().numpy()
+        h.update(name.encode())
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
 
 
 def _tty_progress() -> bool:
