@@ -1,16 +1,20 @@
-"""Training smoke tests: the loss falls, checkpoints and metrics are written, --resume continues, DDP runs."""
+"""Training tests that fail when training is broken: the model learns (loss and top-1 accuracy on the training
+images far better than an untrained model's), --resume restores weights and optimizer state exactly and an interrupted run
+ends bit-identical to an uninterrupted one, and two DDP ranks end with identical weights."""
 
 from __future__ import annotations
 
 import csv
 import os
+import socket
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+import torch
 
-from gflab.train import TrainConfig, train
+from gflab.train import TrainConfig, restore_training_state, train, weights_digest
 
 
 def _cfg(root: Path, out: Path, **kw) -> TrainConfig:
@@ -21,42 +25,161 @@ def _cfg(root: Path, out: Path, **kw) -> TrainConfig:
     return TrainConfig(**base)
 
 
-def test_loss_falls_and_outputs_written(tiny_jacquard, tmp_path):
-    out = tmp_path / "run"
-    res = train(_cfg(tiny_jacquard, out, epochs=3))
-    rows = list(csv.DictReader((out / "metrics.csv").open()))
-    assert len(rows) == 3
-    assert float(rows[-1]["train_loss"]) < float(rows[0]["train_loss"])
-    assert (out / "last.pt").exists() and (out / "best.pt").exists() and (out / "config.json").exists()
-    assert 0.0 <= res["best_val_acc"] <= 1.0
+def _fixed_view_loss(model: torch.nn.Module, cfg: TrainConfig) -> float:
+    """Mean map loss of ``model`` on the un-augmented views of the run's training images."""
+    from gflab.data.dataset import GraspMapDataset
+    from gflab.data.factory import make_dataset
+    from gflab.train import dataset_config, map_loss
 
+    splits = make_dataset(dataset_config(cfg))
+    ds = GraspMapDataset(splits.train.base, splits.train.indices, size=cfg.size, train=False,
+                         width_norm=cfg.width_norm)
+    x = torch.stack([ds[k][0] for k in range(len(ds))])
+    y = {key: torch.stack([ds[k][1][key] for k in range(len(ds))]) for key in ("quality", "cos", "sin", "width")}
+    model.eval()
+    with torch.no_grad():
+        return float(map_loss(model(x), y)[0])
+
+
+def _untrained(cfg: TrainConfig) -> torch.nn.Module:
+    """The model ``train(cfg)`` starts from (same seed, same builder)."""
+    from gflab.grasp.registry import create_model
+
+    torch.manual_seed(cfg.seed)
+    return create_model(cfg.model, in_chans=4, **cfg.model_kwargs)
+
+
+def test_training_learns_the_tiny_dataset(tiny_jacquard, tmp_path):
+    """200 steps without augmentation on 10 training images. The per-epoch training loss falls; on the fixed views of
+    the training images the trained model's loss is less than half the untrained model's, and its top-1 rectangle
+    accuracy there is at least 60 % (8/10 on the reference machine) where the untrained model's is at most 20 %
+    (0/10). A loop that does not step, steps on the wrong gradients or learns from mismatched (e.g. mirrored)
+    targets fails this (mirrored targets reach 2/10)."""
+    from gflab.data.factory import make_dataset
+    from gflab.eval import evaluate_model
     from gflab.grasp.checkpoint import load_checkpoint
+    from gflab.train import dataset_config
 
-    model, cfg = load_checkpoint(out / "best.pt")
-    assert cfg["model"] == "graspformer_test" and cfg["width_norm"] > 0 and cfg["size"] == 64
-
-
-def test_resume_continues(tiny_jacquard, tmp_path):
     out = tmp_path / "run"
-    train(_cfg(tiny_jacquard, out, epochs=1))
-    train(_cfg(tiny_jacquard, out, epochs=2), resume=True)
+    cfg = _cfg(tiny_jacquard, out, epochs=8, batches_per_epoch=25, lr=3e-3, augment=False)
+    res = train(cfg)
     rows = list(csv.DictReader((out / "metrics.csv").open()))
-    assert [int(r["epoch"]) for r in rows] == [0, 1]
+    assert [int(r["epoch"]) for r in rows] == list(range(8)) and all(int(r["batches"]) == 25 for r in rows)
+    losses = [float(r["train_loss"]) for r in rows]
+    assert losses[-1] < 0.6 * losses[0], losses
+    assert (out / "last.pt").exists() and (out / "best.pt").exists() and (out / "config.json").exists()
+
+    trained, ck_cfg = load_checkpoint(out / "last.pt")
+    assert ck_cfg["model"] == "graspformer_test" and ck_cfg["width_norm"] == cfg.width_norm and ck_cfg["size"] == 64
+    assert weights_digest(trained) == res["weights_digest"]
+    untrained = _untrained(cfg)
+    before, after = _fixed_view_loss(untrained, cfg), _fixed_view_loss(trained, cfg)
+    assert after < 0.5 * before, (before, after)
+
+    tr = make_dataset(dataset_config(cfg)).train
+    acc = evaluate_model(trained, ck_cfg, tr.base, tr.indices, progress=False)
+    acc0 = evaluate_model(untrained, ck_cfg, tr.base, tr.indices, progress=False)
+    assert acc["n"] == acc0["n"] == 10
+    assert acc0["accuracy"] <= 0.2 and acc["accuracy"] >= 0.6, (acc0["correct"], acc["correct"])
 
 
-def test_torchrun_two_processes(tiny_jacquard, tmp_path):
+def test_resume_restores_weights_and_optimizer_state(tiny_jacquard, tmp_path):
+    from gflab.grasp.checkpoint import read_checkpoint
+    from gflab.grasp.registry import create_model
+
+    out = tmp_path / "run"
+    cfg = _cfg(tiny_jacquard, out, epochs=1, batches_per_epoch=3)
+    train(cfg)
+    saved = read_checkpoint(out / "last.pt")
+    model = create_model(cfg.model, in_chans=4)
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=cfg.lr_step, gamma=0.5)
+    start, best = restore_training_state(out / "last.pt", model, opt, sched)
+    assert start == 1 and best == saved["extra"]["best_acc"]
+    for k, v in model.state_dict().items():
+        torch.testing.assert_close(v, saved["state_dict"][k], rtol=0, atol=0)
+    got, ref = opt.state_dict(), saved["extra"]["optimizer"]
+    assert len(got["state"]) == len(list(model.parameters())) == len(ref["state"]) > 0
+    for pid, st in ref["state"].items():
+        assert set(got["state"][pid]) == set(st) >= {"step", "exp_avg", "exp_avg_sq"}
+        for name, val in st.items():
+            torch.testing.assert_close(got["state"][pid][name], val, rtol=0, atol=0)
+    assert got["param_groups"] == ref["param_groups"]
+    assert sched.state_dict() == saved["extra"]["scheduler"]
+
+
+def test_interrupted_run_resumes_to_the_same_weights(tiny_jacquard, tmp_path, monkeypatch):
+    """A run killed right after its first epoch's checkpoint and resumed ends bit-identical (weights and optimizer
+    state) to an uninterrupted run of the same length (same seed, CPU, workers=0, with augmentation)."""
+    import gflab.grasp.checkpoint as ckpt
+    from gflab.grasp.checkpoint import read_checkpoint
+
+    cfg_a = _cfg(tiny_jacquard, tmp_path / "straight", epochs=3, batches_per_epoch=3)
+    res_a = train(cfg_a)
+
+    cfg_b = _cfg(tiny_jacquard, tmp_path / "interrupted", epochs=3, batches_per_epoch=3)
+    real_save = ckpt.save_checkpoint
+
+    def save_then_die(path, model, config, extra=None, half=False):
+        written = real_save(path, model, config, extra=extra, half=half)
+        if Path(path).name == "last.pt" and config.get("epoch") == 0:
+            raise KeyboardInterrupt("simulated kill after epoch 0")
+        return written
+
+    monkeypatch.setattr(ckpt, "save_checkpoint", save_then_die)
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg_b)
+    monkeypatch.setattr(ckpt, "save_checkpoint", real_save)
+    res_b = train(cfg_b, resume=True)
+    assert [r["epoch"] for r in res_b["epochs"]] == [1, 2]
+
+    a, b = read_checkpoint(res_a["last"]), read_checkpoint(res_b["last"])
+    assert a["extra"]["epoch"] == b["extra"]["epoch"] == 2
+    for k, v in a["state_dict"].items():
+        torch.testing.assert_close(b["state_dict"][k], v, rtol=0, atol=0)
+    assert res_a["weights_digest"] == res_b["weights_digest"]
+    for pid, st in a["extra"]["optimizer"]["state"].items():
+        for name, val in st.items():
+            torch.testing.assert_close(b["extra"]["optimizer"]["state"][pid][name], val, rtol=0, atol=0)
+    # the kill came before epoch 0's metrics row; the resumed epochs' losses repeat the straight run's
+    rows = list(csv.DictReader((tmp_path / "interrupted" / "metrics.csv").open()))
+    straight = list(csv.DictReader((tmp_path / "straight" / "metrics.csv").open()))
+    assert [r["epoch"] for r in rows] == ["1", "2"]
+    assert [r["train_loss"] for r in rows] == [r["train_loss"] for r in straight[1:]]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_torchrun_two_processes_end_with_the_same_weights(tiny_jacquard, tmp_path):
     out = tmp_path / "ddp"
     code = (
+        "import os, sys\n"
         "from gflab.train import TrainConfig, train\n"
-        f"train(TrainConfig(model='ggcnn_test', dataset='jacquard', root={str(tiny_jacquard)!r}, out={str(out)!r}, "
-        "epochs=1, batches_per_epoch=2, batch_size=2, split='image', size=64, threads=1, max_val_items=2))\n"
+        f"res = train(TrainConfig(model='ggcnn_test', dataset='jacquard', root={str(tiny_jacquard)!r}, "
+        f"out={str(out)!r}, epochs=2, batches_per_epoch=3, batch_size=2, split='image', size=64, threads=1, "
+        "max_val_items=2, lr=1e-2))\n"
+        f"open(os.path.join({str(tmp_path)!r}, 'digest_' + os.environ['RANK']), 'w').write(res['weights_digest'])\n"
     )
     script = tmp_path / "ddp_train.py"
     script.write_text(code)
     env = dict(os.environ, OMP_NUM_THREADS="1")
-    r = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "--master_port=29531",
-                        str(script)], capture_output=True, text=True, env=env, timeout=300)
+    r = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2",
+                        f"--master_port={_free_port()}", str(script)], capture_output=True, text=True, env=env,
+                       timeout=300)
     assert r.returncode == 0, r.stderr[-3000:]
-    assert (out / "last.pt").exists()
+    d0, d1 = (tmp_path / "digest_0").read_text(), (tmp_path / "digest_1").read_text()
+    assert d0 == d1, "DDP ranks ended with different weights"
     rows = list(csv.DictReader((out / "metrics.csv").open()))
-    assert len(rows) == 1
+    assert len(rows) == 2
+
+    from gflab.grasp.checkpoint import load_checkpoint
+    from gflab.grasp.registry import create_model
+
+    saved, _ = load_checkpoint(out / "last.pt")
+    assert weights_digest(saved) == d0  # rank 0's checkpoint holds the common weights
+    torch.manual_seed(0)
+    assert weights_digest(create_model("ggcnn_test")) != d0  # and they were trained

@@ -127,7 +127,8 @@ class GraspMapDataset(torch.utils.data.Dataset):
         seed: augmentation seed. Each draw uses ``default_rng([seed, epoch, base_idx, n_draws, worker_seed])``:
             ``n_draws`` counts this process's draws, ``worker_seed`` is the DataLoader worker's seed (new for each
             epoch's workers, derived from torch's seed; 0 without workers), so runs are reproducible for a torch
-            seed and augmentations differ between epochs even without :meth:`set_epoch`.
+            seed and augmentations differ between epochs even without :meth:`set_epoch` (which restarts
+            ``n_draws``).
         augment: augment in training mode (default True); ignored when ``train`` is False.
         view: "crop" or "pad" (see :func:`view_box`).
         rotate, zoom, crop, flip: augmentation settings (see :func:`gflab.data.augment.sample_params`).
@@ -160,8 +161,13 @@ class GraspMapDataset(torch.utils.data.Dataset):
         self._draws = 0
 
     def set_epoch(self, epoch: int) -> None:
-        """Select the augmentation stream of an epoch (call before each epoch, as with DistributedSampler)."""
+        """Select the augmentation stream of an epoch (call before each epoch, as with DistributedSampler).
+
+        Also restarts this process's draw counter, so an epoch's augmentations depend only on (seed, epoch, the
+        order of the draws, the worker seed): a resumed training run repeats them.
+        """
         self.epoch = int(epoch)
+        self._draws = 0
 
     def __len__(self) -> int:
         return len(self.indices)
