@@ -19,8 +19,8 @@ THREADS=${THREADS:-2}
 MODELS=${MODELS:-"graspformer_s ggcnn grconvnet"}
 JOBS=${JOBS:-1}
 
-$G synth "$DATA/train" --n-scenes "$N_TRAIN" --split train --seed 1 --jobs "$JOBS" --views "${VIEWS:-2}"
-$G synth "$DATA/test" --n-scenes "$N_TEST" --split test --seed 2 --jobs "$JOBS"
+$G synth "$DATA/train" --n-scenes "$N_TRAIN" --split train --seed 1 --jobs "$JOBS" --views "${VIEWS:-2}" --max-open 0.085
+$G synth "$DATA/test" --n-scenes "$N_TEST" --split test --seed 2 --jobs "$JOBS" --max-open 0.085
 for m in $MODELS; do
   $G train --model "$m" --dataset synth --root "$DATA" --out "$RUNS/$m" --epochs "$EPOCHS" \
     --batches-per-epoch "$BPE" --batch-size "$BS" --lr-step $(( (EPOCHS + 3) / 4 )) --threads "$THREADS" \
