@@ -5,12 +5,13 @@
 - :func:`object_split`: whole objects held out ("object-wise"): no object has images in both parts.
 - :func:`validation_split`: carves a validation set out of the *training* indices only, so model selection
   never looks at the test split.
-- :func:`split_indices`: the one-call front used by ``gflab train`` / ``gflab eval``
-  (``split`` = "train" | "val" | "test" | "all").
+
+These are the building blocks; datasets and their train / val / test subsets are opened in one place,
+:func:`gflab.data.make_dataset` (used by ``gflab train`` and ``gflab eval``).
 
 All functions return sorted int64 index arrays and depend only on their arguments (numpy's PCG64 seeded by
 ``seed``), so the same call gives the same split on any machine. For gflab's synthetic data the generator
-writes train and test roots separately (its object-wise split is made at generation): use ``split="all"``.
+writes train and test roots separately (its object-wise split is made at generation; see :mod:`gflab.data.factory`).
 """
 
 from __future__ import annotations
@@ -20,7 +21,6 @@ from typing import Literal
 
 import numpy as np
 
-SplitName = Literal["train", "val", "test", "all"]
 SplitMode = Literal["image", "object"]
 
 
@@ -81,34 +81,3 @@ def validation_split(train_idx: Sequence[int] | np.ndarray, fraction: float = 0.
         a, b = object_split(ids, fraction, seed=vseed)
     return np.sort(train_idx[a]), np.sort(train_idx[b])
 
-
-def split_indices(object_ids_per_item: Sequence[str], split: SplitName = "all", mode: SplitMode = "image",
-                  test_fraction: float = 0.1, val_fraction: float = 0.1, seed: int = 0) -> np.ndarray:
-    """Indices of one named split of a dataset.
-
-    Args:
-        object_ids_per_item: per item, its object id (``dataset.object_ids``); its length is the dataset size.
-        split: "all" (every item), "test", "train" (training minus validation) or "val".
-        mode: "image" (image-wise) or "object" (object-wise, for test and validation alike).
-        test_fraction: share held out for test (of images or of objects).
-        val_fraction: share of the training part held out for validation (0 = no validation set).
-        seed: the split seed (the same seed gives the same test split for train and eval).
-    """
-    n = len(object_ids_per_item)
-    if split == "all":
-        return np.arange(n, dtype=np.int64)
-    if mode == "image":
-        train, test = image_split(n, test_fraction, seed)
-    elif mode == "object":
-        train, test = object_split(object_ids_per_item, test_fraction, seed)
-    else:
-        raise ValueError(f"split mode must be 'image' or 'object', got {mode!r}")
-    if split == "test":
-        return test
-    tr, val = validation_split(train, val_fraction, seed,
-                               object_ids_per_item if mode == "object" else None)
-    if split == "train":
-        return tr
-    if split == "val":
-        return val
-    raise ValueError(f"split must be 'train', 'val', 'test' or 'all', got {split!r}")

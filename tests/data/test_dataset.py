@@ -117,7 +117,7 @@ def test_on_tiny_jacquard(tiny_jacquard):
 
 
 def test_splits_deterministic_disjoint_and_validation_from_train_only():
-    from gflab.data.splits import image_split, object_split, split_indices, validation_split
+    from gflab.data.splits import image_split, object_split, validation_split
 
     ids = [f"obj{i // 4:02d}" for i in range(100)]  # 25 objects × 4 images
     tr, te = image_split(100, 0.1, seed=1)
@@ -131,8 +131,3 @@ def test_splits_deterministic_disjoint_and_validation_from_train_only():
     assert {ids[perm[i]] for i in ote_p} == {ids[i] for i in ote}
     a, v = validation_split(otr, 0.1, seed=0, object_ids_per_item=ids)
     assert set(a) | set(v) == set(otr) and not set(v) & set(ote) and not {ids[i] for i in a} & {ids[i] for i in v}
-    for mode in ("image", "object"):
-        parts = {s: set(split_indices(ids, s, mode, 0.1, 0.1, seed=3).tolist()) for s in ("train", "val", "test")}
-        assert parts["train"] | parts["val"] | parts["test"] == set(range(100))
-        assert not (parts["train"] & parts["val"] or parts["train"] & parts["test"] or parts["val"] & parts["test"])
-    assert split_indices(ids, "all").tolist() == list(range(100))

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gflab.data.jacquard import JacquardDataset, read_jacquard_grasps
-from gflab.data.splits import image_split, object_split, split_indices, validation_split
+from gflab.data.splits import image_split, object_split, validation_split
 from gflab.errors import DatasetError
 from gflab.types import Grasp2D
 
@@ -108,7 +108,12 @@ def test_splits_on_real(real):
     assert len(objs_b) == 1 and not objs_a & objs_b
     trv, val = validation_split(a, 0.2, seed=0)
     assert set(trv) | set(val) == set(a) and not set(trv) & set(val) and len(val) >= 1
-    assert len(split_indices(real.object_ids, "all")) == 13
+    from gflab.data import DatasetConfig, make_dataset
+
+    splits = make_dataset(DatasetConfig(kind="jacquard", root=str(real.root)))
+    assert [len(a) for a in splits.all] == [13]
+    test_objs = {real.object_ids[i] for i in splits.test.indices}
+    assert len(test_objs) == 1 and not test_objs & {real.object_ids[i] for i in splits.train.indices}
 
 
 def test_eval_view_on_real_sample(real_samples):
