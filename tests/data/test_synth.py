@@ -225,7 +225,8 @@ def test_box_labels_known_answer():
     # width in pixels: contact distance + 2 × 4 mm margin at the contact depth
     z = 0.5 - g3.center[:, 2]
     np.testing.assert_allclose([g.width for g in g2], 500 * (g3.width + 0.008) / z, rtol=0.02)
-    np.testing.assert_allclose([g.jaw for g in g2], 500 * 0.02 / z, rtol=0.02)
+    # jaw size: the robot gripper's pad width (18 mm for the RM65-B's)
+    np.testing.assert_allclose([g.jaw for g in g2], 500 * Lb.LabelGripper.for_robot().jaw / z, rtol=0.02)
     # too wide for the stroke in every direction: no grasps
     wide = S.SceneObject("proc-000", 0.1, trimesh.creation.box(extents=[0.12, 0.10, 0.05]),
                          make_T(None, [0.0, 0.0, 0.025]), S.random_appearance(rng))
