@@ -16,9 +16,7 @@ from gflab.errors import CaptureError
 from gflab.geometry import look_at
 from gflab.types import CameraIntrinsics, Capture
 
-from pathlib import Path as _Path
 
-SHARED = next(p for p in _Path(__file__).resolve().parents if (p / "pyproject.toml").exists()).parent / "shared"
 
 
 def _capture(H: int = 48, W: int = 64, with_T: bool = True) -> Capture:
@@ -173,10 +171,8 @@ def test_validate_in_memory() -> None:
 
 @pytest.mark.parametrize("name, scale", [("arc_tote", 10000.0), ("arc_tote_empty", 10000.0),
                                          ("uoc_table_0", 1000.0), ("uoc_table_3", 1000.0)])
-def test_shared_captures_load(name: str, scale: float) -> None:
-    p = SHARED / "data" / "captures" / name
-    if not p.exists():
-        pytest.skip(f"{p} not available (../shared is only present on development machines)")
+def test_shared_captures_load(name: str, scale: float, shared) -> None:
+    p = shared("data", "captures", name)
     cap = load_capture(p)
     assert cap.shape == (480, 640) and cap.depth_scale == scale and cap.T_base_camera is None
     valid = cap.depth[cap.depth > 0]

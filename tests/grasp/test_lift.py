@@ -16,9 +16,7 @@ from gflab.pointcloud import build_scene_cloud
 from gflab.pointcloud.raycast import BoxSpec, box_table_capture, camera_pose
 from gflab.types import CameraIntrinsics, Capture, Grasp2D, GraspPose
 
-from pathlib import Path as _Path
 
-SHARED = next(p for p in _Path(__file__).resolve().parents if (p / "pyproject.toml").exists()).parent / "shared"
 
 K = CameraIntrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
 T_OBLIQUE = camera_pose((0.18, -0.30, 0.55), (0.0, 0.0, 0.03))   # ~35° off vertical
@@ -226,11 +224,9 @@ def test_predictor_lift_rank_chain(cluttered) -> None:
 # shared captures: grasps from a (random, tiny) model lifted; the surface-height helper
 # ---------------------------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("name", ["uoc_table_0", "arc_tote"])
-def test_shared_lifted_grasps_have_heights(name: str) -> None:
+def test_shared_lifted_grasps_have_heights(name: str, shared) -> None:
     registry = pytest.importorskip("gflab.grasp.registry")
-    p = SHARED / "data" / "captures" / name
-    if not p.exists():
-        pytest.skip(f"{p} not available (../shared is only present on development machines)")
+    p = shared("data", "captures", name)
     import torch
 
     from gflab.capture import load_capture

@@ -15,9 +15,7 @@ from gflab.pointcloud.convert import crop_workspace, valid_pixel_mask
 from gflab.pointcloud.raycast import BoxSpec, box_table_capture, camera_pose
 from gflab.types import CameraIntrinsics
 
-from pathlib import Path as _Path
 
-SHARED = next(p for p in _Path(__file__).resolve().parents if (p / "pyproject.toml").exists()).parent / "shared"
 
 K = CameraIntrinsics(320, 240, 300.0, 300.0, 159.5, 119.5)
 BOXES = [BoxSpec((0.05, 0.08, 0.06), (0.02, -0.01), math.radians(20), (220, 40, 40)),
@@ -107,10 +105,8 @@ SHARED_CAPTURES = ["arc_tote", "arc_tote_empty", "uoc_table_0", "uoc_table_1", "
 _CACHE: dict = {}
 
 
-def shared_scene(name: str):
-    p = SHARED / "data" / "captures" / name
-    if not p.exists():
-        pytest.skip(f"{p} not available (../shared is only present on development machines)")
+def shared_scene(shared, name: str):
+    p = shared("data", "captures", name)
     if name not in _CACHE:
         from gflab.capture import load_capture
 
@@ -120,8 +116,8 @@ def shared_scene(name: str):
 
 
 @pytest.mark.parametrize("name", SHARED_CAPTURES)
-def test_shared_table_plane(name: str) -> None:
-    cap, sc = shared_scene(name)
+def test_shared_table_plane(name: str, shared) -> None:
+    cap, sc = shared_scene(shared, name)
     plane = sc.plane
     assert plane is not None
     # normal roughly faces the camera: within 75 degrees of the direction from the table to the camera
@@ -136,8 +132,8 @@ def test_shared_table_plane(name: str) -> None:
 
 
 @pytest.mark.parametrize("name", [n for n in SHARED_CAPTURES if n.startswith("uoc_table")])
-def test_shared_uoc_clusters(name: str) -> None:
-    cap, sc = shared_scene(name)
+def test_shared_uoc_clusters(name: str, shared) -> None:
+    cap, sc = shared_scene(shared, name)
     assert len(sc.clusters) >= 3
     for c in sc.clusters:
         assert 0.01 <= c.height <= 0.4 and c.n_pixels > 0
