@@ -8,7 +8,6 @@ image-wise over the chosen split, plus per object folder.
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -174,7 +173,7 @@ def evaluate_cli(weights: Path | None, dataset: str, root: Path, split: str = "t
                    "per_object": res["per_object"], "weights": str(wpath), "dataset": dataset, "root": str(root),
                    "split": split, "split_kind": split_kind,
                    "skipped_no_ground_truth": res["skipped_no_ground_truth"]}
-        tmp = Path(str(json_out) + ".tmp")
-        tmp.write_text(json.dumps(payload, indent=2))
-        os.replace(tmp, json_out)
+        from gflab.fileio import atomic_write_json
+
+        atomic_write_json(json_out, payload)
     return res

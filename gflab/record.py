@@ -158,20 +158,17 @@ class Recorder:
         if not self.stream.is_enabled():
             raise GflabError(f"cannot write {path}: Rerun logging is disabled (the RERUN environment variable "
                              "is set to off)")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
+        from gflab.fileio import atomic_path
+
         try:
-            self.stream.save(tmp, default_blueprint=default_blueprint() if self.blueprint else None)
-            self.stream.flush()
-            self.stream.disconnect()  # finalises the file sink (writes the rrd footer)
-            if not tmp.is_file() or tmp.stat().st_size == 0:
-                raise GflabError(f"Rerun wrote no data to {tmp}")
-            os.replace(tmp, path)
+            with atomic_path(path) as tmp:
+                self.stream.save(tmp, default_blueprint=default_blueprint() if self.blueprint else None)
+                self.stream.flush()
+                self.stream.disconnect()  # finalises the file sink (writes the rrd footer)
+                if not tmp.is_file() or tmp.stat().st_size == 0:
+                    raise GflabError(f"Rerun wrote no data to {tmp}")
         except OSError as e:
             raise GflabError(f"cannot write recording {path}: {e}") from e
-        finally:
-            if tmp.exists():
-                tmp.unlink()
         self.saved_path = path
         return path
 

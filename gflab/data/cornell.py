@@ -39,6 +39,7 @@ import numpy as np
 
 from gflab.data.common import GraspSample, clean_depth, read_depth_tiff, read_rgb
 from gflab.errors import DatasetError
+from gflab.fileio import atomic_path
 from gflab.types import Grasp2D
 
 _RGB_RE = re.compile(r"^pcd(\d+)r\.png$")
@@ -279,8 +280,7 @@ class CornellDataset:
             if not f["pcd"].exists():
                 continue
             d = read_pcd_depth(f["pcd"], CORNELL_SHAPE, self.pcd_depth)
-            tmp = f["depth_tiff"].with_name(f["depth_tiff"].name + ".tmp")
-            tifffile.imwrite(tmp, d.astype(np.float32), compression="zlib")
-            tmp.replace(f["depth_tiff"])
+            with atomic_path(f["depth_tiff"]) as tmp:
+                tifffile.imwrite(tmp, d.astype(np.float32), compression="zlib")
             n += 1
         return n
