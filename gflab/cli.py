@@ -289,6 +289,19 @@ def bench_ablation(
                      keep=keep)
 
 
+@bench_app.command(epilog=EPILOG, name="captures")
+def bench_captures(
+    dirs: list[Path] = typer.Argument(..., help="Capture folders (color.png, depth.png, camera.json)."),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Write results JSON here."),
+    weights: Optional[Path] = typer.Option(None, "--weights", help="Model checkpoint (default: the shipped GraspFormer)."),
+    keep: Optional[Path] = typer.Option(None, "--keep", help="Keep the run folders here (default: temp)."),
+) -> None:
+    """The whole chain on each capture: completed or the error, the executed grasp, the replay's outcome."""
+    from gflab.bench.captures import run_captures_cli
+
+    run_captures_cli(list(dirs), json_out, weights, keep)
+
+
 @bench_app.command(epilog=EPILOG, name="synth")
 def bench_synth(
     n: int = typer.Option(60, "--n", min=1, help="Scenes of each kind (single object, clutter)."),

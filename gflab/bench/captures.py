@@ -1,0 +1,132 @@
+"""The whole chain on capture folders a user brings: ``gflab bench captures DIR [DIR ...]``.
+
+Each capture runs through ``gflab grasp`` (:func:`gflab.pipeline.run_grasp`, shipped weights unless told otherwise);
+a capture where the chain stops with a gflab error (no object to grasp, no feasible plan) counts as completed with
+that answer — the chain said something true and clear — while any other exception is a failure of the chain.
+
+JSON (``--json PATH``, written atomically)::
+
+    {"captures": [{"name", "path", "completed", "error", "wall_s",
+                   "top": {"rank", "quality", "height_above_table_m", "width_m", "stroke_m", "collision_free"} | null,
+                   "sim": {"success", "reason", "lift_height_m"} | null}, ...],
+     "completed", "lifted", "n", "weights", "machine", "date", "command"}
+
+``top`` is the executed (planned) candidate; its height is that of the tcp above the detected table plane.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+
+from gflab.bench.report import machine_info, report_console, utc_now, write_report
+from gflab.errors import GflabError
+
+
+def _top(run) -> dict[str, Any] | None:
+    """The executed candidate of a run, as a ``top`` record."""
+    from gflab.robot.spec import robot_spec
+
+    p = run.chosen_pose
+    if p is None:
+        return None
+    plane = run.detect.cloud.plane
+    h = float(plane.height(p.T_camera_tcp[:3, 3][None])[0]) if plane is not None else None
+    free = bool(run.detect.collision_free[run.chosen_rank - 1])
+    return {"rank": run.chosen_rank, "quality": round(float(p.quality), 4),
+            "height_above_table_m": None if h is None else round(h, 4), "width_m": round(float(p.width_m), 4),
+            "stroke_m": robot_spec().gripper.stroke_m, "collision_free": free}
+
+
+def run_capture(path: Path, out_dir: Path, weights: str | Path | None = None, predictor=None) -> dict[str, Any]:
+    """One capture through the chain; never raises for a failed capture (the row says what happened)."""
+    from gflab.pipeline import run_grasp
+
+    t0 = time.perf_counter()
+    row: dict[str, Any] = {"name": path.name, "path": str(path), "completed": False, "error": None, "top": None,
+                           "sim": None}
+    try:
+        run = run_grasp(path, out=out_dir, weights=weights, predictor=predictor, verbose=False, render=False)
+    except GflabError as e:
+        row.update(completed=True, error=str(e))
+    except Exception as e:  # noqa: BLE001 - one broken capture must not lose the others; reported as not completed
+        row.update(error=f"{type(e).__name__}: {e}")
+    else:
+        row.update(completed=True, top=_top(run))
+        if run.replay is not None:
+            row["sim"] = {"success": bool(run.replay.success), "reason": run.replay.reason,
+                          "lift_height_m": round(float(run.replay.lift_height_m), 4)}
+    row["wall_s"] = round(time.perf_counter() - t0, 2)
+    return row
+
+
+def run_captures_bench(dirs: list[Path], weights: str | Path | None = None, keep: Path | None = None,
+                       predictor=None) -> dict[str, Any]:
+    """Run every capture folder of ``dirs``; returns the JSON document (see the module docstring)."""
+    from gflab.pipeline import resolve_weights
+
+    if not dirs:
+        raise GflabError("bench captures: give at least one capture folder")
+    for d in dirs:
+        if not (Path(d) / "camera.json").is_file():
+            raise GflabError(f"{d}: not a capture folder (no camera.json)")
+    wdesc = None
+    if predictor is None:
+        wdesc = str(resolve_weights(weights))
+    root = Path(keep) if keep is not None else Path(tempfile.mkdtemp(prefix="gflab-bench-captures-"))
+    con = report_console()
+    rows = []
+    try:
+        for d in dirs:
+            d = Path(d)
+            row = run_capture(d, root / d.name, weights=wdesc, predictor=predictor)
+            rows.append(row)
+            what = (f"[red]{row['error'][:90]}[/]" if row["error"] else
+                    ("[green]lifted[/]" if row["sim"] and row["sim"]["success"] else
+                     f"[yellow]{row['sim']['reason'] if row['sim'] else 'no replay'}[/]"))
+            con.print(f"[dim]{len(rows)}/{len(dirs)}[/] {d.name}: {what} [dim]{row['wall_s']:.1f} s[/]")
+    finally:
+        if keep is None:
+            shutil.rmtree(root, ignore_errors=True)
+    return {"captures": rows, "completed": sum(r["completed"] for r in rows),
+            "lifted": sum(bool(r["sim"] and r["sim"]["success"]) for r in rows), "n": len(rows),
+            "weights": wdesc, "kept": None if keep is None else str(Path(keep).resolve()),
+            "machine": machine_info(), "date": utc_now(),
+            "command": "gflab bench captures " + " ".join(str(d) for d in dirs)}
+
+
+def print_captures_table(doc: dict[str, Any], console=None) -> None:
+    """One row per capture and the totals (rich)."""
+    from rich.table import Table
+
+    con = console or report_console()
+    tab = Table(title=f"gflab bench captures — {doc['n']} captures")
+    for c in ("capture", "completed", "top: height cm", "width / stroke mm", "free", "replay", "lift cm", "error"):
+        tab.add_column(c)
+    for r in doc["captures"]:
+        t, s = r["top"], r["sim"]
+        tab.add_row(r["name"], "yes" if r["completed"] else "[red]no[/]",
+                    "" if not t or t["height_above_table_m"] is None else f"{100 * t['height_above_table_m']:.1f}",
+                    "" if not t else f"{1000 * t['width_m']:.0f} / {1000 * t['stroke_m']:.0f}",
+                    "" if not t else ("yes" if t["collision_free"] else "[red]no[/]"),
+                    "" if not s else ("[green]lifted[/]" if s["success"] else s["reason"]),
+                    "" if not s else f"{100 * s['lift_height_m']:.1f}", (r["error"] or "")[:70])
+    con.print(tab)
+    con.print(f"[bold]completed {doc['completed']}/{doc['n']}, lifted {doc['lifted']}/{doc['n']}[/]")
+
+
+def run_captures_cli(dirs: list[Path], json_out: Path | None, weights: Path | None, keep: Path | None) -> dict:
+    """`gflab bench captures`: run, print, optionally write the JSON."""
+    doc = run_captures_bench(dirs, weights=weights, keep=keep)
+    con = report_console()
+    print_captures_table(doc, con)
+    if json_out is not None:
+        con.print(f"wrote {write_report(doc, json_out)}")
+    return doc
+
+
+__all__ = ["run_captures_bench", "run_capture", "print_captures_table", "run_captures_cli"]
