@@ -84,8 +84,7 @@ def run_detect(scene_dir: str | Path, *, weights: str | Path | None = None, top_
     With a virtual mounting the detection is based on a robot placed for the first candidate.
     """
     from gflab.capture import load_capture
-    from gflab.grasp.gripper_model import rank_grasps_with_reports
-    from gflab.grasp.lift import lift_grasps
+    from gflab.grasp.refine import refine_candidates
     from gflab.pointcloud import build_scene_cloud
     from gflab.robot.mounting import place_virtual_robot
 
@@ -106,10 +105,12 @@ def run_detect(scene_dir: str | Path, *, weights: str | Path | None = None, top_
             predictor = GraspPredictor.from_checkpoint(wp, policy="tiles")
         predictor.set_capture(cap, cloud, policy=policy)
         pred = predictor.predict(top_k=DECODE_FACTOR * top_k, threshold=QUALITY_THRESHOLD)
-    with st.stage("lift", "image grasps → 6-DoF poses, gripper collision check"):
-        ranked = rank_grasps_with_reports(lift_grasps(pred.grasps, cap, cloud), cloud)[:top_k]
-        det = DetectResult(cap, cloud, pred, tuple(p for p, _ in ranked), tuple(r.free for _, r in ranked),
-                           cap.T_base_camera, "capture" if cap.T_base_camera is not None else "none", weights_used)
+    with st.stage("lift", "image grasps → refined 6-DoF candidates, gripper collision check"):
+        ranked, rejected = refine_candidates(pred.grasps, cap, cloud)
+        ranked = ranked[:top_k]
+        det = DetectResult(cap, cloud, pred, tuple(p for p, _ in ranked), tuple(f for _, f in ranked),
+                           cap.T_base_camera, "capture" if cap.T_base_camera is not None else "none", weights_used,
+                           rejected=tuple(rejected))
         if cap.T_base_camera is not None:
             det = det.rebased(cap.T_base_camera)
         elif det.poses:
@@ -140,6 +141,10 @@ def plan_candidates(det: DetectResult, replay_config: ReplayConfig = ReplayConfi
     settings = replace(PlannerSettings(), min_lift_m=replay_config.min_lift_m)
     attempts: list[PlanAttempt] = []
     for i in range(len(det.poses)):
+        if not det.collision_free[i]:  # never execute a grasp the gripper check flags
+            attempts.append(PlanAttempt(i + 1, False, "gripper collides",
+                                        "the gripper check finds scene points inside the open gripper"))
+            continue
         d = mounted_for(det, i)
         pose = d.poses[i]
         try:
@@ -181,11 +186,17 @@ def run_grasp(scene_dir: str | Path, *, out: str | Path | None = None, weights: 
     scene_dir = Path(scene_dir)
     det = run_detect(scene_dir, weights=weights, top_k=top_k, stages=st, predictor=predictor)
     if not det.poses:
-        raise NoGraspError(f"{scene_dir}: no feasible grasp: the detector found no grasp that lifts to a valid "
-                           f"6-DoF pose within the gripper's stroke")
+        if not det.cloud.clusters:
+            raise NoGraspError(f"{scene_dir}: no object to grasp: no object stands on the detected table")
+        reasons = sorted({r.reason.split(":")[0] for r in det.rejected})
+        raise NoGraspError(f"{scene_dir}: no feasible grasp: none of the {len(det.rejected)} detected grasps is on an "
+                           f"object that fits the gripper ({'; '.join(reasons[:4]) or 'no detection'})")
     with st.stage("plan", "robot: pre-grasp, approach, close, lift (Pinocchio IK, TOPP-RA)"):
         plan, rank, attempts, det = plan_candidates(det, replay_config)
     if plan is None:
+        if all(a.reason == "gripper collides" for a in attempts):
+            raise NoFeasiblePlanError(f"{scene_dir}: no feasible grasp: the gripper collides with the scene at every "
+                                      f"one of the {len(attempts)} candidates", attempts)
         why = "; ".join(f"#{a.rank}: {a.reason}" for a in attempts)
         raise NoFeasiblePlanError(f"{scene_dir}: no feasible grasp: every candidate failed planning ({why})", attempts)
     result = None

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from gflab.types import Capture, GraspPlan, GraspPose, PlanAttempt, ReplayResult, SceneGeometry
+from gflab.types import Capture, GraspPlan, GraspPose, PlanAttempt, RejectedGrasp, ReplayResult, SceneGeometry
 
 if TYPE_CHECKING:  # pragma: no cover
     from gflab.grasp.predictor import PredictionResult
@@ -33,6 +33,7 @@ class DetectResult:
         mounting: "capture" (calibrated), "virtual" (placed by gflab) or "none" (no candidate to place it for).
         weights: the checkpoint used, or "<in-memory>" for a predictor object.
         timings: seconds per stage so far.
+        rejected: the image grasps that did not become candidates, with the reason.
     """
 
     capture: Capture
@@ -44,6 +45,7 @@ class DetectResult:
     mounting: Mounting
     weights: str
     timings: dict[str, float] = field(default_factory=dict)
+    rejected: tuple[RejectedGrasp, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "poses", tuple(self.poses))

@@ -66,7 +66,8 @@ def grasp_json(run: GraspRun) -> dict[str, Any]:
     """The ``grasp.json`` document.
 
     Schema: ``scene`` (capture folder), ``weights``, ``mounting`` ("capture" | "virtual" | "none"),
-    ``T_base_camera`` (4×4 or null), ``grasps`` (the ranked candidates, see :func:`pose_json`), ``chosen`` (rank,
+    ``T_base_camera`` (4×4 or null), ``grasps`` (the ranked candidates, see :func:`pose_json`), ``rejected`` (image
+grasps that did not become candidates: pixel, angle_rad, width_px, quality, reason), ``chosen`` (rank,
     T_base_tcp actually planned, width_m) or null, ``plan`` (duration_s, phases {name: [t0, t1]}, approach_m,
     lift_m, n_samples) or null, ``attempts`` (every candidate tried: rank, ok, reason, error), ``sim`` (success,
     lift_height_m, reason, object_id) or null with ``--no-sim``, ``timings_s`` per stage.
@@ -85,6 +86,7 @@ def grasp_json(run: GraspRun) -> dict[str, Any]:
             "phases": {k: [float(a), float(b)] for k, (a, b) in plan.trajectory.phases.items()},
             "approach_m": float(plan.approach_m), "lift_m": float(plan.lift_m),
             "n_samples": int(len(plan.trajectory.t))},
+        "rejected": [r.to_json() for r in det.rejected],
         "attempts": [a.to_json() for a in run.attempts],
         "sim": replay_json(run.replay),
         "timings_s": {k: round(v, 3) for k, v in run.timings.items()},
@@ -182,7 +184,8 @@ def write_run(run: GraspRun, out_dir: str | Path) -> Path:
             save_plan(run.plan, tmp / "trajectory.npz")
         with open(tmp / "maps.npz", "wb") as f:
             np.savez_compressed(f, **{k: np.asarray(v, np.float16) for k, v in det.prediction.maps.items()})
-        img = draw_grasps(det.capture.color, pred=[p.grasp2d for p in det.poses])
+        img = draw_grasps(det.capture.color, pred=[p.grasp2d for p in det.poses],
+                          rejected=[r.grasp2d for r in det.rejected])
         if not cv2.imwrite(str(tmp / "overlay.png"), img[..., ::-1]):
             raise GflabError(f"{out_dir}: could not write overlay.png")
         doc = grasp_json(run)

@@ -352,13 +352,28 @@ class SceneGeometry:
 
 
 @dataclass(frozen=True)
+class RejectedGrasp:
+    """An image grasp that did not become a 6-DoF candidate, and why (e.g. "object wider than the stroke")."""
+
+    grasp2d: Grasp2D
+    reason: str
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``rejected`` record of ``grasp.json``."""
+        g = self.grasp2d
+        return {"pixel": [float(g.center[0]), float(g.center[1])], "angle_rad": float(g.angle),
+                "width_px": float(g.width), "quality": float(g.quality), "reason": self.reason}
+
+
+@dataclass(frozen=True)
 class PlanAttempt:
     """One candidate tried by the planner.
 
     Attributes:
         rank: the candidate's 1-based rank.
         ok: it gave a plan.
-        reason: why not ("reach", "ik", "collision", "gripper collides"), None when ok.
+        reason: why not ("reach", "ik", "collision", or "gripper collides": the gripper check flagged it, so it was
+            not planned), None when ok.
         error: the planner's message, None when ok.
     """
 

@@ -26,13 +26,17 @@ def draw_rectangle(img: np.ndarray, g: Grasp2D, color: tuple[int, int, int], thi
 
 
 def draw_grasps(rgb: np.ndarray, pred: list[Grasp2D] | None = None, gt: list[Grasp2D] | None = None,
-                correct: bool | None = None, max_gt: int = 30, labels: bool = True) -> np.ndarray:
-    """A copy of ``rgb`` with ground truth (thin green, up to ``max_gt``) and predictions (ranked, coloured).
+                correct: bool | None = None, max_gt: int = 30, labels: bool = True,
+                rejected: list[Grasp2D] | None = None) -> np.ndarray:
+    """A copy of ``rgb`` with ground truth (thin green, up to ``max_gt``), rejected detections (thin grey, no label)
+    and predictions (ranked, coloured).
 
     The best prediction is drawn in blue, or green/red when ``correct`` is given; others in orange with rank labels.
     """
     img = np.ascontiguousarray(rgb.copy())
     scale = max(1, int(round(max(img.shape[:2]) / 400)))
+    for g in rejected or []:
+        draw_rectangle(img, g, (150, 150, 150), thickness=1)
     for g in (gt or [])[:max_gt]:
         draw_rectangle(img, g, (80, 200, 80), thickness=scale)
     for i, g in enumerate(reversed(pred or [])):

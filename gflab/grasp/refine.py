@@ -1,0 +1,216 @@
+"""Grasp candidates chosen and checked in 3-D: every image grasp re-centred on its object's cross-section in the
+point cloud, sized by the measured extent, checked against the gripper's boxes, or rejected with a reason.
+
+For an image grasp lifted by :func:`gflab.grasp.lift.try_lift_grasp` (top-down approach ``-n``, n = table normal):
+
+1. **On an object over the table**: the grasp centre must fall on an object cluster (the label image of the
+   :class:`~gflab.pointcloud.scene.SceneCloud`) whose foot lies inside the table's inlier hull — else rejected
+   ("not on an object above the table", "outside the table region").
+2. **Search window**: closing lines through the window ``±search_m`` across the closing axis and ``±search_deg``
+   around the detected angle (``step_m``, ``step_deg``). For each line the object's points in the pad's slab (the
+   pad width across the line) give the two outermost contacts: their distance is the **width**, their midpoint the
+   **centre** along the line (so the grasp is re-centred on the cross-section), the 95th percentile of their heights
+   the local **top**. Lines with fewer than ``min_points`` object points, or whose object points span less than half
+   the pad's width across the line (no contact patch), miss the object.
+3. **Antipodal**: the object's outline across the pad (its outermost points on the closing line and half a pad width
+   to either side) gives the in-plane slope of each contact surface; both contact normals must lie within
+   ``max_contact_angle_deg`` of the closing line (the friction cone, widened for the cloud's 5 mm voxels) — this is
+   what rejects a short chord near the edge of a plate, a can or a cup rim, and centres a cylinder's grasp.
+4. **Fit**: ``width ≤ stroke − 2·min_clearance_m`` (the declared stroke of :mod:`gflab.robot.spec`) — if no line in
+   the window fits, the candidate is rejected ("wider than the stroke").
+5. **Depth**: the tcp (the pads' middle) goes ``min(top / 2, pad / 2)`` below the top, but the pad tips stay
+   ``table_clearance_m`` above the table (as :mod:`gflab.grasp.lift`).
+6. **Free fingers**: the gripper's boxes (:class:`~gflab.grasp.gripper_model.GripperModel`, opened as the planner
+   opens: ``width + open_margin``) must hold at most ``max_points`` cloud points — the same check as
+   :func:`~gflab.grasp.gripper_model.check_collision`, which gives the final flag.
+7. **Choice**: the fitting line of least ``width + 0.5·|offset| + 0.02·|Δyaw|`` (rad), collision-free lines first.
+
+Duplicates (tcp within ``dedupe_m`` and closing axes within ``dedupe_deg``) are dropped after the first.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Sequence
+
+import numpy as np
+
+from gflab.geometry import make_T
+from gflab.types import Capture, Grasp2D, GraspPose, RejectedGrasp
+
+if TYPE_CHECKING:  # pragma: no cover
+    from gflab.grasp.gripper_model import GripperModel
+    from gflab.pointcloud.scene import SceneCloud
+
+
+@dataclass(frozen=True)
+class RefineSettings:
+    """Numbers of the 3-D refinement (metres, degrees); see the module docstring."""
+
+    search_m: float = 0.02
+    step_m: float = 0.005
+    search_deg: float = 20.0
+    step_deg: float = 5.0
+    min_points: int = 5
+    max_contact_angle_deg: float = 35.0
+    min_object_height: float = 0.005
+    min_clearance_m: float = 0.002
+    table_clearance_m: float = 0.005
+    min_tcp_height_m: float = 0.01
+    max_points: int = 3
+    neighbourhood_m: float = 0.10
+    dedupe_m: float = 0.01
+    dedupe_deg: float = 10.0
+
+
+def _rotate_about(v: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rodrigues rotation of vector ``v`` about unit ``axis`` by ``angle`` rad."""
+    c, s = math.cos(angle), math.sin(angle)
+    return v * c + np.cross(axis, v) * s + axis * float(axis @ v) * (1.0 - c)
+
+
+def _contact_slope(A: np.ndarray, B: np.ndarray, on: np.ndarray, off: float, delta: float,
+                   strip: float = 0.003) -> float:
+    """Largest in-plane slope |Δa / Δb| of the object's two outermost boundaries between the strip on the closing
+    line (``b = off``) and the strips ``delta`` to either side (strips ``±strip`` thick; a side strip without object
+    points is where the object ends and does not count)."""
+    mid = on & (np.abs(B - off) < strip)
+    if mid.sum() < 2:
+        mid = on & (np.abs(B - off) < 2 * strip)
+        if mid.sum() < 2:
+            return math.inf
+    lo, hi = float(A[mid].min()), float(A[mid].max())
+    worst = 0.0
+    for side in (off - delta, off + delta):
+        nb = on & (np.abs(B - side) < strip)
+        if nb.sum() >= 2:
+            worst = max(worst, abs(float(A[nb].min()) - lo) / delta, abs(float(A[nb].max()) - hi) / delta)
+    return worst
+
+
+def _count_in_boxes(P_tcp: np.ndarray, boxes: dict[str, tuple[np.ndarray, np.ndarray]]) -> int:
+    return int(sum(np.count_nonzero(np.all(np.abs(P_tcp - c) <= h, axis=1)) for c, h in boxes.values()))
+
+
+def _image_grasp(K, T_camera_tcp: np.ndarray, width_m: float, top_cam: np.ndarray, g0: Grasp2D) -> Grasp2D:
+    """The refined grasp drawn back in the image: centre at the projection of the top point, jaws at ± width/2."""
+    x = T_camera_tcp[:3, 0]
+    ends = K.project(np.stack([top_cam - x * width_m / 2, top_cam + x * width_m / 2]))
+    d = ends[1] - ends[0]
+    c = K.project(top_cam)
+    return Grasp2D((float(c[0]), float(c[1])), math.atan2(d[1], d[0]), float(np.hypot(*d)), g0.jaw, g0.quality)
+
+
+def refine_grasp(grasp: Grasp2D, capture: Capture, cloud: "SceneCloud", gripper: "GripperModel | None" = None,
+                 settings: RefineSettings = RefineSettings()) -> tuple[GraspPose | None, str]:
+    """One image grasp → a refined 6-DoF pose (camera frame; ``T_base_tcp`` from the capture's mounting when it
+    has one, else equal to ``T_camera_tcp``), or (None, reason). See the module docstring."""
+    from gflab.grasp.gripper_model import GripperModel
+    from gflab.grasp.lift import _object_pixels, try_lift_grasp
+
+    g = gripper or GripperModel.default()
+    s = settings
+    if cloud.plane is None:
+        return None, "no table plane: grasps cannot be checked in 3-D"
+    pose0, why = try_lift_grasp(grasp, capture, cloud, stroke=float("inf"))
+    if pose0 is None:
+        return None, why
+    u, v = grasp.center
+    _, _, label = _object_pixels(capture, cloud, int(round(u)), int(round(v)), 5)
+    if label < 0 or label >= len(cloud.clusters):
+        return None, f"grasp at ({u:.0f}, {v:.0f}) is not on an object above the table"
+    plane = cloud.plane
+    n = np.asarray(plane.normal, float)
+    d0 = float(plane.offset)
+    p0 = pose0.T_camera_tcp[:3, 3]
+    foot0 = p0 - (float(p0 @ n) + d0) * n
+    if not bool(plane.contains(foot0[None])[0]):
+        return None, f"grasp at ({u:.0f}, {v:.0f}) lies outside the detected table region"
+
+    P = np.asarray(cloud.points, float)
+    H = P @ n + d0
+    F = P - H[:, None] * n[None, :]
+    near = np.linalg.norm(F - foot0[None], axis=1) < (g.stroke / 2 + s.neighbourhood_m)
+    is_obj = np.zeros(len(P), bool)
+    is_obj[np.asarray(cloud.clusters[label].indices, int)] = True
+    Pn, Hn, On = P[near], H[near], is_obj[near] & (H[near] > s.min_object_height)
+    if On.sum() < s.min_points:
+        return None, f"grasp at ({u:.0f}, {v:.0f}): too few object points under it"
+    Dn = Pn - foot0[None]
+    z = -n
+    x0 = pose0.T_camera_tcp[:3, 0]
+    pad_y, pad_len = g.pad_size[1], g.pad_size[2]
+    limit = g.stroke - 2 * s.min_clearance_m
+    max_slope = math.tan(math.radians(s.max_contact_angle_deg))
+    best: tuple[float, np.ndarray, float, np.ndarray] | None = None
+    narrowest = math.inf
+    yaws = np.radians(np.arange(-s.search_deg, s.search_deg + 1e-9, s.step_deg))
+    offsets = np.arange(-s.search_m, s.search_m + 1e-9, s.step_m)
+    for yaw in yaws:
+        x = _rotate_about(x0, n, float(yaw))
+        y = np.cross(z, x)
+        A, B = Dn @ x, Dn @ y
+        for off in offsets:
+            slab = On & (np.abs(B - off) < pad_y / 2)
+            if slab.sum() < s.min_points or float(np.ptp(B[slab])) < pad_y / 2:
+                continue  # too little of the object under the pads for a contact patch
+            a_lo, a_hi = float(A[slab].min()), float(A[slab].max())
+            width = a_hi - a_lo
+            if _contact_slope(A, B, On, off, pad_y / 2) > max_slope:
+                continue  # a contact surface turned away from the closing line: not antipodal
+            narrowest = min(narrowest, width)
+            if width > limit:
+                continue
+            top = float(np.percentile(Hn[slab], 95))
+            h_tcp = max(top - min(top / 2, pad_len / 2), s.min_tcp_height_m, pad_len / 2 + s.table_clearance_m)
+            p_tcp = foot0 + x * (a_lo + a_hi) / 2 + y * off + n * h_tcp
+            R = np.stack([x, y, z], axis=1)
+            P_tcp = (Pn - p_tcp[None]) @ R
+            hits = _count_in_boxes(P_tcp, g.boxes(g.opening(width)))
+            cost = width + 0.5 * abs(off) + 0.02 * abs(yaw) + (1.0 if hits > s.max_points else 0.0)
+            if best is None or cost < best[0]:
+                top_pt = foot0 + x * (a_lo + a_hi) / 2 + y * off + n * top
+                best = (cost, make_T(R, p_tcp), width, top_pt)
+    if best is None:
+        if math.isfinite(narrowest):
+            return None, (f"object wider than the stroke: the narrowest closing line near ({u:.0f}, {v:.0f}) needs "
+                          f"{narrowest * 1000:.0f} mm, the gripper opens {g.stroke * 1000:.0f} mm")
+        return None, f"grasp at ({u:.0f}, {v:.0f}): no antipodal closing line on the object"
+    _, T_ct, width, top_pt = best
+    g2 = _image_grasp(capture.intrinsics, T_ct, width, top_pt, grasp)
+    T_bt = (np.asarray(capture.T_base_camera, float) @ T_ct if capture.T_base_camera is not None else T_ct.copy())
+    return GraspPose(T_bt, float(width), float(grasp.quality), g2, T_ct, float(top_pt[2])), "ok"
+
+
+def _duplicate(p: GraspPose, kept: Sequence[GraspPose], s: RefineSettings) -> bool:
+    for q in kept:
+        if np.linalg.norm(p.T_camera_tcp[:3, 3] - q.T_camera_tcp[:3, 3]) < s.dedupe_m:
+            c = abs(float(p.T_camera_tcp[:3, 0] @ q.T_camera_tcp[:3, 0]))
+            if math.degrees(math.acos(min(c, 1.0))) < s.dedupe_deg:
+                return True
+    return False
+
+
+def refine_candidates(grasps: Sequence[Grasp2D], capture: Capture, cloud: "SceneCloud",
+                      gripper: "GripperModel | None" = None, settings: RefineSettings = RefineSettings()
+                      ) -> tuple[list[tuple[GraspPose, bool]], list[RejectedGrasp]]:
+    """Refine every image grasp (in order); returns ([(pose, collision_free)], rejected) with the collision-free ones
+    first (each group in the detector's order), duplicates dropped. The flag is
+    :func:`~gflab.grasp.gripper_model.check_collision` on the whole cloud."""
+    from gflab.grasp.gripper_model import GripperModel, check_collision
+
+    g = gripper or GripperModel.default()
+    kept: list[GraspPose] = []
+    rejected: list[RejectedGrasp] = []
+    for gr in grasps:
+        pose, why = refine_grasp(gr, capture, cloud, g, settings)
+        if pose is None:
+            rejected.append(RejectedGrasp(gr, why))
+        elif _duplicate(pose, kept, settings):
+            rejected.append(RejectedGrasp(gr, "duplicate of a better-ranked candidate"))
+        else:
+            kept.append(pose)
+    flags = [check_collision(p, cloud.points, cloud.plane, g, settings.max_points).free for p in kept]
+    order = sorted(range(len(kept)), key=lambda i: (not flags[i], i))
+    return [(kept[i], flags[i]) for i in order], rejected
