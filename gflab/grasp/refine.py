@@ -23,7 +23,8 @@ For an image grasp lifted by :func:`gflab.grasp.lift.try_lift_grasp` (top-down a
 6. **Free fingers**: the gripper's boxes (:class:`~gflab.grasp.gripper_model.GripperModel`, opened as the planner
    opens: ``width + open_margin``) must hold at most ``max_points`` cloud points — the same check as
    :func:`~gflab.grasp.gripper_model.check_collision`, which gives the final flag.
-7. **Choice**: the fitting line of least ``width + 0.5·|offset| + 0.02·|Δyaw|`` (rad), collision-free lines first.
+7. **Choice**: the fitting line of least ``width + 0.5·|offset| + 0.002·|Δyaw| + 0.02·slope`` (metres, rad; the
+   slope term prefers contact faces square to the closing line), collision-free lines first.
 
 Duplicates (tcp within ``dedupe_m`` and closing axes within ``dedupe_deg``) are dropped after the first.
 """
@@ -157,7 +158,8 @@ def refine_grasp(grasp: Grasp2D, capture: Capture, cloud: "SceneCloud", gripper:
                 continue  # too little of the object under the pads for a contact patch
             a_lo, a_hi = float(A[slab].min()), float(A[slab].max())
             width = a_hi - a_lo
-            if _contact_slope(A, B, On, off, pad_y / 2) > max_slope:
+            slope = _contact_slope(A, B, On, off, pad_y / 2)
+            if slope > max_slope:
                 continue  # a contact surface turned away from the closing line: not antipodal
             narrowest = min(narrowest, width)
             if width > limit:
@@ -168,7 +170,8 @@ def refine_grasp(grasp: Grasp2D, capture: Capture, cloud: "SceneCloud", gripper:
             R = np.stack([x, y, z], axis=1)
             P_tcp = (Pn - p_tcp[None]) @ R
             hits = _count_in_boxes(P_tcp, g.boxes(g.opening(width)))
-            cost = width + 0.5 * abs(off) + 0.02 * abs(yaw) + (1.0 if hits > s.max_points else 0.0)
+            cost = (width + 0.5 * abs(off) + 0.002 * abs(yaw) + 0.02 * slope
+                    + (1.0 if hits > s.max_points else 0.0))
             if best is None or cost < best[0]:
                 top_pt = foot0 + x * (a_lo + a_hi) / 2 + y * off + n * top
                 best = (cost, make_T(R, p_tcp), width, top_pt)

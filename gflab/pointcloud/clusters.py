@@ -5,8 +5,13 @@ Policy (documented defaults of :func:`cluster_objects`):
 - candidate points lie ``min_height``..``max_height`` above the table (1 cm .. 40 cm) and, when the plane's hull
   is known, project onto the table's largest connected region (grown by ``table_margin``) — this drops walls,
   people and furniture behind the table;
-- Open3D's ``cluster_dbscan`` (``eps`` 1 cm, ``min_points`` 10) groups them; clusters smaller than
-  ``min_cluster_points`` downsampled points are dropped; ids are 0.. in decreasing size.
+- Open3D's ``cluster_dbscan`` (``eps`` 1 cm, ``min_points`` 10) groups them;
+- touching objects are split (:func:`split_concave`, when normals are given): neighbouring points whose surfaces
+  meet in a concave fold (the crease where one object stands against another) are not connected, while the convex
+  edges of one object (a box's top meeting its sides) are — the local-convexity criterion of LCCP segmentation;
+- container walls are dropped (:func:`is_container_wall`): thin clusters (minor extent < ``wall_max_thickness``)
+  that run along the boundary of the table region, like a tote's walls around its floor;
+- clusters smaller than ``min_cluster_points`` downsampled points are dropped; ids are 0.. in decreasing size.
 """
 
 from __future__ import annotations
@@ -84,9 +89,68 @@ def above_table_mask(points: np.ndarray, plane: TablePlane, min_height: float = 
     return m
 
 
+def split_concave(points: np.ndarray, normals: np.ndarray, radius: float = 0.0075, concave_deg: float = 10.0,
+                  min_points: int = 30) -> np.ndarray:
+    """Component labels (M,) of one point cluster after cutting its concave connections.
+
+    Two points closer than ``radius`` are connected unless their surfaces fold inwards between them: with unit
+    normals n1, n2 (towards the camera) and d = (p1 − p2)/|p1 − p2|, the pair is concave when
+    ``(n1 − n2) · d < −sin(concave_deg)`` (convex surfaces have normals that diverge along the line joining them).
+    Components smaller than ``min_points`` are merged into the component most of their neighbours belong to.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    P = np.asarray(points, float)
+    N = np.asarray(normals, float)
+    M = len(P)
+    if M < 2 * min_points:
+        return np.zeros(M, int)
+    pairs = cKDTree(P).query_pairs(radius, output_type="ndarray")
+    if not len(pairs):
+        return np.zeros(M, int)
+    i, j = pairs[:, 0], pairs[:, 1]
+    d = P[i] - P[j]
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+    keep = np.einsum("ij,ij->i", N[i] - N[j], d) >= -np.sin(np.radians(concave_deg))
+    g = coo_matrix((np.ones(int(keep.sum())), (i[keep], j[keep])), shape=(M, M))
+    _, lab = connected_components(g, directed=False)
+    sizes = np.bincount(lab)
+    small = sizes[lab] < min_points
+    if small.any() and (~small).any():  # merge fragments into their neighbours' component
+        for _ in range(3):
+            for a, b in ((i, j), (j, i)):
+                m = small[a] & ~small[b]
+                lab[a[m]] = lab[b[m]]
+                small[a[m]] = False
+    _, lab = np.unique(lab, return_inverse=True)
+    return lab
+
+
+def is_container_wall(points: np.ndarray, plane: TablePlane, max_thickness: float = 0.025,
+                      boundary_m: float = 0.03, fraction: float = 0.7) -> bool:
+    """Whether a cluster is a wall around the table region (a tote's or a box's sides): thinner than
+    ``max_thickness`` across its major axis on the table and with at least ``fraction`` of its points within
+    ``boundary_m`` of the table hull's boundary."""
+    if len(plane.hull) < 3:
+        return False
+    _, _, ext, _ = _table_box(points, plane)
+    if min(ext[0], ext[1]) > max_thickness:
+        return False
+    from shapely.geometry import MultiPoint, Polygon
+
+    ring = Polygon(plane.hull).exterior
+    uv = plane.to_plane_coords(points)
+    step = max(1, len(uv) // 400)
+    near = [ring.distance(pt) < boundary_m for pt in MultiPoint(uv[::step]).geoms]
+    return bool(np.mean(near) >= fraction)
+
+
 def cluster_objects(points: np.ndarray, plane: TablePlane, eps: float = 0.01, min_points: int = 10,
                     min_cluster_points: int = 50, min_height: float = 0.01, max_height: float = 0.40,
-                    table_margin: float = 0.0) -> list[ObjectCluster]:
+                    table_margin: float = 0.0, normals: np.ndarray | None = None,
+                    drop_walls: bool = True) -> list[ObjectCluster]:
     """DBSCAN (Open3D ``cluster_dbscan``) object clusters above the table.
 
     Args:
@@ -97,6 +161,9 @@ def cluster_objects(points: np.ndarray, plane: TablePlane, eps: float = 0.01, mi
         min_cluster_points: smallest cluster kept.
         min_height, max_height: height band above the table, metres.
         table_margin: grow the table hull by this much (m) when selecting points over the table.
+        normals: (N, 3) unit normals of ``points`` (towards the camera); when given, touching objects are split
+            (:func:`split_concave`).
+        drop_walls: drop container walls (:func:`is_container_wall`).
 
     Returns:
         clusters sorted by size (largest first), ids 0..; ``bbox_px`` / ``n_pixels`` are filled by
@@ -110,13 +177,20 @@ def cluster_objects(points: np.ndarray, plane: TablePlane, eps: float = 0.01, mi
         return []
     lab = np.asarray(to_open3d(P[cand]).cluster_dbscan(eps=float(eps), min_points=int(min_points),
                                                         print_progress=False))
-    ids, counts = np.unique(lab[lab >= 0], return_counts=True)
-    order = np.argsort(-counts, kind="stable")
+    groups = [cand[lab == k] for k in np.unique(lab[lab >= 0])]
+    if normals is not None:
+        Nrm = np.asarray(normals, np.float64).reshape(-1, 3)
+        split = []
+        for idx in groups:
+            sub = split_concave(P[idx], Nrm[idx], min_points=min_cluster_points)
+            split += [idx[sub == k] for k in range(int(sub.max()) + 1)]
+        groups = split
+    groups = [g for g in groups if len(g) >= min_cluster_points]
+    if drop_walls:
+        groups = [g for g in groups if not is_container_wall(P[g], plane)]
+    groups.sort(key=len, reverse=True)
     out: list[ObjectCluster] = []
-    for k in ids[order]:
-        idx = cand[lab == k]
-        if len(idx) < min_cluster_points:
-            continue
+    for idx in groups:
         pts = P[idx]
         center, R, ext, top = _table_box(pts, plane)
         out.append(ObjectCluster(len(out), idx, pts, pts.mean(axis=0), pts.min(axis=0), pts.max(axis=0),

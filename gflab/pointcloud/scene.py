@@ -42,6 +42,7 @@ class SceneCloudConfig:
         dbscan_eps, dbscan_min_points, min_cluster_points: clustering (see :func:`cluster_objects`).
         table_margin: grow the table hull by this much when selecting object points.
         label_radius: pixel-to-cluster assignment distance for the label image.
+        split_touching: split touching objects at concave folds (:func:`gflab.pointcloud.clusters.split_concave`).
     """
 
     depth_trunc: float = 3.0
@@ -61,6 +62,7 @@ class SceneCloudConfig:
     min_cluster_points: int = 50
     table_margin: float = 0.0
     label_radius: float = 0.01
+    split_touching: bool = True
 
 
 @dataclass(frozen=True, eq=False)
@@ -165,7 +167,8 @@ def build_scene_cloud(capture: Capture, config: SceneCloudConfig | None = None, 
     clusters: list[ObjectCluster] = []
     if plane is not None:
         clusters = cluster_objects(points, plane, cfg.dbscan_eps, cfg.dbscan_min_points, cfg.min_cluster_points,
-                                   cfg.min_height, cfg.max_height, cfg.table_margin)
+                                   cfg.min_height, cfg.max_height, cfg.table_margin,
+                                   normals=normals if cfg.split_touching else None)
         labels, clusters = label_image(P_img, plane, clusters, cfg.label_radius, cfg.min_height, cfg.max_height,
                                        cfg.table_margin)
     return SceneCloud(points, colors, normals, plane, clusters, labels, P_img, T_bc, cfg)
