@@ -161,13 +161,15 @@ def plan_candidates(det: DetectResult, replay_config: ReplayConfig = ReplayConfi
 def replay(det: DetectResult, plan: GraspPlan, *, config: ReplayConfig = ReplayConfig(), seed: int = 0,
            render: bool = False) -> ReplayResult:
     """Replay ``plan`` in the physics simulator with the objects of the detection's scene."""
-    from gflab.sim.objects import objects_for_replay
+    from gflab.sim.objects import objects_for_replay, table_height
     from gflab.sim.replay import replay_plan
 
-    objects, _ = objects_for_replay(det.geometry(), det.capture.path, calibrated=det.mounting == "capture")
+    geometry = det.geometry()
+    objects, source = objects_for_replay(geometry, det.capture.path, calibrated=det.mounting == "capture")
     if not objects:
         raise NoGraspError(f"{det.capture.path}: no object in the scene to replay the grasp with")
-    return replay_plan(plan, objects, config=config, seed=seed, render=render)
+    return replay_plan(plan, objects, config=config, seed=seed, render=render,
+                       table_z=table_height(geometry) if source == "clusters" else 0.0)
 
 
 def run_grasp(scene_dir: str | Path, *, out: str | Path | None = None, weights: str | Path | None = None,
@@ -220,7 +222,7 @@ def replay_run(run_dir: str | Path, *, config: ReplayConfig = ReplayConfig(), ve
     from gflab.fileio import atomic_write_json
     from gflab.record import record_run
     from gflab.runs import load_run, replay_json
-    from gflab.sim.objects import objects_for_replay
+    from gflab.sim.objects import objects_for_replay, table_height
     from gflab.sim.replay import replay_plan
 
     st = Stages(verbose=verbose)
@@ -228,10 +230,11 @@ def replay_run(run_dir: str | Path, *, config: ReplayConfig = ReplayConfig(), ve
         saved = load_run(run_dir)
     scene = saved.doc.get("scene")
     with st.stage("replay", "SAPIEN physics replay of the saved plan"):
-        objects, _ = objects_for_replay(saved.geometry, scene, calibrated=saved.doc.get("mounting") == "capture")
+        objects, source = objects_for_replay(saved.geometry, scene, calibrated=saved.doc.get("mounting") == "capture")
         if not objects:
             raise NoGraspError(f"{run_dir}: the saved scene has no object to replay the grasp with")
-        result = replay_plan(saved.plan, objects, config=config)
+        result = replay_plan(saved.plan, objects, config=config,
+                             table_z=table_height(saved.geometry) if source == "clusters" else 0.0)
     with st.stage("record", f"rewriting {Path(run_dir) / 'run.rrd'}"):
         try:
             capture = load_capture(scene) if scene else None

@@ -52,6 +52,8 @@ class SimObject:
         collision: "auto" (convex parts of the mesh; CoACD for concave parts when installed), "hull"
             (one convex hull) or "coacd" (CoACD on the whole mesh); see :func:`gflab.sim.scene.convex_pieces`.
         scale: (3,) scale applied to the mesh vertices (object frame).
+        pieces: explicit convex collision pieces, each a (K, 3) vertex set in the object frame (e.g. the columns of
+            a height-map reconstruction); when given they are the collision shape (``vertices`` = their union).
     """
 
     name: str
@@ -66,6 +68,7 @@ class SimObject:
     collision: Literal["auto", "hull", "coacd"] = "auto"
     scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
     meta: dict[str, Any] = field(default_factory=dict)
+    pieces: tuple[np.ndarray, ...] | None = None
 
     def __post_init__(self) -> None:
         T = np.asarray(self.T_base_object, dtype=np.float64)
@@ -194,22 +197,25 @@ def objects_from_scene_json(capture_dir: str | Path, *, density: float = DEFAULT
 
 
 def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float = 0.0, *,
-                          density: float = DEFAULT_DENSITY, friction: float = DEFAULT_FRICTION,
-                          min_height: float = 0.005, names: list[str] | None = None) -> list[SimObject]:
-    """Objects reconstructed from point-cloud clusters (real captures).
+                          density: float | None = None, friction: float = DEFAULT_FRICTION,
+                          min_height: float = 0.005, names: list[str] | None = None,
+                          method: Literal["heightmap", "hull"] = "heightmap") -> list[SimObject]:
+    """Objects reconstructed from point-cloud clusters (real captures), standing on the table ``z = table_z``.
 
-    Each cluster (M, 3) of base-frame points (the visible surface of one object) becomes the convex hull
-    of its points together with their projections onto the table plane ``z = table_z``: the object is
-    assumed to stand on the table with vertical sides below what the camera saw. Points below the table
-    are clipped to it; a cluster lower than ``min_height`` is extended up to ``min_height``.
+    ``method="heightmap"`` (default, :mod:`gflab.sim.reconstruct`): a height map of each cluster extruded down to the
+    table, one box per run of similar columns — concavities the camera saw are kept (a bowl stays open); the mass is
+    the reconstruction's volume × :data:`gflab.sim.reconstruct.NOMINAL_DENSITY` within its bounds (``density``
+    overrides the density, unbounded). ``method="hull"``: the convex hull of the points and their projections onto
+    the table (solid; the earlier behaviour), mass from ``density`` (default :data:`DEFAULT_DENSITY`).
 
-    The object frame is axis-aligned with the base frame, origin at the cluster's centroid in xy and on
-    the table in z.
+    The object frame is axis-aligned with the base frame, origin at the cluster's centroid in xy and on the table.
 
     Raises:
-        GflabError: a cluster with fewer than 3 finite points or no extent in xy.
+        GflabError: a cluster with fewer than 3 finite points above the table or no extent in xy.
     """
     from scipy.spatial import ConvexHull, QhullError
+
+    from gflab.sim.reconstruct import box_vertices, heightmap_boxes, reconstructed_mass
 
     out: list[SimObject] = []
     for i, pts in enumerate(cluster_points_base):
@@ -218,6 +224,22 @@ def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float 
         p = p[np.all(np.isfinite(p), axis=1)]
         if len(p) < 3:
             raise GflabError(f"cluster {name!r}: needs at least 3 finite points, got {len(p)}")
+        if method == "heightmap":
+            try:
+                boxes = heightmap_boxes(p, table_z=table_z, min_height_m=min_height)
+            except GflabError as e:
+                raise GflabError(f"cluster {name!r}: {e}") from e
+            allv = np.concatenate([box_vertices(c, h) for c, h in boxes])
+            origin = np.array([allv[:, 0].mean(), allv[:, 1].mean(), table_z])
+            pieces = tuple(box_vertices(c, h) - origin for c, h in boxes)
+            mass = reconstructed_mass(boxes) if density is None else None
+            T = np.eye(4)
+            T[:3, 3] = origin
+            out.append(SimObject(name=name, T_base_object=T, vertices=allv - origin, pieces=pieces, mass=mass,
+                                 density=density or DEFAULT_DENSITY, friction=friction,
+                                 meta={"source": "cluster", "reconstruction": "heightmap", "n_points": int(len(p)),
+                                       "n_boxes": len(boxes)}))
+            continue
         p[:, 2] = np.maximum(p[:, 2], table_z)
         if p[:, 2].max() - table_z < min_height:
             top = p.copy()
@@ -234,8 +256,9 @@ def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float 
         origin = np.array([v[:, 0].mean(), v[:, 1].mean(), table_z])
         T = np.eye(4)
         T[:3, 3] = origin
-        out.append(SimObject(name=name, T_base_object=T, vertices=v - origin, density=density,
-                             friction=friction, meta={"source": "cluster", "n_points": int(len(pts))}))
+        out.append(SimObject(name=name, T_base_object=T, vertices=v - origin, density=density or DEFAULT_DENSITY,
+                             friction=friction, meta={"source": "cluster", "reconstruction": "hull",
+                                                      "n_points": int(len(pts))}))
     return out
 
 
@@ -244,10 +267,19 @@ def objects_for_replay(geometry: "SceneGeometry", capture_dir: str | Path | None
     """The objects to put on the table for a replay, and where they came from (``"scene.json"`` or ``"clusters"``).
 
     A synthetic capture with a calibrated ``T_base_camera`` has true meshes in ``scene.json`` (base frame): those are
-    used. Otherwise each object cluster of ``geometry`` (base frame) is rebuilt by :func:`objects_from_clusters` on
-    the table plane at base height ``z = 0`` (the simulator's table).
+    used. Otherwise each object cluster of ``geometry`` (base frame) is rebuilt by :func:`objects_from_clusters`
+    (height map) on the table plane at :func:`table_height` (the simulator's table is put there too).
     """
     if calibrated and capture_dir is not None and (Path(capture_dir) / "scene.json").exists():
         return objects_from_scene_json(capture_dir), "scene.json"
-    return objects_from_clusters(list(geometry.object_points), table_z=0.0, names=list(geometry.object_names)), \
-        "clusters"
+    return objects_from_clusters(list(geometry.object_points), table_z=table_height(geometry),
+                                 names=list(geometry.object_names)), "clusters"
+
+
+def table_height(geometry: "SceneGeometry") -> float:
+    """Height (base z, m) of the scene's table plane: its offset when it is level (normal within 5° of base z; a
+    virtual mounting stands on it, so 0), else 0 (the base's own floor)."""
+    n = geometry.table_normal
+    if n is None or float(np.asarray(n)[2]) < np.cos(np.radians(5.0)):
+        return 0.0
+    return geometry.table_offset

@@ -318,6 +318,8 @@ def convex_pieces(obj: SimObject) -> list[np.ndarray]:
     per process. A decomposition that fails or does not cover the mesh (see :func:`_checked_coacd`) falls back
     to the hull of that part.
     """
+    if obj.pieces is not None:
+        return [np.asarray(pc, np.float64).copy() for pc in obj.pieces]
     hull_v, _ = obj.hull()
     if obj.collision == "hull":
         return [hull_v]

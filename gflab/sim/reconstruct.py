@@ -1,0 +1,94 @@
+"""Objects rebuilt from one RGB-D view for the replay of a real capture: a height map over the table, extruded down.
+
+A cluster's visible points (base frame, the table plane is ``z = table_z``) are binned into square cells of
+``cell_m`` on the table. Each occupied cell becomes a column from the table up to the cell's top (the 90th percentile
+of its point heights): what the camera saw is kept, concavities included — a bowl's floor cells stay low while its
+rim cells are tall, so the bowl stays open at the top; the unseen part under each visible surface is taken to be
+solid down to the table (gravity: what stands on a table is supported from below). Small holes in the footprint
+(cells without points surrounded by occupied ones: depth holes, self-occlusion) are closed with the lowest
+neighbouring column, so a hole never becomes a tall pillar. Adjacent cells of a row with tops within
+``merge_m`` are merged into one box, so a box-shaped object is a handful of PhysX shapes, not hundreds.
+
+Mass: the columns' volume times :data:`NOMINAL_DENSITY`, clipped to [:data:`MIN_MASS_KG`, :data:`MAX_MASS_KG`]
+(what a 66 mm gripper is meant to lift; real household objects are mostly hollow, so a solid-volume density would
+overestimate them).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gflab.errors import GflabError
+
+NOMINAL_DENSITY = 350.0
+"""kg/m³ of a reconstructed object's solid volume (a cereal box, a filled bottle's average, hollow cans weigh
+150-600 kg/m³ of their outer volume)."""
+MIN_MASS_KG = 0.03
+MAX_MASS_KG = 1.0
+
+
+def heightmap_boxes(points: np.ndarray, table_z: float = 0.0, cell_m: float = 0.01, merge_m: float = 0.005,
+                    min_height_m: float = 0.004) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Boxes ``(centre (3,), half extents (3,))`` (base frame, axis-aligned, metres) of a cluster's height map.
+
+    Args:
+        points: (M, 3) visible points of one object, base frame (z up, the table at ``table_z``).
+        cell_m: cell size on the table.
+        merge_m: neighbouring cells of a row whose tops differ by less than this become one box.
+        min_height_m: columns lower than this above the table are left out (table noise).
+    """
+    P = np.asarray(points, float).reshape(-1, 3)
+    P = P[np.all(np.isfinite(P), axis=1)]
+    h = P[:, 2] - table_z
+    P, h = P[h > min_height_m], h[h > min_height_m]
+    if len(P) < 3:
+        raise GflabError(f"a cluster needs at least 3 points above the table, got {len(P)}")
+    lo = P[:, :2].min(axis=0) - cell_m
+    ij = np.floor((P[:, :2] - lo) / cell_m).astype(int)
+    shape = ij.max(axis=0) + 2
+    top = np.full(shape, np.nan)
+    order = np.lexsort((h, ij[:, 1], ij[:, 0]))
+    ij_s, h_s = ij[order], h[order]
+    keys = ij_s[:, 0] * shape[1] + ij_s[:, 1]
+    starts = np.flatnonzero(np.r_[True, np.diff(keys) != 0])
+    ends = np.r_[starts[1:], len(keys)]
+    for a, b in zip(starts, ends):
+        top[ij_s[a, 0], ij_s[a, 1]] = h_s[a + int(0.9 * (b - a - 1))]
+    for _ in range(2):  # close small holes with the lowest neighbouring column
+        hole = np.isnan(top)
+        pad = np.pad(top, 1, constant_values=np.nan)
+        neigh = np.stack([pad[1 + di:shape[0] + 1 + di, 1 + dj:shape[1] + 1 + dj]
+                          for di in (-1, 0, 1) for dj in (-1, 0, 1) if di or dj])
+        count = np.sum(~np.isnan(neigh), axis=0)
+        fill = hole & (count >= 5)
+        if not fill.any():
+            break
+        top[fill] = np.nanmin(np.where(np.isnan(neigh), np.inf, neigh), axis=0)[fill]
+    boxes: list[tuple[np.ndarray, np.ndarray]] = []
+    for i in range(shape[0]):
+        j = 0
+        while j < shape[1]:
+            if np.isnan(top[i, j]):
+                j += 1
+                continue
+            k = j + 1
+            while k < shape[1] and not np.isnan(top[i, k]) and abs(top[i, k] - top[i, j]) < merge_m:
+                k += 1
+            hz = float(np.max(top[i, j:k]))
+            x0, y0 = lo + cell_m * np.array([i, j], float)
+            centre = np.array([x0 + cell_m / 2, y0 + cell_m * (k - j) / 2, table_z + hz / 2])
+            boxes.append((centre, np.array([cell_m / 2, cell_m * (k - j) / 2, hz / 2])))
+            j = k
+    return boxes
+
+
+def box_vertices(centre: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """(8, 3) corners of an axis-aligned box."""
+    s = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+    return np.asarray(centre, float) + s * np.asarray(half, float)
+
+
+def reconstructed_mass(boxes: list[tuple[np.ndarray, np.ndarray]], density: float = NOMINAL_DENSITY) -> float:
+    """Mass (kg) of a height-map reconstruction: its volume × ``density``, within the documented bounds."""
+    volume = float(sum(np.prod(2 * h) for _, h in boxes))
+    return float(np.clip(volume * density, MIN_MASS_KG, MAX_MASS_KG))
