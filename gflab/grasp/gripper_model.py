@@ -10,8 +10,11 @@ gripper of the robot declaration (:class:`gflab.robot.spec.GripperSpec`; the RM6
 ``opening = min(width_m + open_margin, stroke)``: the opening the planner commands and the simulator drives.
 
 A grasp collides when more than ``max_points`` scene points (the downsampled :class:`SceneCloud` cloud, camera
-frame) lie inside the boxes, or when a box corner is below the table plane. Points strictly between the fingers
-(the object being grasped) are not in any box.
+frame) occupy the boxes, or when a box corner is below the table plane. With a table plane and a top-down approach a
+point stands for the column below it down to the table (what stands on a table is supported from below — the same
+assumption as the replay's height-map reconstruction, :mod:`gflab.sim.reconstruct`), so it occupies a box when it lies
+over the box's footprint and above its lowest face. Points strictly between the fingers (the object being grasped)
+are in no box.
 """
 
 from __future__ import annotations
@@ -107,6 +110,20 @@ def _corners(center: np.ndarray, half: np.ndarray) -> np.ndarray:
     return center + s * half
 
 
+def points_in_boxes(P_tcp: np.ndarray, boxes: dict[str, tuple[np.ndarray, np.ndarray]], columns: bool) -> dict[str, int]:
+    """Box name → number of points (tcp frame, (N, 3)) occupying it: inside it, or (``columns``: the tcp z axis
+    points down into the table) over its footprint and above its lowest face."""
+    out = {}
+    for name, (c, h) in boxes.items():
+        d = np.abs(P_tcp - c)
+        if columns:
+            inside = (d[:, 0] <= h[0]) & (d[:, 1] <= h[1]) & (P_tcp[:, 2] <= c[2] + h[2])
+        else:
+            inside = np.all(d <= h, axis=1)
+        out[name] = int(np.count_nonzero(inside))
+    return out
+
+
 def check_collision(pose: GraspPose, points_camera: np.ndarray, plane: "TablePlane | None" = None,
                     gripper: GripperModel | None = None, max_points: int = 3, table_tolerance: float = 0.0
                     ) -> CollisionReport:
@@ -124,11 +141,10 @@ def check_collision(pose: GraspPose, points_camera: np.ndarray, plane: "TablePla
     opening = g.opening(pose.width_m)
     T_tcp_camera = inv_T(np.asarray(pose.T_camera_tcp, float))
     P = transform_points(T_tcp_camera, np.asarray(points_camera, float).reshape(-1, 3))
-    counts: dict[str, int] = {}
+    top_down = plane is not None and float(np.asarray(pose.T_camera_tcp)[:3, 2] @ -np.asarray(plane.normal)) > 0.996
+    counts = points_in_boxes(P, g.boxes(opening), columns=top_down)
     depth = 0.0
     for name, (c, h) in g.boxes(opening).items():
-        inside = np.all(np.abs(P - c) <= h, axis=1)
-        counts[name] = int(inside.sum())
         if plane is not None:
             corners_cam = transform_points(np.asarray(pose.T_camera_tcp, float), _corners(c, h))
             depth = max(depth, float(-plane.height(corners_cam).min()))

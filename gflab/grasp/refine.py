@@ -21,7 +21,8 @@ For an image grasp lifted by :func:`gflab.grasp.lift.try_lift_grasp` (top-down a
 5. **Depth**: the tcp (the pads' middle) goes ``min(top / 2, pad / 2)`` below the top, but the pad tips stay
    ``table_clearance_m`` above the table (as :mod:`gflab.grasp.lift`).
 6. **Free fingers**: the gripper's boxes (:class:`~gflab.grasp.gripper_model.GripperModel`, opened as the planner
-   opens: ``width + open_margin``) must hold at most ``max_points`` cloud points — the same check as
+   opens: ``width + open_margin``) must hold at most ``max_points`` cloud points, each point standing for the column
+   below it down to the table — the same check as
    :func:`~gflab.grasp.gripper_model.check_collision`, which gives the final flag.
 7. **Choice**: the fitting line of least ``width + 0.5·|offset| + 0.002·|Δyaw| + 0.02·slope`` (metres, rad; the
    slope term prefers contact faces square to the closing line), collision-free lines first.
@@ -90,10 +91,6 @@ def _contact_slope(A: np.ndarray, B: np.ndarray, on: np.ndarray, off: float, del
     return worst
 
 
-def _count_in_boxes(P_tcp: np.ndarray, boxes: dict[str, tuple[np.ndarray, np.ndarray]]) -> int:
-    return int(sum(np.count_nonzero(np.all(np.abs(P_tcp - c) <= h, axis=1)) for c, h in boxes.values()))
-
-
 def _image_grasp(K, T_camera_tcp: np.ndarray, width_m: float, top_cam: np.ndarray, g0: Grasp2D) -> Grasp2D:
     """The refined grasp drawn back in the image: centre at the projection of the top point, jaws at ± width/2."""
     x = T_camera_tcp[:3, 0]
@@ -107,7 +104,7 @@ def refine_grasp(grasp: Grasp2D, capture: Capture, cloud: "SceneCloud", gripper:
                  settings: RefineSettings = RefineSettings()) -> tuple[GraspPose | None, str]:
     """One image grasp → a refined 6-DoF pose (camera frame; ``T_base_tcp`` from the capture's mounting when it
     has one, else equal to ``T_camera_tcp``), or (None, reason). See the module docstring."""
-    from gflab.grasp.gripper_model import GripperModel
+    from gflab.grasp.gripper_model import GripperModel, points_in_boxes
     from gflab.grasp.lift import _object_pixels, try_lift_grasp
 
     g = gripper or GripperModel.default()
@@ -169,7 +166,7 @@ def refine_grasp(grasp: Grasp2D, capture: Capture, cloud: "SceneCloud", gripper:
             p_tcp = foot0 + x * (a_lo + a_hi) / 2 + y * off + n * h_tcp
             R = np.stack([x, y, z], axis=1)
             P_tcp = (Pn - p_tcp[None]) @ R
-            hits = _count_in_boxes(P_tcp, g.boxes(g.opening(width)))
+            hits = sum(points_in_boxes(P_tcp, g.boxes(g.opening(width)), columns=True).values())
             cost = (width + 0.5 * abs(off) + 0.002 * abs(yaw) + 0.02 * slope
                     + (1.0 if hits > s.max_points else 0.0))
             if best is None or cost < best[0]:

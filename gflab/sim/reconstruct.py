@@ -7,7 +7,8 @@ rim cells are tall, so the bowl stays open at the top; the unseen part under eac
 solid down to the table (gravity: what stands on a table is supported from below). Small holes in the footprint
 (cells without points surrounded by occupied ones: depth holes, self-occlusion) are closed with the lowest
 neighbouring column, so a hole never becomes a tall pillar. Adjacent cells of a row with tops within
-``merge_m`` are merged into one box, so a box-shaped object is a handful of PhysX shapes, not hundreds.
+``merge_m`` are merged into one box, so a box-shaped object is a handful of PhysX shapes, not hundreds; each box spans
+the points it was made from (never the whole cell: the footprint is not inflated by the grid).
 
 Mass: the columns' volume times :data:`NOMINAL_DENSITY`, clipped to [:data:`MIN_MASS_KG`, :data:`MAX_MASS_KG`]
 (what a 66 mm gripper is meant to lift; real household objects are mostly hollow, so a solid-volume density would
@@ -52,8 +53,14 @@ def heightmap_boxes(points: np.ndarray, table_z: float = 0.0, cell_m: float = 0.
     keys = ij_s[:, 0] * shape[1] + ij_s[:, 1]
     starts = np.flatnonzero(np.r_[True, np.diff(keys) != 0])
     ends = np.r_[starts[1:], len(keys)]
+    xy_s = P[order, :2]
+    cell_lo = np.full((*shape, 2), np.nan)
+    cell_hi = np.full((*shape, 2), np.nan)
     for a, b in zip(starts, ends):
-        top[ij_s[a, 0], ij_s[a, 1]] = h_s[a + int(0.9 * (b - a - 1))]
+        ci, cj = ij_s[a, 0], ij_s[a, 1]
+        top[ci, cj] = h_s[a + int(0.9 * (b - a - 1))]
+        cell_lo[ci, cj] = xy_s[a:b].min(axis=0)
+        cell_hi[ci, cj] = xy_s[a:b].max(axis=0)
     for _ in range(2):  # close small holes with the lowest neighbouring column
         hole = np.isnan(top)
         pad = np.pad(top, 1, constant_values=np.nan)
@@ -75,9 +82,22 @@ def heightmap_boxes(points: np.ndarray, table_z: float = 0.0, cell_m: float = 0.
             while k < shape[1] and not np.isnan(top[i, k]) and abs(top[i, k] - top[i, j]) < merge_m:
                 k += 1
             hz = float(np.max(top[i, j:k]))
+            # the box spans the run's points (tight: never wider than what was seen), or its cells where a hole
+            # was filled
             x0, y0 = lo + cell_m * np.array([i, j], float)
-            centre = np.array([x0 + cell_m / 2, y0 + cell_m * (k - j) / 2, table_z + hz / 2])
-            boxes.append((centre, np.array([cell_m / 2, cell_m * (k - j) / 2, hz / 2])))
+            grid_lo, grid_hi = np.array([x0, y0]), np.array([x0 + cell_m, y0 + cell_m * (k - j)])
+            seen_lo, seen_hi = cell_lo[i, j:k], cell_hi[i, j:k]
+            b_lo = np.where(np.isnan(seen_lo).all(axis=0), grid_lo, np.nanmin(seen_lo, axis=0)) if (
+                ~np.isnan(seen_lo)).any() else grid_lo
+            b_hi = np.where(np.isnan(seen_hi).all(axis=0), grid_hi, np.nanmax(seen_hi, axis=0)) if (
+                ~np.isnan(seen_hi)).any() else grid_hi
+            if np.isnan(seen_lo[0]).any():
+                b_lo[1] = grid_lo[1]
+            if np.isnan(seen_hi[-1]).any():
+                b_hi[1] = grid_hi[1]
+            half_xy = np.maximum((b_hi - b_lo) / 2, 0.0015)
+            centre = np.array([*(b_lo + b_hi) / 2, table_z + hz / 2])
+            boxes.append((centre, np.array([half_xy[0], half_xy[1], hz / 2])))
             j = k
     return boxes
 
