@@ -51,3 +51,39 @@ def test_raw_top1_on_object_pixels(predictor, shared):
         lab = cloud.labels[max(v - 2, 0):v + 3, max(u - 2, 0):u + 3]
         on += int((lab >= 0).any())
     assert on >= len(CAPTURES) - 1, f"raw top-1 grasp on an object in only {on}/{len(CAPTURES)} captures"
+
+
+@pytest.mark.parametrize("name", CAPTURES)
+def test_executed_grasp_is_on_an_object_and_free(name, predictor, shared, tmp_path):
+    """The whole chain completes on every real capture; what it executes is a refined candidate on an object over the
+    table, narrower than the stroke, that the gripper check finds free."""
+    from gflab.pipeline import run_grasp
+    from gflab.robot.spec import robot_spec
+
+    run = run_grasp(shared("data", "captures", name), out=tmp_path / name, predictor=predictor, verbose=False,
+                    render=False)
+    assert run.plan is not None and run.replay is not None
+    assert run.detect.collision_free[run.chosen_rank - 1]
+    p = run.chosen_pose
+    h = float(run.detect.cloud.plane.height(p.T_camera_tcp[:3, 3][None])[0])
+    assert h >= robot_spec().gripper.pad_length_m / 2, h  # pad tips above the table
+    assert p.width_m <= robot_spec().gripper.stroke_m
+    rej = {r.reason.split(":")[0].split(" (")[0] for r in run.detect.rejected}
+    assert all(r for r in rej)  # every rejection says why
+
+
+def test_empty_tote_has_no_object_to_grasp(shared, tmp_path):
+    """The empty tote: its floor and walls are no object, so `gflab grasp` says so and exits 1."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from gflab.capture import load_capture
+    from gflab.pointcloud import build_scene_cloud
+
+    d = shared("data", "captures", "arc_tote_empty")
+    assert build_scene_cloud(load_capture(d)).clusters == []
+    r = subprocess.run([str(Path(sys.executable).parent / "gflab"), "grasp", str(d), "--out", str(tmp_path / "e")],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 1 and "no object to grasp" in r.stderr, r.stderr[-2000:]
+    assert not (tmp_path / "e").exists()

@@ -24,6 +24,8 @@ from gflab.errors import GflabError
 NOMINAL_DENSITY = 350.0
 """kg/m³ of a reconstructed object's solid volume (a cereal box, a filled bottle's average, hollow cans weigh
 150-600 kg/m³ of their outer volume)."""
+MIN_BOX_M = 0.003
+"""Thinnest box side, metres (a run of cells seen as one line of points)."""
 MIN_MASS_KG = 0.03
 MAX_MASS_KG = 1.0
 
@@ -71,6 +73,7 @@ def heightmap_boxes(points: np.ndarray, table_z: float = 0.0, cell_m: float = 0.
         if not fill.any():
             break
         top[fill] = np.nanmin(np.where(np.isnan(neigh), np.inf, neigh), axis=0)[fill]
+    centroid = P[:, :2].mean(axis=0)
     boxes: list[tuple[np.ndarray, np.ndarray]] = []
     for i in range(shape[0]):
         j = 0
@@ -95,7 +98,11 @@ def heightmap_boxes(points: np.ndarray, table_z: float = 0.0, cell_m: float = 0.
                 b_lo[1] = grid_lo[1]
             if np.isnan(seen_hi[-1]).any():
                 b_hi[1] = grid_hi[1]
-            half_xy = np.maximum((b_hi - b_lo) / 2, 0.0015)
+            need = MIN_BOX_M - (b_hi - b_lo)  # too thin a box: thicken it towards the object's middle
+            inward = (b_lo + b_hi) / 2 < centroid
+            b_hi = np.where((need > 0) & inward, b_hi + need, b_hi)
+            b_lo = np.where((need > 0) & ~inward, b_lo - need, b_lo)
+            half_xy = (b_hi - b_lo) / 2
             centre = np.array([*(b_lo + b_hi) / 2, table_z + hz / 2])
             boxes.append((centre, np.array([half_xy[0], half_xy[1], hz / 2])))
             j = k

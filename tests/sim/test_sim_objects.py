@@ -51,11 +51,11 @@ def test_scene_json_errors_name_the_file(tmp_path):
         objects_from_scene_json(tmp_path)
 
 
-def test_clusters_become_hulls_down_to_the_table():
+def test_clusters_become_hulls_down_to_the_table():  # method="hull": the solid proxy, kept for comparison
     rng = np.random.default_rng(0)
     # the visible top face of a 4 x 6 x 3 cm box centred at (0.3, 0.1), seen from above
     top = np.column_stack([rng.uniform(0.28, 0.32, 300), rng.uniform(0.07, 0.13, 300), np.full(300, 0.03)])
-    (obj,) = objects_from_clusters([top], table_z=0.0)
+    (obj,) = objects_from_clusters([top], table_z=0.0, method="hull")
     v = obj.vertices_base()
     assert v[:, 2].min() == pytest.approx(0.0) and v[:, 2].max() == pytest.approx(0.03)
     vol = trimesh.convex.convex_hull(obj.hull()[0]).volume
