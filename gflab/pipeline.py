@@ -11,7 +11,9 @@ batched, merged by quality): objects keep the scale seen in training however far
 first). The detector decodes up to ``4 · top_k`` image grasps to find them (some do not lift to a valid pose).
 
 Virtual mounting: a capture without ``T_base_camera`` gets a robot standing on the detected table plane, placed for
-each candidate anew (:func:`gflab.robot.mounting.place_virtual_robot`); the mounting used is in ``grasp.json``.
+each candidate anew (:func:`gflab.robot.mounting.virtual_placements`: when planning fails from the best placement,
+other free sides and distances in the reach band are tried before the candidate is dropped); the mounting used is in
+``grasp.json`` and drawn in the overlay.
 """
 
 from __future__ import annotations
@@ -118,14 +120,15 @@ def run_detect(scene_dir: str | Path, *, weights: str | Path | None = None, top_
     return replace(det, timings=dict(st.timings))
 
 
-def mounted_for(det: DetectResult, index: int) -> DetectResult:
-    """The detection based on the robot placement for candidate ``index``: unchanged for a calibrated capture,
-    the robot placed anew for that candidate with a virtual mounting."""
-    from gflab.robot.mounting import place_virtual_robot
+def mountings_for(det: DetectResult, index: int) -> list[DetectResult]:
+    """The detections based on the robot placements to try for candidate ``index``: the calibrated one as it is,
+    or with a virtual mounting the robot placed for that candidate — the best placement first, then others
+    (:func:`gflab.robot.mounting.virtual_placements`)."""
+    from gflab.robot.mounting import virtual_placements
 
     if det.mounting != "virtual":
-        return det
-    return det.rebased(place_virtual_robot(det.cloud, det.poses[index].T_camera_tcp[:3, 3]))
+        return [det]
+    return [det.rebased(T) for T in virtual_placements(det.cloud, det.poses[index].T_camera_tcp[:3, 3])]
 
 
 def plan_candidates(det: DetectResult, replay_config: ReplayConfig = ReplayConfig()
@@ -145,16 +148,20 @@ def plan_candidates(det: DetectResult, replay_config: ReplayConfig = ReplayConfi
             attempts.append(PlanAttempt(i + 1, False, "gripper collides",
                                         "the gripper check finds scene points inside the open gripper"))
             continue
-        d = mounted_for(det, i)
-        pose = d.poses[i]
-        try:
-            scene = PlanningScene.from_geometry(d.geometry(), pose.T_base_tcp[:3, 3])
-            plan = plan_grasp(pose, scene, settings=settings)
-        except PlanningError as e:
-            attempts.append(PlanAttempt(i + 1, False, e.reason, str(e)))
-            continue
-        attempts.append(PlanAttempt(i + 1, True))
-        return plan, i + 1, tuple(attempts), d
+        errors: list[PlanningError] = []
+        for d in mountings_for(det, i):
+            pose = d.poses[i]
+            try:
+                plan = plan_grasp(pose, PlanningScene.from_geometry(d.geometry(), pose.T_base_tcp[:3, 3]),
+                                  settings=settings)
+            except PlanningError as e:
+                errors.append(e)
+                continue
+            attempts.append(PlanAttempt(i + 1, True))
+            return plan, i + 1, tuple(attempts), d
+        e = errors[0]
+        more = f" (and from {len(errors) - 1} other robot placement(s))" if len(errors) > 1 else ""
+        attempts.append(PlanAttempt(i + 1, False, e.reason, f"{e}{more}"))
     return None, None, tuple(attempts), det
 
 

@@ -172,7 +172,7 @@ def write_run(run: GraspRun, out_dir: str | Path) -> Path:
 
     import cv2
 
-    from gflab.viz import draw_grasps
+    from gflab.viz import draw_grasps, draw_robot_base
 
     det = run.detect
     out_dir = Path(out_dir)
@@ -186,6 +186,9 @@ def write_run(run: GraspRun, out_dir: str | Path) -> Path:
             np.savez_compressed(f, **{k: np.asarray(v, np.float16) for k, v in det.prediction.maps.items()})
         img = draw_grasps(det.capture.color, pred=[p.grasp2d for p in det.poses],
                           rejected=[r.grasp2d for r in det.rejected])
+        if det.T_base_camera is not None:
+            draw_robot_base(img, det.T_base_camera, det.capture.intrinsics,
+                            "robot base (virtual)" if det.mounting == "virtual" else "robot base")
         if not cv2.imwrite(str(tmp / "overlay.png"), img[..., ::-1]):
             raise GflabError(f"{out_dir}: could not write overlay.png")
         doc = grasp_json(run)

@@ -59,3 +59,25 @@ def heatmap(m: np.ndarray, vmin: float | None = None, vmax: float | None = None)
     hi = float(np.nanmax(m)) if vmax is None else vmax
     u8 = np.clip((m - lo) / max(hi - lo, 1e-9) * 255, 0, 255).astype(np.uint8)
     return cv2.applyColorMap(u8, cv2.COLORMAP_TURBO)[..., ::-1].copy()
+
+
+def draw_robot_base(img: np.ndarray, T_base_camera: np.ndarray, K, label: str = "robot base") -> None:
+    """Mark the robot base (its origin and x axis, 10 cm) in place on an image of the camera ``K`` (when in view)."""
+    import cv2
+
+    T_cb = np.linalg.inv(np.asarray(T_base_camera, float))
+    o, x = T_cb[:3, 3], T_cb[:3, 3] + 0.10 * T_cb[:3, 0]
+    if o[2] <= 0.05 or x[2] <= 0.05:
+        return
+    uv = np.round(K.project(np.stack([o, x]))).astype(int)
+    h, w = img.shape[:2]
+    if not (0 <= uv[0, 0] < w and 0 <= uv[0, 1] < h):
+        cv2.putText(img, f"{label}: out of view", (8, h - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 2,
+                    cv2.LINE_AA)
+        return
+    cv2.arrowedLine(img, tuple(uv[0]), tuple(uv[1]), (255, 0, 255), 2, cv2.LINE_AA, tipLength=0.2)
+    cv2.circle(img, tuple(uv[0]), 7, (255, 0, 255), 2, cv2.LINE_AA)
+    cv2.putText(img, label, (int(uv[0, 0]) + 9, int(uv[0, 1]) + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 3,
+                cv2.LINE_AA)
+    cv2.putText(img, label, (int(uv[0, 0]) + 9, int(uv[0, 1]) + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 0, 255), 1,
+                cv2.LINE_AA)

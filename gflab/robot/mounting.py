@@ -82,6 +82,52 @@ def virtual_mounting(
     return inv_T(T_camera_base)
 
 
+def virtual_placements(cloud: "SceneCloud", target_camera: np.ndarray, max_count: int = 4) -> list[np.ndarray]:
+    """Up to ``max_count`` distinct virtual mountings for a grasp at ``target_camera``, best first: the one of
+    :func:`place_virtual_robot`, then the other free sides and the robot's reach band's nearer and farther distances
+    (tried when planning fails from the first one, before the candidate is dropped)."""
+    r = robot_spec().reach
+    lo, hi = r.top_down_band_m
+    dists = [r.mount_distance_m, (lo + r.mount_distance_m) / 2, (hi + r.mount_distance_m) / 2]
+    out: list[np.ndarray] = []
+    for k, dist in enumerate(dists):
+        for T in _side_search(cloud, target_camera, dist, all_free=k == 0):
+            if all(np.linalg.norm(inv_T(T)[:3, 3] - inv_T(U)[:3, 3]) > 0.03 for U in out):
+                out.append(T)
+            if len(out) >= max_count:
+                return out
+    return out
+
+
+def _side_search(cloud: "SceneCloud", target_camera: np.ndarray, distance_m: float, all_free: bool = False
+                 ) -> list[np.ndarray]:
+    """The mountings of the side search in order (free ones only; all of them ranked by clearance when none is
+    free). ``all_free``: every free side, else the first free one (or the clearest)."""
+    if cloud.plane is None:
+        raise NoGraspError("no table plane found: cannot place the virtual robot (give T_base_camera in camera.json)")
+    target = np.asarray(target_camera, float).reshape(3)
+    n = np.asarray(cloud.plane.normal, float)
+    p0 = np.asarray(cloud.plane.origin, float)
+    up = np.array([0.0, -1.0, 0.0])
+    up = up - (up @ n) * n
+    up /= np.linalg.norm(up)
+    side = np.cross(n, up)
+    pts = np.concatenate([np.asarray(c.points, float) for c in cloud.clusters]) if cloud.clusters else np.zeros((0, 3))
+    free, ranked = [], []
+    for k in (0, 1, -1, 2, -2, 3, -3, 4, -4, 5, -5, 6):
+        a = np.radians(30.0 * k)
+        T = virtual_mounting(n, p0, target, camera_up_hint=np.cos(a) * up + np.sin(a) * side, distance_m=distance_m)
+        clear = float(np.min(np.hypot(*transform_points(T, pts)[:, :2].T))) if len(pts) else np.inf
+        if clear >= BASE_CLEARANCE_M:
+            free.append(T)
+            if not all_free:
+                break
+        ranked.append((clear, T))
+    if free:
+        return free
+    return [T for _, T in sorted(ranked, key=lambda ct: -ct[0])[:1]]
+
+
 def place_virtual_robot(cloud: "SceneCloud", target_camera: np.ndarray, distance_m: float | None = None
                         ) -> np.ndarray:
     """Virtual ``T_base_camera`` (4×4) for a capture without one: the base on the table plane, ``target_camera``
@@ -91,27 +137,5 @@ def place_virtual_robot(cloud: "SceneCloud", target_camera: np.ndarray, distance
     Raises:
         NoGraspError: the cloud has no table plane (there is nothing to stand the robot on).
     """
-    if cloud.plane is None:
-        raise NoGraspError("no table plane found: cannot place the virtual robot (give T_base_camera in camera.json)")
     distance_m = robot_spec().reach.mount_distance_m if distance_m is None else float(distance_m)
-    target = np.asarray(target_camera, float).reshape(3)
-    n = np.asarray(cloud.plane.normal, float)
-    p0 = np.asarray(cloud.plane.origin, float)
-    up = np.array([0.0, -1.0, 0.0])
-    up = up - (up @ n) * n
-    up /= np.linalg.norm(up)
-    side = np.cross(n, up)
-    pts = np.concatenate([np.asarray(c.points, float) for c in cloud.clusters]) if cloud.clusters else np.zeros((0, 3))
-    best, best_clear = None, -1.0
-    for k in (0, 1, -1, 2, -2, 3, -3, 4, -4, 5, -5, 6):
-        a = np.radians(30.0 * k)
-        T = virtual_mounting(n, p0, target, camera_up_hint=np.cos(a) * up + np.sin(a) * side, distance_m=distance_m)
-        if not len(pts):
-            return T
-        pb = transform_points(T, pts)
-        clear = float(np.min(np.hypot(pb[:, 0], pb[:, 1])))
-        if clear >= BASE_CLEARANCE_M:
-            return T
-        if clear > best_clear:
-            best, best_clear = T, clear
-    return best
+    return _side_search(cloud, target_camera, distance_m)[0]
