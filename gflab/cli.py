@@ -86,6 +86,16 @@ class Renderer(str, Enum):
     open3d = "open3d"
 
 
+class Physics(str, Enum):
+    """Physics presets of the replay (gflab.sim.judge.PHYSICS)."""
+
+    nominal = "nominal"
+    lenient = "lenient"
+
+
+PHYSICS_HELP = ("Replay physics: nominal (mu 0.5, masses from volume x density, the retreat carried out) or lenient "
+                "(mu 0.8, no retreat; the earlier settings).")
+
 TOP_K_HELP = ("How many 6-DoF grasp candidates to keep, report and try in planning, best first (the detector decodes "
               "up to 4x as many image grasps to find them).")
 
@@ -97,15 +107,18 @@ def grasp(
     weights: Optional[Path] = typer.Option(None, "--weights", help="Model checkpoint (default: the shipped GraspFormer)."),
     top_k: int = typer.Option(8, "--top-k", min=1, help=TOP_K_HELP),
     no_sim: bool = typer.Option(False, "--no-sim", help="Skip the SAPIEN replay."),
+    physics: Physics = typer.Option(Physics.nominal, "--physics", help=PHYSICS_HELP),
 ) -> None:
     """Capture -> point cloud -> GraspFormer -> 6-DoF pose -> plan -> replay -> recording."""
     import time
 
     from gflab.console import print_run
     from gflab.pipeline import run_grasp
+    from gflab.sim.judge import physics_preset
 
     t0 = time.perf_counter()
-    run = run_grasp(scene_dir, out=out, weights=weights, top_k=top_k, sim=not no_sim)
+    run = run_grasp(scene_dir, out=out, weights=weights, top_k=top_k, sim=not no_sim,
+                    replay_config=physics_preset(physics.value))
     print_run(run, f"gflab grasp {scene_dir}", time.perf_counter() - t0)
 
 
@@ -137,13 +150,15 @@ def detect(
 
 
 @app.command(epilog=EPILOG)
-def replay(run_dir: Path = typer.Argument(..., help="A folder written by `gflab grasp`.")) -> None:
+def replay(run_dir: Path = typer.Argument(..., help="A folder written by `gflab grasp`."),
+           physics: Physics = typer.Option(Physics.nominal, "--physics", help=PHYSICS_HELP)) -> None:
     """Replay a saved run in the simulator from what its folder saved (no weights, no detection); rewrites its
     recording and the sim block of its grasp.json."""
     from gflab.console import replay_line
     from gflab.pipeline import replay_run
+    from gflab.sim.judge import physics_preset
 
-    result = replay_run(run_dir)
+    result = replay_run(run_dir, config=physics_preset(physics.value))
     typer.echo(f"replay: {replay_line(result)}; wrote {run_dir / 'run.rrd'}")
 
 
@@ -256,12 +271,13 @@ def bench_sim(
     oracle: bool = typer.Option(False, "--oracle", help="Use the scenes' reference grasps instead of the model "
                                                        "(upper bound of lifting, planning and replay)."),
     top_k: int = typer.Option(8, "--top-k", min=1, help=TOP_K_HELP),
+    physics: Physics = typer.Option(Physics.nominal, "--physics", help=PHYSICS_HELP),
 ) -> None:
     """Simulated grasp success rate: the full `gflab grasp` chain on N fresh synthetic scenes."""
     from gflab.bench.sim import run_sim_bench_cli
 
     run_sim_bench_cli(n, objects.value, seed, json_out, weights, keep, n_objects=n_objects, noise=noise, oracle=oracle,
-                      top_k=top_k)
+                      top_k=top_k, physics=physics.value)
 
 
 @bench_app.command(epilog=EPILOG, name="ablation")
@@ -295,11 +311,12 @@ def bench_captures(
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write results JSON here."),
     weights: Optional[Path] = typer.Option(None, "--weights", help="Model checkpoint (default: the shipped GraspFormer)."),
     keep: Optional[Path] = typer.Option(None, "--keep", help="Keep the run folders here (default: temp)."),
+    physics: Physics = typer.Option(Physics.nominal, "--physics", help=PHYSICS_HELP),
 ) -> None:
     """The whole chain on each capture: completed or the error, the executed grasp, the replay's outcome."""
     from gflab.bench.captures import run_captures_cli
 
-    run_captures_cli(list(dirs), json_out, weights, keep)
+    run_captures_cli(list(dirs), json_out, weights, keep, physics=physics.value)
 
 
 @bench_app.command(epilog=EPILOG, name="synth")

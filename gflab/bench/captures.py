@@ -25,6 +25,7 @@ from typing import Any
 
 from gflab.bench.report import machine_info, report_console, utc_now, write_report
 from gflab.errors import GflabError
+from gflab.sim.judge import physics_preset
 
 
 def _top(run) -> dict[str, Any] | None:
@@ -42,7 +43,8 @@ def _top(run) -> dict[str, Any] | None:
             "stroke_m": robot_spec().gripper.stroke_m, "collision_free": free}
 
 
-def run_capture(path: Path, out_dir: Path, weights: str | Path | None = None, predictor=None) -> dict[str, Any]:
+def run_capture(path: Path, out_dir: Path, weights: str | Path | None = None, predictor=None,
+                physics: str = "nominal") -> dict[str, Any]:
     """One capture through the chain; never raises for a failed capture (the row says what happened)."""
     from gflab.pipeline import run_grasp
 
@@ -50,7 +52,8 @@ def run_capture(path: Path, out_dir: Path, weights: str | Path | None = None, pr
     row: dict[str, Any] = {"name": path.name, "path": str(path), "completed": False, "error": None, "top": None,
                            "sim": None}
     try:
-        run = run_grasp(path, out=out_dir, weights=weights, predictor=predictor, verbose=False, render=False)
+        run = run_grasp(path, out=out_dir, weights=weights, predictor=predictor, verbose=False, render=False,
+                        replay_config=physics_preset(physics))
     except GflabError as e:
         row.update(completed=True, error=str(e))
     except Exception as e:  # noqa: BLE001 - one broken capture must not lose the others; reported as not completed
@@ -65,7 +68,7 @@ def run_capture(path: Path, out_dir: Path, weights: str | Path | None = None, pr
 
 
 def run_captures_bench(dirs: list[Path], weights: str | Path | None = None, keep: Path | None = None,
-                       predictor=None) -> dict[str, Any]:
+                       predictor=None, physics: str = "nominal") -> dict[str, Any]:
     """Run every capture folder of ``dirs``; returns the JSON document (see the module docstring)."""
     from gflab.pipeline import resolve_weights
 
@@ -83,7 +86,7 @@ def run_captures_bench(dirs: list[Path], weights: str | Path | None = None, keep
     try:
         for d in dirs:
             d = Path(d)
-            row = run_capture(d, root / d.name, weights=wdesc, predictor=predictor)
+            row = run_capture(d, root / d.name, weights=wdesc, predictor=predictor, physics=physics)
             rows.append(row)
             what = (f"[red]{row['error'][:90]}[/]" if row["error"] else
                     ("[green]lifted[/]" if row["sim"] and row["sim"]["success"] else
@@ -94,9 +97,9 @@ def run_captures_bench(dirs: list[Path], weights: str | Path | None = None, keep
             shutil.rmtree(root, ignore_errors=True)
     return {"captures": rows, "completed": sum(r["completed"] for r in rows),
             "lifted": sum(bool(r["sim"] and r["sim"]["success"]) for r in rows), "n": len(rows),
-            "weights": wdesc, "kept": None if keep is None else str(Path(keep).resolve()),
+            "weights": wdesc, "physics": physics, "kept": None if keep is None else str(Path(keep).resolve()),
             "machine": machine_info(), "date": utc_now(),
-            "command": "gflab bench captures " + " ".join(str(d) for d in dirs)}
+            "command": f"gflab bench captures --physics {physics} " + " ".join(str(d) for d in dirs)}
 
 
 def print_captures_table(doc: dict[str, Any], console=None) -> None:
@@ -119,9 +122,10 @@ def print_captures_table(doc: dict[str, Any], console=None) -> None:
     con.print(f"[bold]completed {doc['completed']}/{doc['n']}, lifted {doc['lifted']}/{doc['n']}[/]")
 
 
-def run_captures_cli(dirs: list[Path], json_out: Path | None, weights: Path | None, keep: Path | None) -> dict:
+def run_captures_cli(dirs: list[Path], json_out: Path | None, weights: Path | None, keep: Path | None,
+                     physics: str = "nominal") -> dict:
     """`gflab bench captures`: run, print, optionally write the JSON."""
-    doc = run_captures_bench(dirs, weights=weights, keep=keep)
+    doc = run_captures_bench(dirs, weights=weights, keep=keep, physics=physics)
     con = report_console()
     print_captures_table(doc, con)
     if json_out is not None:

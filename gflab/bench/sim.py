@@ -46,7 +46,7 @@ import numpy as np
 
 from gflab.bench.report import machine_info, report_console, utc_now, write_report
 from gflab.errors import DatasetError, GflabError, NoFeasiblePlanError, NoGraspError
-from gflab.sim.judge import REPLAY_FAILURES
+from gflab.sim.judge import REPLAY_FAILURES, physics_preset
 from gflab.types import PlanAttempt
 
 CLASSES = ("success", "no grasp found", "unreachable", "collision", *REPLAY_FAILURES, "error")
@@ -117,7 +117,8 @@ def planning_class(attempts: "list[PlanAttempt] | tuple[PlanAttempt, ...]") -> s
     return next(r for r in reasons if counts[r] == best)  # ties: the best-ranked candidate's reason
 
 
-def run_trial(scene_dir: Path, out_dir: Path, seed: int, predictor, top_k: int = 8, gen_s: float = 0.0) -> SceneTrial:
+def run_trial(scene_dir: Path, out_dir: Path, seed: int, predictor, top_k: int = 8, gen_s: float = 0.0,
+              physics: str = "nominal") -> SceneTrial:
     """Run the ``gflab grasp`` chain on one capture folder and classify the outcome.
 
     Never raises for a failed trial: an unexpected exception in the chain is returned as class ``error`` with the
@@ -127,7 +128,8 @@ def run_trial(scene_dir: Path, out_dir: Path, seed: int, predictor, top_k: int =
     t0 = time.perf_counter()
     name = Path(scene_dir).name
     try:
-        run = run_grasp(scene_dir, out=out_dir, predictor=predictor, top_k=top_k, sim=True, verbose=False)
+        run = run_grasp(scene_dir, out=out_dir, predictor=predictor, top_k=top_k, sim=True, verbose=False,
+                        replay_config=physics_preset(physics))
     except NoFeasiblePlanError as e:
         why = ", ".join(f"#{a.rank} {a.reason}" for a in e.attempts)
         return SceneTrial(seed, name, False, planning_class(e.attempts), f"planning failed: {why}",
@@ -147,7 +149,8 @@ def run_trial(scene_dir: Path, out_dir: Path, seed: int, predictor, top_k: int =
 
 def run_sim_bench(n: int = 10, objects: str = "test", seed: int = 0, weights: str | Path | None = None,
                   keep: str | Path | None = None, predictor=None, n_objects: int = 3, noise: bool = True,
-                  top_k: int = 8, progress: bool | None = None, max_regenerate: int | None = None) -> dict[str, Any]:
+                  top_k: int = 8, progress: bool | None = None, max_regenerate: int | None = None,
+                  physics: str = "nominal") -> dict[str, Any]:
     """Generate ``n`` synthetic captures and run the full grasp chain on each; returns the JSON document.
 
     Args:
@@ -218,7 +221,7 @@ def run_sim_bench(n: int = 10, objects: str = "test", seed: int = 0, weights: st
                     continue
                 gen_s = time.perf_counter() - t0
                 prog.update(task, stage=f"grasping {name}")
-                tr = run_trial(scene_dir, root / "runs" / name, s, predictor, top_k=top_k, gen_s=gen_s)
+                tr = run_trial(scene_dir, root / "runs" / name, s, predictor, top_k=top_k, gen_s=gen_s, physics=physics)
                 trials.append(tr)
                 if not progress:
                     con.print(f"[dim]{len(trials)}/{n}[/] {name}: "
@@ -237,13 +240,14 @@ def run_sim_bench(n: int = 10, objects: str = "test", seed: int = 0, weights: st
         "scenes": [t.to_json() for t in trials],
         "wall_s": {"mean": round(float(walls.mean()), 3), "median": round(float(np.median(walls)), 3),
                    "total": round(float(walls.sum()), 3)},
-        "objects": objects, "n_objects": n_objects, "noise": noise, "seed": seed, "top_k": top_k,
+        "objects": objects, "n_objects": n_objects, "noise": noise, "seed": seed, "top_k": top_k, "physics": physics,
         "weights": wdesc, "predictor": pdesc, "regenerated": regenerated,
         "kept": None if keep is None else str(Path(keep).resolve()),
         "machine": machine_info(), "date": utc_now(),
         "command": f"gflab bench sim --n {n} --objects {objects} --seed {seed}"
                    + ("" if n_objects == 3 else f" --n-objects {n_objects}")
-                   + ("" if noise else " --no-noise") + (" --oracle" if pdesc == "ReferencePredictor" else ""),
+                   + ("" if noise else " --no-noise") + (" --oracle" if pdesc == "ReferencePredictor" else "")
+                   + f" --physics {physics}",
     }
 
 
@@ -284,10 +288,10 @@ def _reference():
 
 def run_sim_bench_cli(n: int, objects: str, seed: int, json_out: Path | None, weights: Path | None,
                       keep: Path | None, n_objects: int = 3, noise: bool = True, oracle: bool = False,
-                      top_k: int = 8) -> dict[str, Any]:
+                      top_k: int = 8, physics: str = "nominal") -> dict[str, Any]:
     """`gflab bench sim`: run, print the tables, optionally write the JSON."""
     doc = run_sim_bench(n=n, objects=objects, seed=seed, weights=weights, keep=keep, n_objects=n_objects,
-                        noise=noise, top_k=top_k, predictor=_reference() if oracle else None)
+                        noise=noise, top_k=top_k, predictor=_reference() if oracle else None, physics=physics)
     con = report_console()
     print_sim_tables(doc, con)
     if json_out is not None:

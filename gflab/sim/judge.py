@@ -33,7 +33,8 @@ REPLAY_FAILURES: tuple[str, ...] = tuple(o for o in REPLAY_OUTCOMES if o != "ok"
 
 @dataclass(frozen=True)
 class ReplayConfig:
-    """How a grasp plan is simulated and judged (SI units).
+    """How a grasp plan is simulated and judged (SI units). Named presets: :data:`PHYSICS` (``nominal``, the default,
+    and ``lenient``, the settings before 2026-12-15, kept for comparison).
 
     Attributes:
         timestep: physics step, s (1/500 s: at 1/100 s clearly bad grasps come out as successes).
@@ -45,6 +46,12 @@ class ReplayConfig:
         grip_force_n: force limit of the driven finger, N (None: the robot URDF's effort).
         pose_noise_m: std of a random xy shift of every object before the trial (yaw std = pose_noise_m / 0.05 rad).
         record_every: physics steps between recorded frames.
+        robot_friction: static = dynamic friction of the robot's links (the finger pads).
+        object_friction: friction of every object, or None to keep each object's own.
+        retreat: also track the plan's hold and retreat (carrying the object home) before the verdict; else the
+            verdict follows ``hold_s`` at the top of the lift.
+        max_speed_m_s: a target faster than this, or any object more than ``max_sink_m`` below the table, ends the
+            trial as "unstable" (a finite explosion of the solver).
     """
 
     timestep: float = 1.0 / 500.0
@@ -56,6 +63,30 @@ class ReplayConfig:
     grip_force_n: float | None = None
     pose_noise_m: float = 0.0
     record_every: int = 5
+    robot_friction: float = 0.5
+    object_friction: float | None = 0.5
+    retreat: bool = True
+    max_speed_m_s: float = 5.0
+    max_sink_m: float = 0.02
+
+
+#: Named physics presets. ``nominal``: μ 0.5 on the pads and the objects (PhysX averages the two materials: the
+#: labels' μ), the gripper's force from the robot URDF (40 N), object masses from the scene (``scene.json``) or the
+#: reconstruction's volume × density, the hold and the retreat carried out, 1 s hold at the end. ``lenient``: μ 0.8,
+#: no retreat (the verdict 1 s after the lift) — what gflab used before.
+PHYSICS: dict[str, ReplayConfig] = {
+    "nominal": ReplayConfig(),
+    "lenient": ReplayConfig(robot_friction=0.8, object_friction=0.8, retreat=False),
+}
+
+
+def physics_preset(name: str) -> ReplayConfig:
+    """The :data:`PHYSICS` preset ``name``."""
+    if name not in PHYSICS:
+        from gflab.errors import GflabError
+
+        raise GflabError(f"unknown physics preset {name!r}; use one of {', '.join(PHYSICS)}")
+    return PHYSICS[name]
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,7 @@ differ by micrometres (e.g. a grasp pose from a slightly different table plane) 
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -181,6 +182,8 @@ def replay_plan(plan: GraspPlan, objects: list[SimObject], *, config: ReplayConf
             Tn[:3, 3] += D[:3, 3]
             noisy.append(_replace_pose(o, Tn))
         objects = noisy
+    if config.object_friction is not None:
+        objects = [replace(o, friction=float(config.object_friction)) for o in objects]
     i_target = pick_target(objects, plan.T_base_tcp)
 
     render_error = None
@@ -188,16 +191,17 @@ def replay_plan(plan: GraspPlan, objects: list[SimObject], *, config: ReplayConf
         render, render_error = False, "no Vulkan device"
     sim = build_scene(objects, robot, q_traj[0], float(g_traj[0]), timestep=timestep, table_z=table_z,
                       render=render, camera_target=np.asarray(plan.T_base_tcp)[:3, 3],
-                      image_size=image_size, grip_force_n=config.grip_force_n)
+                      image_size=image_size, grip_force_n=config.grip_force_n, robot_friction=config.robot_friction)
     scene, art = sim.scene, sim.robot
     target_body = sim.object_bodies[i_target]
     target_name = objects[i_target].name
 
     t_close_end, t_lift_end = plan_times(traj)
+    t_track_end = float(t_traj[-1]) if config.retreat else t_lift_end  # the verdict follows the retreat, or the lift
     n_settle = int(round(settle_s / timestep))
-    n_track = int(np.floor(t_lift_end / timestep + 1e-9)) + 1
+    n_track = int(np.floor(t_track_end / timestep + 1e-9)) + 1
     n_hold = int(round(hold_s / timestep))
-    t_steps = np.minimum(np.arange(n_track + n_hold) * timestep, t_lift_end)  # trajectory time per step
+    t_steps = np.minimum(np.arange(n_track + n_hold) * timestep, t_track_end)  # trajectory time per step
     q_des = _interp(t_steps, t_traj, q_traj)
     qd_des = _interp(t_steps, t_traj, qd_traj)
     qd_des[n_track:] = 0.0
@@ -297,7 +301,10 @@ def replay_plan(plan: GraspPlan, objects: list[SimObject], *, config: ReplayConf
             rec_h[r] = com_z() - z0
             rec_gap[r] = _finger_gap(sim, qpos)
             max_err = max(max_err, float(np.max(np.abs(qpos[arm_idx] - q_des[i]))))
-            if not np.isfinite(rec_h[r]) or not np.all(np.isfinite(qpos)):
+            speed = float(np.linalg.norm(target_body.linear_velocity))
+            sunk = min(float(b.entity_pose.p[2]) for b in sim.object_bodies) < table_z - config.max_sink_m
+            if (not np.isfinite(rec_h[r]) or not np.all(np.isfinite(qpos)) or not np.isfinite(speed)
+                    or speed > config.max_speed_m_s or sunk):
                 unstable = True
                 r += 1
                 break
@@ -336,7 +343,7 @@ def replay_plan(plan: GraspPlan, objects: list[SimObject], *, config: ReplayConf
         "max_lift_m": max_lift, "gap_at_close_m": gap_close, "touching_at_close": sorted(touching_close),
         "touching_at_end": sorted(touching_end), "gripped_other_at_close": gripped_other, "object_mass_kg": float(target_body.mass),
         "grip_force_n": sim.grip_force_n, "arm_tracking_err_max_rad": max_err, "tcp_err_at_grasp_m": tcp_err,
-        "phase_t": (t_close_end, t_lift_end), "seed": seed, "timestep": timestep, "urdf": sim.info["urdf"],
+        "phase_t": (t_close_end, t_lift_end), "t_verdict": float(t_steps[-1]), "seed": seed, "timestep": timestep, "urdf": sim.info["urdf"],
         "object_masses_kg": sim.info["object_masses_kg"], "approach_contact": approach_contact,
         "target_shift_before_close_m": float(np.linalg.norm(p_com_close_start - p_com0)),
     }

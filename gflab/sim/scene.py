@@ -383,7 +383,8 @@ def _object_visual(obj: SimObject) -> Any:
 def build_scene(objects: list[SimObject], robot: SimRobot, q0: np.ndarray, gripper_open0: float, *,
                 timestep: float = 1 / 500, table_z: float = 0.0, render: bool = False,
                 camera_target: np.ndarray | None = None, image_size: tuple[int, int] = (160, 120),
-                grip_force_n: float | None = None, arm_stiffness: float = ARM_STIFFNESS,
+                grip_force_n: float | None = None, robot_friction: float = ROBOT_FRICTION,
+                arm_stiffness: float = ARM_STIFFNESS,
                 arm_damping: float = ARM_DAMPING) -> SimScene:
     """A fresh scene with the table plane, the robot at ``q0`` (6,) rad / ``gripper_open0`` m and the objects.
 
@@ -398,6 +399,7 @@ def build_scene(objects: list[SimObject], robot: SimRobot, q0: np.ndarray, gripp
         camera_target: (3,) point the camera looks at (base frame).
         image_size: (width, height) of rendered frames, pixels.
         grip_force_n: the gripper leader's force limit, N (None: the URDF effort, else 40 N).
+        robot_friction: static = dynamic friction of every robot link.
     """
     import sapien
 
@@ -416,7 +418,7 @@ def build_scene(objects: list[SimObject], robot: SimRobot, q0: np.ndarray, gripp
         raise GflabError(f"{urdf}: robot URDF not found")
     loader = scene.create_urdf_loader()
     loader.fix_root_link = True
-    loader.set_material(ROBOT_FRICTION, ROBOT_FRICTION, 0.0)
+    loader.set_material(robot_friction, robot_friction, 0.0)
     art = loader.load(str(urdf))
     if art is None:
         raise GflabError(f"{urdf}: SAPIEN could not load the robot")

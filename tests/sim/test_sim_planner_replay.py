@@ -31,8 +31,17 @@ def test_planned_grasp_lifts_the_cube(yaw):
     r = replay_plan(plan, [cube])
     assert r.success and r.reason == "ok", (r.reason, r.extra["touching_at_close"])
     assert r.lift_height_m >= 0.05
-    assert r.lift_height_m == pytest.approx(plan.lift_m, abs=0.01)
+    # nominal physics carries the cube home on the retreat: it ends where the tcp ends
+    from gflab.robot.kinematics import get_robot
+
+    z_home = get_robot().fk(plan.trajectory.q[-1])[2, 3]
+    assert r.lift_height_m == pytest.approx(z_home - plan.T_base_tcp[2, 3], abs=0.01)
     assert r.extra["tcp_err_at_grasp_m"] < 0.003
+    # the lenient preset stops 1 s after the lift: the cube is up by the plan's lift
+    from gflab.sim.judge import PHYSICS
+
+    r2 = replay_plan(plan, [cube], config=PHYSICS["lenient"])
+    assert r2.success and r2.lift_height_m == pytest.approx(plan.lift_m, abs=0.01)
 
 
 def test_planned_grasp_10cm_off_misses():

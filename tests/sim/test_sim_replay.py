@@ -100,9 +100,10 @@ def test_seeded_pose_noise_is_reproducible(good_plan):
 
 
 def test_grip_force_obeys_coulomb_friction(good_plan):
-    """0.2 kg at mu 0.8 with each finger pressing F/2: it holds iff 2 * 0.8 * F/2 > 0.2 * 9.81 (F > 2.45 N)."""
-    weak = replay_plan(good_plan, [cube(mass=0.2)], config=ReplayConfig(grip_force_n=1.5))
-    strong = replay_plan(good_plan, [cube(mass=0.2)], config=ReplayConfig(grip_force_n=4.0))
+    """0.2 kg at the nominal mu 0.5 with each finger pressing F/2: it holds still iff 2 * 0.5 * F/2 > 0.2 * 9.81
+    (F > 3.9 N); carried home on the retreat it needs a margin for the accelerations."""
+    weak = replay_plan(good_plan, [cube(mass=0.2)], config=ReplayConfig(grip_force_n=3.0))
+    strong = replay_plan(good_plan, [cube(mass=0.2)], config=ReplayConfig(grip_force_n=10.0))
     assert not weak.success and weak.reason == "not lifted"
     assert weak.extra["touching_at_close"] == ["finger_left", "finger_right"]  # it was gripped, then slid
     assert strong.success
