@@ -9,8 +9,10 @@ What is checked
       all given in the base frame.
 
 Modes (which robot–target pairs count) follow the grasp recipe:
-    ``"free"`` every pair; ``"grasp"`` the finger pads may touch the target (approach and close);
-    ``"carry"`` the target is held and ignored entirely (lift, hold, retreat).
+    ``"free"`` every pair; ``"grasp"`` the finger pads may touch the target (approach and close) — unless the target
+    is given by its own pieces (:meth:`PlanningScene.from_geometry`: the visible object, not a solid hull), then the
+    fingers must stay off it, so only the region between the pads may hold it; ``"carry"`` the target is held and
+    ignored entirely (lift, hold, retreat).
 """
 
 from __future__ import annotations
@@ -33,10 +35,12 @@ MODES = ("free", "grasp", "carry")
 
 @dataclass(frozen=True)
 class Obstacle:
-    """An object proxy: the convex hull of ``vertices`` (N, 3), metres, base frame."""
+    """An object proxy: the convex hull of ``vertices`` (N, 3), metres, base frame; ``group`` names the object a
+    piece belongs to (an object may be several convex pieces)."""
 
     name: str
     vertices: np.ndarray
+    group: str | None = None
 
     @staticmethod
     def box(name: str, center: np.ndarray, size: np.ndarray, R: np.ndarray | None = None) -> "Obstacle":
@@ -55,14 +59,17 @@ class PlanningScene:
         table_normal: (3,) unit normal of the table plane, pointing up (to the robot's side); None = no table.
         table_offset: plane offset in metres: points p on the table satisfy ``table_normal · p = table_offset``.
         obstacles: object proxies (convex hulls of their vertices).
-        target: name of the obstacle being grasped: the finger pads may touch it during the approach and
-            the close, and it is ignored once held (lift, hold, retreat).
+        target: name (or group) of the obstacle(s) being grasped: the finger pads may touch it during the approach
+            and the close (unless ``fingers_avoid_target``), and it is ignored once held (lift, hold, retreat).
+        fingers_avoid_target: check the fingers against the target on the approach too (the target is an accurate
+            model of the visible object, so only the region between the pads may hold it).
     """
 
     table_normal: np.ndarray | None = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
     table_offset: float = 0.0
     obstacles: tuple[Obstacle, ...] | list[Obstacle] = ()
     target: str | None = None
+    fingers_avoid_target: bool = False
 
     def __post_init__(self) -> None:
         obs = tuple(o if isinstance(o, Obstacle) else Obstacle(str(o[0]), np.asarray(o[1], float))
@@ -76,7 +83,8 @@ class PlanningScene:
         names = [o.name for o in obs]
         if len(set(names)) != len(names):
             raise PlanningError(f"obstacle names must be unique, got {names}", reason="collision")
-        if self.target is not None and self.target not in names:
+        groups = {o.group for o in obs if o.group}
+        if self.target is not None and self.target not in names and self.target not in groups:
             raise PlanningError(f"target {self.target!r} is not one of the obstacles {names}", reason="collision")
         if self.table_normal is not None:
             n = np.asarray(self.table_normal, float)
@@ -88,12 +96,17 @@ class PlanningScene:
     @classmethod
     def from_geometry(cls, geometry: "SceneGeometry", target_point: np.ndarray | None = None,
                       target_radius_m: float = 0.03) -> "PlanningScene":
-        """The table plane and one proxy per object of a captured scene (base frame).
+        """The table plane and the objects of a captured scene (base frame).
 
         Each object's proxy is the convex hull of its visible points and their projections onto the table (the
-        camera sees the top and one side; the object is taken to stand on the table). The target is the object whose
-        bounding box lies within ``target_radius_m`` of ``target_point`` (3,) (the grasp's tcp), the nearest one.
+        camera sees the top and one side; the object is taken to stand on the table): conservative for what the arm
+        must avoid. The target — the object whose bounding box lies within ``target_radius_m`` of ``target_point``
+        (3,), the grasp's tcp — is instead its height-map reconstruction (:func:`gflab.sim.reconstruct.heightmap_boxes`,
+        the same model the replay simulates), and the fingers are checked against it on the approach
+        (``fingers_avoid_target``).
         """
+        from gflab.sim.reconstruct import box_vertices, heightmap_boxes
+
         n = np.array([0.0, 0.0, 1.0]) if geometry.table_normal is None else np.asarray(geometry.table_normal, float)
         offset = geometry.table_offset
         obstacles = []
@@ -109,7 +122,17 @@ class PlanningScene:
             k = int(np.argmin(d))
             if d[k] < target_radius_m:
                 target = obstacles[k].name
-        return cls(table_normal=n, table_offset=offset, obstacles=obstacles, target=target)
+        if target is None or abs(float(n[2])) < 0.996:  # no target, or a table that is not level in the base frame
+            return cls(table_normal=n, table_offset=offset, obstacles=obstacles, target=target)
+        pts = geometry.object_points[geometry.object_names.index(target)]
+        try:
+            boxes = heightmap_boxes(np.asarray(pts, float), table_z=offset)
+        except Exception:  # noqa: BLE001 - too few points above the table: keep the hull
+            return cls(table_normal=n, table_offset=offset, obstacles=obstacles, target=target)
+        pieces = [Obstacle(f"{target}#{j}", box_vertices(c, h), group=target) for j, (c, h) in enumerate(boxes)]
+        others = [o for o in obstacles if o.name != target]
+        return cls(table_normal=n, table_offset=offset, obstacles=others + pieces, target=target,
+                   fingers_avoid_target=True)
 
 
 def _convex_from_points(points: np.ndarray):
@@ -221,13 +244,17 @@ class CollisionChecker:
         self.geom_model = gm
         self.geom_data = pin.GeometryData(gm)
         self.data = self.robot.model.createData()
-        target_idx = n_robot + env.index(self.scene.target) if self.scene.target else None
+        tgt = self.scene.target
+        target_idx = {n_robot + k for k, o in enumerate([o for o in self.scene.obstacles])
+                      if tgt is not None and (o.name == tgt or o.group == tgt)}
+        target_idx = {i + (1 if "table" in env else 0) for i in target_idx}
         self._target_pairs: list[int] = []
         self._target_finger_pairs: list[int] = []
         for k, cp in enumerate(gm.collisionPairs):
-            if target_idx is not None and target_idx in (cp.first, cp.second):
+            hit = target_idx & {cp.first, cp.second}
+            if hit:
                 self._target_pairs.append(k)
-                other = cp.first if cp.second == target_idx else cp.second
+                other = cp.first if cp.second in hit else cp.second
                 if self.link_of[other] in self.robot.spec.gripper.finger_links:
                     self._target_finger_pairs.append(k)
         self._mode = "free"
@@ -239,7 +266,7 @@ class CollisionChecker:
             raise ValueError(f"collision mode must be one of {MODES}, got {mode!r}")
         for k in self._target_pairs:
             self.geom_data.activateCollisionPair(k)
-        if mode == "grasp":
+        if mode == "grasp" and not self.scene.fingers_avoid_target:
             for k in self._target_finger_pairs:
                 self.geom_data.deactivateCollisionPair(k)
         elif mode == "carry":
