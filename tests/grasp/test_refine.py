@@ -107,3 +107,40 @@ def test_touching_boxes_are_split() -> None:
     assert len(clusters) == 2
     heights = sorted(round(c.height, 2) for c in clusters)
     assert heights == [0.05, 0.12]
+
+
+class FixedPredictor:
+    """A Predictor that returns given image grasps (for chain tests on known scenes)."""
+
+    def __init__(self, grasps):
+        self.grasps = list(grasps)
+
+    def set_capture(self, capture, cloud=None, policy=None):
+        self.shape = capture.shape
+
+    def predict(self, top_k=5, threshold=0.0):
+        from gflab.grasp.predictor import ImageTransform, PredictionResult
+
+        h, w = self.shape
+        z = np.zeros((8, 8), np.float32)
+        tf = ImageTransform(1.0, (0.0, 0.0), (h, w), (8, 8), (0, 0, w, h))
+        return PredictionResult(self.grasps[:top_k], {"quality": z, "angle": z, "width": z}, tf, [])
+
+
+def test_colliding_only_scene_is_a_clear_error(tmp_path) -> None:
+    """The only graspable box stands between two taller ones 5 mm away on both sides of every closing line that
+    fits: every candidate's gripper collides, so the chain stops with that message (exit 1) and plans nothing."""
+    from gflab.capture import save_capture
+    from gflab.errors import NoFeasiblePlanError
+    from gflab.pipeline import run_grasp
+
+    target = BoxSpec((0.10, 0.04, 0.05), (0.30, 0.0), 0.0, (220, 40, 40))
+    walls = [BoxSpec((0.12, 0.04, 0.12), (0.30, s * 0.045), 0.0, (40, 40, 220)) for s in (-1, 1)]
+    T = camera_pose((0.30, -0.02, 0.55), (0.30, 0.0, 0.03))
+    cap = box_table_capture([target, *walls], T, K, seed=5)
+    d = save_capture(cap, tmp_path / "boxed")
+    g = image_grasp(target, cap.T_base_camera)
+    with pytest.raises(NoFeasiblePlanError, match="gripper collides with the scene at every one") as e:
+        run_grasp(d, out=tmp_path / "run", predictor=FixedPredictor([g]), verbose=False, sim=False)
+    assert e.value.attempts and all(a.reason == "gripper collides" for a in e.value.attempts)
+    assert not (tmp_path / "run").exists()

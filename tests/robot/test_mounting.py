@@ -50,3 +50,36 @@ def test_hint_and_degenerate_inputs():
     T = virtual_mounting(np.array([0, 0, -1.0]), np.array([0, 0, 0.8]), np.array([0.05, 0, 0.77]),
                          camera_up_hint=np.array([0, 0, 1.0]))
     assert np.isfinite(T).all()
+
+
+def test_virtual_placements_offer_alternatives():
+    """Without T_base_camera the robot is placed on the table plane; several distinct placements are offered, the
+    first is place_virtual_robot's, all put the grasp inside the reach band and keep the base clear of objects."""
+    import math
+
+    from gflab.geometry import inv_T, transform_points
+    from gflab.pointcloud import build_scene_cloud
+    from gflab.pointcloud.raycast import BoxSpec, box_table_capture, camera_pose
+    from gflab.robot.mounting import BASE_CLEARANCE_M, place_virtual_robot, virtual_placements
+    from gflab.robot.spec import robot_spec
+    from gflab.types import CameraIntrinsics
+
+    K = CameraIntrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
+    box = BoxSpec((0.05, 0.05, 0.06), (0.0, 0.0), math.radians(10), (200, 60, 60))
+    cap = box_table_capture([box], camera_pose((0.2, -0.3, 0.5), (0.0, 0.0, 0.03)), K, seed=0)
+    cap = type(cap)(cap.color, cap.depth, cap.intrinsics)  # forget the calibration
+    cloud = build_scene_cloud(cap)
+    target = cloud.clusters[0].centroid
+    Ts = virtual_placements(cloud, target)
+    assert len(Ts) >= 3
+    np.testing.assert_allclose(Ts[0], place_virtual_robot(cloud, target))
+    origins = [inv_T(T)[:3, 3] for T in Ts]
+    assert min(np.linalg.norm(a - b) for i, a in enumerate(origins) for b in origins[i + 1:]) > 0.03
+    lo, hi = robot_spec().reach.top_down_band_m
+    pts = cloud.clusters[0].points
+    for T in Ts:
+        p = transform_points(T, target[None])[0]
+        assert lo <= float(np.hypot(p[0], p[1])) <= hi
+        pb = transform_points(T, pts)
+        assert float(np.min(np.hypot(pb[:, 0], pb[:, 1]))) >= BASE_CLEARANCE_M
+        assert abs(float(transform_points(T, cloud.plane.origin[None])[0, 2])) < 1e-6  # the base stands on the table
