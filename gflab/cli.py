@@ -319,6 +319,19 @@ def bench_captures(
     run_captures_cli(list(dirs), json_out, weights, keep, physics=physics.value)
 
 
+@bench_app.command(epilog=EPILOG, name="segmentation")
+def bench_segmentation(
+    n: int = typer.Option(30, "--n", min=1, help="Fresh synthetic captures (unseen objects, oblique noisy view)."),
+    n_objects: int = typer.Option(5, "--n-objects", min=1, max=8, help="Objects per scene."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the scene set."),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Write results JSON here."),
+) -> None:
+    """Precision and recall of the object clusters against the true instance masks of synthetic captures."""
+    from gflab.bench.segmentation import run_segmentation_cli
+
+    run_segmentation_cli(n, n_objects, seed, json_out)
+
+
 @bench_app.command(epilog=EPILOG, name="synth")
 def bench_synth(
     n: int = typer.Option(60, "--n", min=1, help="Scenes of each kind (single object, clutter)."),
