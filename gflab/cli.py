@@ -272,12 +272,15 @@ def bench_sim(
                                                        "(upper bound of lifting, planning and replay)."),
     top_k: int = typer.Option(8, "--top-k", min=1, help=TOP_K_HELP),
     physics: Physics = typer.Option(Physics.nominal, "--physics", help=PHYSICS_HELP),
+    compare_reconstruction: bool = typer.Option(False, "--compare-reconstruction", help=(
+        "Also replay each plan in the scene rebuilt from the capture's cloud (as for a real capture) and report the "
+        "agreement with the true meshes' verdict and the visible-surface error.")),
 ) -> None:
     """Simulated grasp success rate: the full `gflab grasp` chain on N fresh synthetic scenes."""
     from gflab.bench.sim import run_sim_bench_cli
 
     run_sim_bench_cli(n, objects.value, seed, json_out, weights, keep, n_objects=n_objects, noise=noise, oracle=oracle,
-                      top_k=top_k, physics=physics.value)
+                      top_k=top_k, physics=physics.value, compare_reconstruction=compare_reconstruction)
 
 
 @bench_app.command(epilog=EPILOG, name="ablation")

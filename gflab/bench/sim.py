@@ -81,6 +81,7 @@ class SceneTrial:
     attempts: list[dict[str, Any]] = field(default_factory=list)
     object_id: str | None = None
     timings_s: dict[str, float] = field(default_factory=dict)
+    reconstruction: dict[str, Any] | None = None
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
@@ -118,7 +119,7 @@ def planning_class(attempts: "list[PlanAttempt] | tuple[PlanAttempt, ...]") -> s
 
 
 def run_trial(scene_dir: Path, out_dir: Path, seed: int, predictor, top_k: int = 8, gen_s: float = 0.0,
-              physics: str = "nominal") -> SceneTrial:
+              physics: str = "nominal", compare_reconstruction: bool = False) -> SceneTrial:
     """Run the ``gflab grasp`` chain on one capture folder and classify the outcome.
 
     Never raises for a failed trial: an unexpected exception in the chain is returned as class ``error`` with the
@@ -142,15 +143,23 @@ def run_trial(scene_dir: Path, out_dir: Path, seed: int, predictor, top_k: int =
     wall = time.perf_counter() - t0
     rp = run.replay
     cls = "success" if rp.success else (rp.reason if rp.reason in CLASSES else "error")
+    rec = None
+    if compare_reconstruction:
+        from gflab.sim.compare import compare_reconstruction as compare
+
+        chk = compare(run.detect, run.plan, physics_preset(physics))
+        rec = {"success_true": bool(chk.true.success), "success_reconstructed": bool(chk.reconstructed.success),
+               "reason_reconstructed": chk.reconstructed.reason, "agree": chk.agree,
+               "surface_error_m": None if not math.isfinite(chk.surface_error_m) else round(chk.surface_error_m, 4)}
     return SceneTrial(seed, name, bool(rp.success), cls, rp.reason, wall, gen_s, float(rp.lift_height_m),
                       run.chosen_rank, len(run.detect.poses), [a.to_json() for a in run.attempts], rp.object_id,
-                      {k: round(v, 3) for k, v in run.timings.items()})
+                      {k: round(v, 3) for k, v in run.timings.items()}, rec)
 
 
 def run_sim_bench(n: int = 10, objects: str = "test", seed: int = 0, weights: str | Path | None = None,
                   keep: str | Path | None = None, predictor=None, n_objects: int = 3, noise: bool = True,
                   top_k: int = 8, progress: bool | None = None, max_regenerate: int | None = None,
-                  physics: str = "nominal") -> dict[str, Any]:
+                  physics: str = "nominal", compare_reconstruction: bool = False) -> dict[str, Any]:
     """Generate ``n`` synthetic captures and run the full grasp chain on each; returns the JSON document.
 
     Args:
@@ -221,7 +230,8 @@ def run_sim_bench(n: int = 10, objects: str = "test", seed: int = 0, weights: st
                     continue
                 gen_s = time.perf_counter() - t0
                 prog.update(task, stage=f"grasping {name}")
-                tr = run_trial(scene_dir, root / "runs" / name, s, predictor, top_k=top_k, gen_s=gen_s, physics=physics)
+                tr = run_trial(scene_dir, root / "runs" / name, s, predictor, top_k=top_k, gen_s=gen_s, physics=physics,
+                               compare_reconstruction=compare_reconstruction)
                 trials.append(tr)
                 if not progress:
                     con.print(f"[dim]{len(trials)}/{n}[/] {name}: "
@@ -233,6 +243,14 @@ def run_sim_bench(n: int = 10, objects: str = "test", seed: int = 0, weights: st
             shutil.rmtree(root, ignore_errors=True)
 
     classes = {c: sum(t.cls == c for t in trials) for c in CLASSES}
+    recon = None
+    checked = [t.reconstruction for t in trials if t.reconstruction is not None]
+    if compare_reconstruction:
+        errs = [c["surface_error_m"] for c in checked if c["surface_error_m"] is not None]
+        recon = {"n": len(checked), "agreement": round(sum(c["agree"] for c in checked) / max(len(checked), 1), 4),
+                 "success_true": sum(c["success_true"] for c in checked),
+                 "success_reconstructed": sum(c["success_reconstructed"] for c in checked),
+                 "surface_error_m": round(float(np.mean(errs)), 4) if errs else None}
     walls = np.array([t.wall_s for t in trials])
     n_ok = classes["success"]
     return {
@@ -241,13 +259,14 @@ def run_sim_bench(n: int = 10, objects: str = "test", seed: int = 0, weights: st
         "wall_s": {"mean": round(float(walls.mean()), 3), "median": round(float(np.median(walls)), 3),
                    "total": round(float(walls.sum()), 3)},
         "objects": objects, "n_objects": n_objects, "noise": noise, "seed": seed, "top_k": top_k, "physics": physics,
+        "reconstruction": recon,
         "weights": wdesc, "predictor": pdesc, "regenerated": regenerated,
         "kept": None if keep is None else str(Path(keep).resolve()),
         "machine": machine_info(), "date": utc_now(),
         "command": f"gflab bench sim --n {n} --objects {objects} --seed {seed}"
                    + ("" if n_objects == 3 else f" --n-objects {n_objects}")
                    + ("" if noise else " --no-noise") + (" --oracle" if pdesc == "ReferencePredictor" else "")
-                   + f" --physics {physics}",
+                   + f" --physics {physics}" + (" --compare-reconstruction" if compare_reconstruction else ""),
     }
 
 
@@ -274,6 +293,12 @@ def print_sim_tables(doc: dict[str, Any], console=None) -> None:
         if k:
             ct.add_row(c, str(k), f"{100 * k / doc['n']:.1f} %")
     con.print(ct)
+    rc = doc.get("reconstruction")
+    if rc:
+        err = "" if rc["surface_error_m"] is None else f", visible-surface error {1000 * rc['surface_error_m']:.1f} mm"
+        con.print(f"reconstruction check on {rc['n']} replayed plans: agreement {100 * rc['agreement']:.1f} % "
+                  f"(true meshes {rc['success_true']} lifted, rebuilt from the cloud {rc['success_reconstructed']})"
+                  f"{err}")
     w = doc["wall_s"]
     con.print(f"[bold]success {doc['success']}/{doc['n']} = {100 * doc['success_rate']:.1f} %[/]  "
               f"wall per scene: mean {w['mean']:.1f} s, median {w['median']:.1f} s, total {w['total']:.0f} s  "
@@ -288,10 +313,12 @@ def _reference():
 
 def run_sim_bench_cli(n: int, objects: str, seed: int, json_out: Path | None, weights: Path | None,
                       keep: Path | None, n_objects: int = 3, noise: bool = True, oracle: bool = False,
-                      top_k: int = 8, physics: str = "nominal") -> dict[str, Any]:
+                      top_k: int = 8, physics: str = "nominal", compare_reconstruction: bool = False
+                      ) -> dict[str, Any]:
     """`gflab bench sim`: run, print the tables, optionally write the JSON."""
     doc = run_sim_bench(n=n, objects=objects, seed=seed, weights=weights, keep=keep, n_objects=n_objects,
-                        noise=noise, top_k=top_k, predictor=_reference() if oracle else None, physics=physics)
+                        noise=noise, top_k=top_k, predictor=_reference() if oracle else None, physics=physics,
+                        compare_reconstruction=compare_reconstruction)
     con = report_console()
     print_sim_tables(doc, con)
     if json_out is not None:
