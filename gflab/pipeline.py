@@ -78,6 +78,15 @@ def resolve_weights(weights: str | Path | None) -> Path:
     return p
 
 
+def load_predictor(weights: str | Path | None = None):
+    """The detector ``gflab grasp`` uses: :class:`~gflab.grasp.predictor.GraspPredictor` from ``weights`` (default:
+    the shipped checkpoint) with the metric ``"tiles"`` crop policy. Benchmarks load it here so they measure exactly
+    what the command does."""
+    from gflab.grasp.predictor import GraspPredictor
+
+    return GraspPredictor.from_checkpoint(resolve_weights(weights), policy="tiles")
+
+
 def run_detect(scene_dir: str | Path, *, weights: str | Path | None = None, top_k: int = DEFAULT_TOP_K,
                stages: Stages | None = None, predictor: "Predictor | None" = None,
                policy: str | None = None) -> DetectResult:
@@ -100,11 +109,8 @@ def run_detect(scene_dir: str | Path, *, weights: str | Path | None = None, top_
     weights_used = "<in-memory>"
     with st.stage("detect", "grasp maps → ranked image grasps"):
         if predictor is None:
-            from gflab.grasp.predictor import GraspPredictor
-
-            wp = resolve_weights(weights)
-            weights_used = str(wp)
-            predictor = GraspPredictor.from_checkpoint(wp, policy="tiles")
+            weights_used = str(resolve_weights(weights))
+            predictor = load_predictor(weights_used)
         predictor.set_capture(cap, cloud, policy=policy)
         pred = predictor.predict(top_k=DECODE_FACTOR * top_k, threshold=QUALITY_THRESHOLD)
     with st.stage("lift", "image grasps → refined 6-DoF candidates, gripper collision check"):

@@ -190,11 +190,10 @@ def run_sim_bench(n: int = 10, objects: str = "test", seed: int = 0, weights: st
     if not 1 <= n_objects <= 8:
         raise GflabError(f"--n-objects {n_objects}: use 1..8")
     if predictor is None:
-        from gflab.grasp.predictor import GraspPredictor
-        from gflab.pipeline import resolve_weights
+        from gflab.pipeline import load_predictor, resolve_weights
 
         wpath = resolve_weights(weights)
-        predictor = GraspPredictor.from_checkpoint(wpath)
+        predictor = load_predictor(wpath)  # the tiles crop policy, as `gflab grasp`
         wdesc, pdesc = str(wpath), "GraspPredictor"
     else:
         wdesc, pdesc = None, type(predictor).__name__
