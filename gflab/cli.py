@@ -261,7 +261,8 @@ def bench_plan(json_out: Optional[Path] = typer.Option(None, "--json", help="Wri
 @bench_app.command(epilog=EPILOG, name="sim")
 def bench_sim(
     n: int = typer.Option(10, "--n", min=1, help="Number of fresh synthetic scenes (trials)."),
-    objects: ObjectSet = typer.Option(ObjectSet.test, "--objects", help="Object split: test (unseen in training) or train."),
+    objects: str = typer.Option("test", "--objects", help="Object set: test (unseen in training), train, or a folder of "
+                                "mesh files (OBJ/STL/PLY in metres: your own objects)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the trial set (scene seeds are derived from it)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write results JSON here."),
     weights: Optional[Path] = typer.Option(None, "--weights", help="Model checkpoint (default: the shipped GraspFormer)."),
@@ -279,7 +280,7 @@ def bench_sim(
     """Simulated grasp success rate: the full `gflab grasp` chain on N fresh synthetic scenes."""
     from gflab.bench.sim import run_sim_bench_cli
 
-    run_sim_bench_cli(n, objects.value, seed, json_out, weights, keep, n_objects=n_objects, noise=noise, oracle=oracle,
+    run_sim_bench_cli(n, objects, seed, json_out, weights, keep, n_objects=n_objects, noise=noise, oracle=oracle,
                       top_k=top_k, physics=physics.value, compare_reconstruction=compare_reconstruction)
 
 

@@ -15,8 +15,10 @@ def _run(*args: str) -> subprocess.CompletedProcess:
 
 def test_exit_codes():
     assert _run("--help").returncode == 0
-    bad_choice = _run("bench", "sim", "--objects", "nope")
-    assert bad_choice.returncode == 2 and "'nope' is not one of 'test', 'train'" in bad_choice.stderr
+    bad_choice = _run("bench", "sim", "--physics", "nope")
+    assert bad_choice.returncode == 2 and "'nope' is not one of 'nominal', 'lenient'" in bad_choice.stderr
+    bad_set = _run("bench", "sim", "--objects", "/nonexistent/meshes")
+    assert bad_set.returncode == 1 and "folder of mesh files" in bad_set.stderr
     assert _run("no-such-command").returncode == 2
     assert _run("grasp", "--top-k", "0", "samples/scene01").returncode == 2  # below the option's minimum
     missing = _run("replay", "/nonexistent/run")

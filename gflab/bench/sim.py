@@ -185,8 +185,16 @@ def run_sim_bench(n: int = 10, objects: str = "test", seed: int = 0, weights: st
 
     if n < 1:
         raise GflabError(f"--n {n}: need at least one scene")
+    pool, split = None, objects
     if objects not in ("test", "train"):
-        raise GflabError(f"--objects {objects!r}: use test (unseen objects) or train")
+        from gflab.data.synth.objects import user_objects
+
+        if not Path(objects).is_dir():
+            raise GflabError(f"--objects {objects!r}: use test (unseen objects), train, or a folder of mesh files")
+        try:
+            pool, split = user_objects(objects), "user"
+        except DatasetError as e:
+            raise GflabError(f"--objects {objects}: {e}") from e
     if not 1 <= n_objects <= 8:
         raise GflabError(f"--n-objects {n_objects}: use 1..8")
     if predictor is None:
@@ -218,12 +226,12 @@ def run_sim_bench(n: int = 10, objects: str = "test", seed: int = 0, weights: st
                 if s is None:
                     raise GflabError(f"bench sim: {len(regenerated)} scene seeds had no valid layout; "
                                      f"stopped after {len(trials)} of {n} trials")
-                name = f"sim-{objects}-{len(trials):03d}-s{s}"
+                name = f"sim-{split}-{len(trials):03d}-s{s}"
                 prog.update(task, stage=f"generating {name}")
                 t0 = time.perf_counter()
                 try:
-                    scene_dir = make_capture_scene(root / "scenes" / name, s, split=objects, n_objects=n_objects,
-                                                   noise=noise)
+                    scene_dir = make_capture_scene(root / "scenes" / name, s, split=split, n_objects=n_objects,
+                                                   noise=noise, pool=pool)
                 except DatasetError as e:
                     regenerated.append({"seed": s, "error": str(e)})
                     continue

@@ -152,3 +152,20 @@ def test_weights_path_runs_the_model(tmp_path):
     assert doc["weights"] == str(ck) and doc["predictor"] == "GraspPredictor"
     assert sum(doc["classes"].values()) == 1 and doc["scenes"][0]["class"] in CLASSES
     assert doc["scenes"][0]["class"] != "error", doc["scenes"][0]
+
+
+def test_any_object_set_from_a_folder_of_meshes(tmp_path):
+    """`--objects DIR`: scenes are generated from the user's own meshes (in metres) the same way."""
+    from gflab.data.synth.objects import load_object_mesh
+
+    meshes = tmp_path / "my_objects"
+    meshes.mkdir()
+    for k, (oid, size) in enumerate([("proc-001", 0.05), ("proc-013", 0.06), ("proc-025", 0.045), ("proc-002", 0.05)]):
+        load_object_mesh(oid, scale=size).export(str(meshes / f"obj{k}.{'stl' if k % 2 else 'obj'}"))
+    keep = tmp_path / "keep"
+    doc = run_sim_bench(n=1, objects=str(meshes), seed=2, predictor=ReferencePredictor(), keep=keep, n_objects=2)
+    assert doc["n"] == 1 and doc["scenes"][0]["class"] in CLASSES and doc["scenes"][0]["class"] != "error"
+    scene = json.loads(next((keep / "scenes").glob("sim-user-*/scene.json")).read_text())
+    assert all(o["id"].startswith("file:") and o["id"].endswith((".obj", ".stl")) for o in scene["objects"])
+    with pytest.raises(GflabError, match="no mesh file"):
+        run_sim_bench(n=1, objects=str(tmp_path), predictor=ReferencePredictor())

@@ -36,7 +36,7 @@ DENSITY = 400.0  # kg/m^3: light plastic/wood-like objects
 
 
 def make_capture_scene(out_dir: Path, seed: int, split: str = "test", n_objects: int = 3,
-                       noise: bool = True, min_grasps: int = 5) -> Path:
+                       noise: bool = True, min_grasps: int = 5, pool: list[str] | None = None) -> Path:
     """Write a synthetic capture folder ``out_dir`` (replaced if it exists) and return its path.
 
     Args:
@@ -46,6 +46,8 @@ def make_capture_scene(out_dir: Path, seed: int, split: str = "test", n_objects:
         n_objects: objects on the table.
         noise: D435i-like depth noise/holes and RGB sensor noise (False: perfect depth).
         min_grasps: objects with fewer reference antipodal grasps are swapped for others.
+        pool: the object ids to draw from instead of the split's (e.g. :func:`gflab.data.synth.objects.user_objects`
+            of a folder of meshes; ``split`` is then only a label, "user").
 
     Raises:
         DatasetError: bad split/count, or no valid layout was found.
@@ -57,13 +59,16 @@ def make_capture_scene(out_dir: Path, seed: int, split: str = "test", n_objects:
     from . import scene as S
     from .objects import list_objects, object_source
 
-    if split not in ("train", "test", "all"):
-        raise DatasetError(f"capture split {split!r}: use train, test or all")
+    if split not in ("train", "test", "all", "user"):
+        raise DatasetError(f"capture split {split!r}: use train, test, all or user")
     if not 1 <= n_objects <= 8:
         raise DatasetError(f"n_objects={n_objects}: use 1..8")
     out_dir = Path(out_dir)
-    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0xCA97, {"train": 1, "test": 2, "all": 3}[split]]))
-    pool = list_objects(split)
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0xCA97,
+                                                        {"train": 1, "test": 2, "all": 3, "user": 4}[split]]))
+    pool = list(pool) if pool is not None else list_objects(split)
+    if len(pool) < n_objects:
+        raise DatasetError(f"n_objects={n_objects}: the object set has only {len(pool)} objects")
     spec = Lb.LabelGripper.for_robot()  # reference grasps for the robot's own gripper
 
     def in_band(o) -> bool:
@@ -87,8 +92,11 @@ def make_capture_scene(out_dir: Path, seed: int, split: str = "test", n_objects:
         bad = [k for k, g in enumerate(grasps) if len(g) < min_grasps]
         if not bad:
             break
+        spare = [p for p in pool if p not in chosen]
+        if not spare:  # a small object set: try another layout of the same objects
+            continue
         for k in bad:  # swap ungraspable objects for other ones
-            chosen[k] = str(rng.choice([p for p in pool if p not in chosen]))
+            chosen[k] = str(rng.choice(spare))
         scene = None
     if scene is None:
         raise DatasetError(f"{out_dir}: no valid capture layout for seed {seed}")
@@ -131,12 +139,13 @@ def make_capture_scene(out_dir: Path, seed: int, split: str = "test", n_objects:
 
     for i, (o, g) in enumerate(zip(scene.objects, grasps)):
         m = trimesh.Trimesh(np.asarray(o.mesh.vertices), np.asarray(o.mesh.faces), process=False)
-        m.export(tmp / "meshes" / f"{o.obj_id}.obj", file_type="obj", include_normals=False)
+        name = o.obj_id if not o.obj_id.startswith("file:") else f"user-{i}-{Path(o.obj_id[5:]).stem}"
+        m.export(tmp / "meshes" / f"{name}.obj", file_type="obj", include_normals=False)
         vol = float(abs(m.volume)) if m.is_volume else float(m.convex_hull.volume)
         top = g.subset(np.argsort(-g.depth, kind="stable")[:30]) if len(g) else g
         objs_json.append({
             "index": i, "id": o.obj_id, "mask_value": i + 1, "source": object_source(o.obj_id),
-            "mesh": f"meshes/{o.obj_id}.obj", "mesh_units": "metres, object frame (origin at centre of mass)",
+            "mesh": f"meshes/{name}.obj", "mesh_units": "metres, object frame (origin at centre of mass)",
             "scale": round(o.scale, 6), "T_base_object": np.asarray(o.T_world_object).round(6).tolist(),
             "extents_m": np.asarray(m.extents).round(4).tolist(), "mass_kg": round(min(max(vol * DENSITY, 0.02), 0.5), 4),
             "color": o.appearance.color.round(4).tolist(), "n_reference_grasps": len(g),

@@ -39,8 +39,41 @@ def pybullet_data_dir() -> Path:
     return Path(pybullet_data.getDataPath())
 
 
+#: Prefix of the ids of a user's own meshes (``file:<absolute path>``, see :func:`user_objects`).
+FILE_PREFIX = "file:"
+#: Mesh file types a user's object folder may hold (trimesh reads them; vertices in metres).
+MESH_SUFFIXES = (".obj", ".stl", ".ply")
+
+
+def user_objects(folder: str | Path) -> list[str]:
+    """The object ids (``file:<path>``) of a folder of mesh files (OBJ/STL/PLY, metres), sorted by name.
+
+    Raises:
+        DatasetError: the folder is missing or holds no mesh file.
+    """
+    d = Path(folder)
+    if not d.is_dir():
+        raise DatasetError(f"{d}: not a folder of mesh files")
+    files = sorted(f for f in d.iterdir() if f.suffix.lower() in MESH_SUFFIXES and f.is_file())
+    if not files:
+        raise DatasetError(f"{d}: no mesh file ({', '.join(MESH_SUFFIXES)}) in the folder")
+    return [FILE_PREFIX + str(f.resolve()) for f in files]
+
+
+def is_user_object(obj_id: str) -> bool:
+    """Whether ``obj_id`` names a user's mesh file."""
+    return obj_id.startswith(FILE_PREFIX)
+
+
+def user_object_extent(obj_id: str) -> float:
+    """Largest bounding-box extent of a user's mesh as given (metres): its size in generated scenes."""
+    return float(_load_file(obj_id[len(FILE_PREFIX):]).extents.max())
+
+
 def object_split(obj_id: str) -> str:
-    """``"test"`` if the id's number ends in 0, else ``"train"``."""
+    """``"test"`` if the id's number ends in 0, else ``"train"``; ``"user"`` for a user's mesh file."""
+    if is_user_object(obj_id):
+        return "user"
     kind, num = _parse_id(obj_id)
     return "test" if num % 10 == 0 else "train"
 
@@ -58,7 +91,9 @@ def list_objects(split: str, kinds: tuple[str, ...] = ("rnd", "proc")) -> list[s
 
 
 def object_source(obj_id: str) -> str:
-    """Where the mesh comes from: a pybullet_data-relative path or a procedural recipe string."""
+    """Where the mesh comes from: a pybullet_data-relative path, a procedural recipe string or a user's file."""
+    if is_user_object(obj_id):
+        return obj_id[len(FILE_PREFIX):]
     kind, num = _parse_id(obj_id)
     if kind == "rnd":
         return f"pybullet_data/random_urdfs/{num:03d}/{num:03d}.obj"
@@ -82,11 +117,33 @@ def procedural_kind(num: int) -> str:
 
 
 @functools.lru_cache(maxsize=2048)
+@functools.lru_cache(maxsize=256)
+def _load_file(path: str):
+    import trimesh
+
+    try:
+        mesh = trimesh.load(path, force="mesh", process=True)
+    except Exception as e:  # noqa: BLE001 - trimesh raises many types
+        raise DatasetError(f"{path}: cannot read the mesh: {e}") from e
+    if len(mesh.faces) == 0 or not np.all(np.isfinite(mesh.vertices)):
+        raise DatasetError(f"{path}: mesh has no usable triangles")
+    if not 0.005 <= float(mesh.extents.max()) <= 0.5:
+        raise DatasetError(f"{path}: the mesh is {float(mesh.extents.max()):.3g} units across; give it in metres "
+                           "(a tabletop object is 0.005-0.5 m)")
+    return mesh
+
+
 def _load_normalised(obj_id: str):
     import trimesh
 
-    kind, num = _parse_id(obj_id)
-    if kind == "rnd":
+    if is_user_object(obj_id):
+        mesh = _load_file(obj_id[len(FILE_PREFIX):]).copy()
+        kind = "file"
+    else:
+        kind, num = _parse_id(obj_id)
+    if kind == "file":
+        pass
+    elif kind == "rnd":
         path = pybullet_data_dir() / "random_urdfs" / f"{num:03d}" / f"{num:03d}.obj"
         if not path.is_file():
             raise DatasetError(f"{path}: pybullet_data mesh missing")

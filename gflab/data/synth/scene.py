@@ -258,6 +258,9 @@ def sample_scale(rng: np.random.Generator, lo: float = 0.035, hi: float = 0.15, 
     With probability ``p_thick`` (and an ``obj_id``), ``lo`` is raised so the object's smallest extent is at
     least ``min_thickness`` m (thin objects cannot be grasped 1 cm deep; a few stay in as negatives).
     """
+    if obj_id is not None and objs.is_user_object(obj_id):
+        rng.random()  # keep the random stream aligned with the catalogue objects
+        return objs.user_object_extent(obj_id)  # a user's mesh keeps its own size (metres)
     if obj_id is not None and rng.random() < p_thick:
         lo = min(max(lo, min_thickness / max(objs.min_extent(obj_id), 1e-3)), hi)
     return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
