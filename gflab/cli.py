@@ -108,6 +108,9 @@ def grasp(
     top_k: int = typer.Option(8, "--top-k", min=1, help=TOP_K_HELP),
     no_sim: bool = typer.Option(False, "--no-sim", help="Skip the SAPIEN replay."),
     physics: Physics = typer.Option(Physics.nominal, "--physics", help=PHYSICS_HELP),
+    trials: int = typer.Option(1, "--trials", min=1, help="Replay the chosen grasp this many times, perturbed from "
+                               "the second on (object poses, friction, masses, tcp offset); 1 = one exact replay."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the perturbed trials (the same seed repeats them)."),
 ) -> None:
     """Capture -> point cloud -> GraspFormer -> 6-DoF pose -> plan -> replay -> recording."""
     import time
@@ -118,7 +121,7 @@ def grasp(
 
     t0 = time.perf_counter()
     run = run_grasp(scene_dir, out=out, weights=weights, top_k=top_k, sim=not no_sim,
-                    replay_config=physics_preset(physics.value))
+                    replay_config=physics_preset(physics.value), trials=trials, seed=seed)
     print_run(run, f"gflab grasp {scene_dir}", time.perf_counter() - t0)
 
 

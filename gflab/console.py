@@ -34,6 +34,9 @@ def summary_dict(run: "GraspRun") -> dict[str, Any]:
                   "plan duration": f"{run.plan.trajectory.duration:.2f} s"})
     if run.replay is not None:
         d["sim"] = replay_line(run.replay)
+        if len(run.trial_successes) > 1:
+            k, n = sum(run.trial_successes), len(run.trial_successes)
+            d["sim trials"] = f"{k}/{n} lifted ({100 * k / n:.0f} %, perturbed, seed {run.trial_seed})"
     d["timings"] = ", ".join(f"{k} {v:.2f}s" for k, v in run.timings.items())
     return d
 

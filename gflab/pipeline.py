@@ -185,11 +185,28 @@ def replay(det: DetectResult, plan: GraspPlan, *, config: ReplayConfig = ReplayC
                        table_z=table_height(geometry) if source == "clusters" else 0.0)
 
 
+def replay_trials(det: DetectResult, plan: GraspPlan, n: int, seed: int = 0, *,
+                  config: ReplayConfig = ReplayConfig(), render: bool = False) -> list[ReplayResult]:
+    """The deterministic replay and ``n - 1`` perturbed ones (:mod:`gflab.sim.trials`; ``seed`` picks them)."""
+    from gflab.sim.objects import objects_for_replay, table_height
+    from gflab.sim.trials import perturbed_trials
+
+    geometry = det.geometry()
+    objects, source = objects_for_replay(geometry, det.capture.path, calibrated=det.mounting == "capture")
+    if not objects:
+        raise NoGraspError(f"{det.capture.path}: no object in the scene to replay the grasp with")
+    return perturbed_trials(plan, objects, n, seed, config=config, render=render,
+                            table_z=table_height(geometry) if source == "clusters" else 0.0)
+
+
 def run_grasp(scene_dir: str | Path, *, out: str | Path | None = None, weights: str | Path | None = None,
               top_k: int = DEFAULT_TOP_K, sim: bool = True, verbose: bool = True,
               predictor: "Predictor | None" = None, render: bool = True,
-              replay_config: ReplayConfig = ReplayConfig()) -> GraspRun:
+              replay_config: ReplayConfig = ReplayConfig(), trials: int = 1, seed: int = 0) -> GraspRun:
     """The whole chain; writes the run folder ``out`` (default ``runs/<scene>-<timestamp>``, see :mod:`gflab.runs`).
+
+    ``trials`` > 1 replays the chosen grasp that many times, perturbed from the second on (``seed`` picks the
+    perturbations, :mod:`gflab.sim.trials`); the recorded replay is the first, the success rate is in ``grasp.json``.
 
     Raises:
         NoGraspError: no candidate lifted to a 6-DoF pose.
@@ -214,15 +231,17 @@ def run_grasp(scene_dir: str | Path, *, out: str | Path | None = None, weights: 
                                       f"one of the {len(attempts)} candidates", attempts)
         why = "; ".join(f"#{a.rank}: {a.reason}" for a in attempts)
         raise NoFeasiblePlanError(f"{scene_dir}: no feasible grasp: every candidate failed planning ({why})", attempts)
-    result = None
+    result, outcomes = None, ()
     if sim:
-        with st.stage("replay", "SAPIEN physics replay of the plan"):
-            result = replay(det, plan, config=replay_config, render=render)
+        what = "SAPIEN physics replay of the plan" + (f" ({trials} trials, perturbed)" if trials > 1 else "")
+        with st.stage("replay", what):
+            results = replay_trials(det, plan, trials, seed, config=replay_config, render=render)
+        result, outcomes = results[0], tuple(bool(r.success) for r in results)
     out_dir = Path(out) if out is not None else Path("runs") / f"{scene_dir.name}-{datetime.now():%Y%m%d-%H%M%S}"
-    run = GraspRun(det, plan, rank, result, attempts, st.timings)
+    run = GraspRun(det, plan, rank, result, attempts, st.timings, trial_successes=outcomes, trial_seed=seed)
     with st.stage("record", f"writing {out_dir}"):
         write_run(run, out_dir)
-    return GraspRun(det, plan, rank, result, attempts, st.timings, str(out_dir))
+    return replace(run, out_dir=str(out_dir))
 
 
 def replay_run(run_dir: str | Path, *, config: ReplayConfig = ReplayConfig(), verbose: bool = True

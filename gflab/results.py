@@ -101,6 +101,8 @@ class GraspRun:
         attempts: every candidate the planner tried, in order.
         timings: seconds per stage.
         out_dir: the run folder, once written.
+        trial_successes: the verdict of every replay trial (the first is ``replay``; more with ``--trials``).
+        trial_seed: the seed of the perturbed trials.
     """
 
     detect: DetectResult
@@ -110,6 +112,8 @@ class GraspRun:
     attempts: tuple[PlanAttempt, ...] = ()
     timings: dict[str, float] = field(default_factory=dict)
     out_dir: str | None = None
+    trial_successes: tuple[bool, ...] = ()
+    trial_seed: int = 0
 
     @property
     def chosen_pose(self) -> GraspPose | None:

@@ -31,12 +31,17 @@ from gflab.results import GraspRun
 from gflab.types import Grasp2D, GraspPlan, GraspPose, JointTrajectory, PlanAttempt, ReplayResult, SceneGeometry
 
 
-def replay_json(replay: ReplayResult | None) -> dict[str, Any] | None:
-    """The ``sim`` block of ``grasp.json``."""
+def replay_json(replay: ReplayResult | None, trials: tuple[bool, ...] = (), seed: int = 0) -> dict[str, Any] | None:
+    """The ``sim`` block of ``grasp.json``: the (first) replay's verdict, and with several trials ``trials``,
+    ``successes``, ``success_rate`` and ``seed``."""
     if replay is None:
         return None
-    return {"success": bool(replay.success), "lift_height_m": float(replay.lift_height_m), "reason": replay.reason,
-            "object_id": replay.object_id}
+    doc: dict[str, Any] = {"success": bool(replay.success), "lift_height_m": float(replay.lift_height_m),
+                           "reason": replay.reason, "object_id": replay.object_id}
+    if len(trials) > 1:
+        doc.update(trials=len(trials), successes=int(sum(trials)), success_rate=round(sum(trials) / len(trials), 4),
+                   seed=int(seed))
+    return doc
 
 
 def pose_json(pose: GraspPose, rank: int, free: bool, has_base: bool = True) -> dict[str, Any]:
@@ -70,7 +75,8 @@ def grasp_json(run: GraspRun) -> dict[str, Any]:
 grasps that did not become candidates: pixel, angle_rad, width_px, quality, reason), ``chosen`` (rank,
     T_base_tcp actually planned, width_m) or null, ``plan`` (duration_s, phases {name: [t0, t1]}, approach_m,
     lift_m, n_samples) or null, ``attempts`` (every candidate tried: rank, ok, reason, error), ``sim`` (success,
-    lift_height_m, reason, object_id) or null with ``--no-sim``, ``timings_s`` per stage.
+    lift_height_m, reason, object_id; with ``--trials N``: trials, successes, success_rate, seed) or null with
+    ``--no-sim``, ``timings_s`` per stage.
     """
     det = run.detect
     has_base = det.T_base_camera is not None
@@ -88,7 +94,7 @@ grasps that did not become candidates: pixel, angle_rad, width_px, quality, reas
             "n_samples": int(len(plan.trajectory.t))},
         "rejected": [r.to_json() for r in det.rejected],
         "attempts": [a.to_json() for a in run.attempts],
-        "sim": replay_json(run.replay),
+        "sim": replay_json(run.replay, run.trial_successes, run.trial_seed),
         "timings_s": {k: round(v, 3) for k, v in run.timings.items()},
     }
 

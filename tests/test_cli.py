@@ -29,5 +29,5 @@ def test_help_lists_choices_and_exit_codes():
     out = _run("eval", "--help").stdout
     assert "jacquard" in out and "cornell" in out and "synth" in out and "Exit codes" in out
     grasp_help = _run("grasp", "--help").stdout
-    assert "--seed" not in grasp_help  # it changed nothing observable: removed
+    assert "--seed" in grasp_help and "--trials" in grasp_help  # the seed picks the perturbed trials
     assert "planning" in grasp_help  # --top-k says what it controls
