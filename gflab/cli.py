@@ -319,11 +319,13 @@ def bench_captures(
     weights: Optional[Path] = typer.Option(None, "--weights", help="Model checkpoint (default: the shipped GraspFormer)."),
     keep: Optional[Path] = typer.Option(None, "--keep", help="Keep the run folders here (default: temp)."),
     physics: Physics = typer.Option(Physics.nominal, "--physics", help=PHYSICS_HELP),
+    pictures: Optional[Path] = typer.Option(None, "--pictures", help="Write each capture beside its simulated scene "
+                                            "rendered from the capture's camera (PNG) into this folder."),
 ) -> None:
     """The whole chain on each capture: completed or the error, the executed grasp, the replay's outcome."""
     from gflab.bench.captures import run_captures_cli
 
-    run_captures_cli(list(dirs), json_out, weights, keep, physics=physics.value)
+    run_captures_cli(list(dirs), json_out, weights, keep, physics=physics.value, pictures=pictures)
 
 
 @bench_app.command(epilog=EPILOG, name="segmentation")

@@ -67,8 +67,28 @@ def run_capture(path: Path, out_dir: Path, weights: str | Path | None = None, pr
     return row
 
 
+def reconstruction_picture(run_dir: Path, out_png: Path) -> Path:
+    """The capture beside the replay's scene rendered from the capture's camera (``out_png``)."""
+    import cv2
+
+    from gflab.capture import load_capture
+    from gflab.fileio import atomic_path
+    from gflab.runs import load_run
+    from gflab.sim.objects import objects_for_replay, table_height
+    from gflab.sim.pictures import render_objects, side_by_side
+
+    saved = load_run(run_dir)
+    cap = load_capture(saved.doc["scene"])
+    objects, _ = objects_for_replay(saved.geometry, saved.doc["scene"], calibrated=saved.doc["mounting"] == "capture")
+    img = render_objects(objects, saved.T_base_camera, cap.intrinsics, table_z=table_height(saved.geometry))
+    with atomic_path(out_png) as tmp:  # the temporary name keeps the .png suffix OpenCV needs
+        if not cv2.imwrite(str(tmp), side_by_side(cap.color, img)[..., ::-1]):
+            raise GflabError(f"{out_png}: could not write the picture")
+    return out_png
+
+
 def run_captures_bench(dirs: list[Path], weights: str | Path | None = None, keep: Path | None = None,
-                       predictor=None, physics: str = "nominal") -> dict[str, Any]:
+                       predictor=None, physics: str = "nominal", pictures: Path | None = None) -> dict[str, Any]:
     """Run every capture folder of ``dirs``; returns the JSON document (see the module docstring)."""
     from gflab.pipeline import resolve_weights
 
@@ -88,6 +108,8 @@ def run_captures_bench(dirs: list[Path], weights: str | Path | None = None, keep
             d = Path(d)
             row = run_capture(d, root / d.name, weights=wdesc, predictor=predictor, physics=physics)
             rows.append(row)
+            if pictures is not None and row["top"] is not None:
+                row["picture"] = str(reconstruction_picture(root / d.name, Path(pictures) / f"{d.name}.png"))
             what = (f"[red]{row['error'][:90]}[/]" if row["error"] else
                     ("[green]lifted[/]" if row["sim"] and row["sim"]["success"] else
                      f"[yellow]{row['sim']['reason'] if row['sim'] else 'no replay'}[/]"))
@@ -123,9 +145,9 @@ def print_captures_table(doc: dict[str, Any], console=None) -> None:
 
 
 def run_captures_cli(dirs: list[Path], json_out: Path | None, weights: Path | None, keep: Path | None,
-                     physics: str = "nominal") -> dict:
+                     physics: str = "nominal", pictures: Path | None = None) -> dict:
     """`gflab bench captures`: run, print, optionally write the JSON."""
-    doc = run_captures_bench(dirs, weights=weights, keep=keep, physics=physics)
+    doc = run_captures_bench(dirs, weights=weights, keep=keep, physics=physics, pictures=pictures)
     con = report_console()
     print_captures_table(doc, con)
     if json_out is not None:

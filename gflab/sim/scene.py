@@ -366,11 +366,15 @@ def _object_visual(obj: SimObject) -> Any:
     import sapien
     import trimesh
 
-    v, f = obj.load_mesh()
-    if f is None:
-        v, f = obj.hull()
-    mesh = trimesh.Trimesh(v, f, process=False)
-    mat = sapien.render.RenderMaterial(base_color=[0.85, 0.45, 0.15, 1.0])
+    if obj.pieces is not None:  # a reconstruction: draw its pieces, not their hull
+        mesh = trimesh.util.concatenate([trimesh.convex.convex_hull(pc) for pc in obj.pieces])
+    else:
+        v, f = obj.load_mesh()
+        if f is None:
+            v, f = obj.hull()
+        mesh = trimesh.Trimesh(v, f, process=False)
+    color = list(obj.meta.get("color", (0.85, 0.45, 0.15))) + [1.0]
+    mat = sapien.render.RenderMaterial(base_color=color[:4])
     shape = sapien.render.RenderShapeTriangleMesh(
         vertices=np.asarray(mesh.vertices, np.float32), triangles=np.asarray(mesh.faces, np.uint32),
         normals=np.asarray(mesh.vertex_normals, np.float32), uvs=np.zeros((len(mesh.vertices), 2), np.float32),
@@ -383,6 +387,8 @@ def _object_visual(obj: SimObject) -> Any:
 def build_scene(objects: list[SimObject], robot: SimRobot, q0: np.ndarray, gripper_open0: float, *,
                 timestep: float = 1 / 500, table_z: float = 0.0, render: bool = False,
                 camera_target: np.ndarray | None = None, image_size: tuple[int, int] = (160, 120),
+                camera_pose: np.ndarray | None = None, camera_fovy: float = np.deg2rad(55.0),
+                camera_shader: str = "trivial",
                 grip_force_n: float | None = None, robot_friction: float = ROBOT_FRICTION,
                 arm_stiffness: float = ARM_STIFFNESS,
                 arm_damping: float = ARM_DAMPING) -> SimScene:
@@ -397,6 +403,9 @@ def build_scene(objects: list[SimObject], robot: SimRobot, q0: np.ndarray, gripp
         table_z: height of the table plane in the base frame, m.
         render: add a RenderSystem and a camera (requires Vulkan; load the visual URDF).
         camera_target: (3,) point the camera looks at (base frame).
+        camera_pose: 4×4 ``T_base_camera`` of an OpenCV camera to render from instead (e.g. a capture's camera),
+            with vertical field of view ``camera_fovy`` (rad).
+        camera_shader: SAPIEN shader of that camera ("trivial": fast flat colours; "default": lit).
         image_size: (width, height) of rendered frames, pixels.
         grip_force_n: the gripper leader's force limit, N (None: the URDF effort, else 40 N).
         robot_friction: static = dynamic friction of every robot link.
@@ -495,15 +504,16 @@ def build_scene(objects: list[SimObject], robot: SimRobot, q0: np.ndarray, gripp
         scene.add_directional_light([0.3, 0.2, -1.0], [0.7, 0.7, 0.7])
         target = np.asarray(camera_target if camera_target is not None else [0.3, 0.0, 0.05], float)
         target = target + np.array([0.0, 0.0, 0.12])  # frame the gripper and the object, not the floor
-        T_cv = look_at(target + np.array([0.30, -0.45, 0.22]), target)
+        T_cv = look_at(target + np.array([0.30, -0.45, 0.22]), target) if camera_pose is None else np.asarray(
+            camera_pose, float)
         # SAPIEN cameras: x forward, y left, z up  <-  OpenCV: z forward, x right, y down.
         R_cv_sapien = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
         w, h = image_size
         # the shader directory is process-wide: use the fast "trivial" shader for this camera only
         previous_shader = sapien.render.get_camera_shader_dir()
-        sapien.render.set_camera_shader_dir("trivial")
+        sapien.render.set_camera_shader_dir(camera_shader)
         try:
-            camera = scene.add_camera("replay_cam", int(w), int(h), np.deg2rad(55.0), 0.01, 5.0)
+            camera = scene.add_camera("replay_cam", int(w), int(h), float(camera_fovy), 0.01, 5.0)
         finally:
             sapien.render.set_camera_shader_dir(previous_shader)
         camera.entity.set_pose(_pose(T_cv @ make_T(R_cv_sapien)))
