@@ -86,7 +86,8 @@ class DetectResult:
                              table_normal=n, table_origin=o,
                              object_names=tuple(f"cluster_{c.id}" for c in self.cloud.clusters),
                              object_points=tuple(transform_points(T, np.asarray(c.points, float))
-                                                 for c in self.cloud.clusters))
+                                                 for c in self.cloud.clusters),
+                             camera_position=T[:3, 3].copy())
 
 
 @dataclass(frozen=True, eq=False)

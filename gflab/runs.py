@@ -6,8 +6,8 @@ A run folder (``runs/<scene>-<timestamp>/`` by default) holds:
 - ``trajectory.npz`` – the plan: ``t`` (N,), ``q``/``qd``/``qdd`` (N, 6), ``gripper`` (N,), ``phase_names``,
   ``phase_bounds`` (P, 2), ``q_grasp``, ``T_base_tcp``, ``width_m``, ``approach_m``, ``lift_m``;
 - ``geometry.npz`` – the scene in the base frame (:class:`gflab.types.SceneGeometry`): ``points``, ``colors``,
-  ``table_normal``/``table_origin`` (absent without a table), ``object_names``, ``object_points`` (concatenated) and
-  ``object_sizes`` (points per object);
+  ``table_normal``/``table_origin`` (absent without a table), ``object_names``, ``object_points`` (concatenated),
+  ``object_sizes`` (points per object) and ``camera_position``;
 - ``maps.npz`` – the detector's maps at model resolution (float16);
 - ``overlay.png`` – the colour image with the ranked grasps;
 - ``run.rrd`` – the Rerun recording (``rerun run.rrd``).
@@ -133,6 +133,8 @@ def save_geometry(geometry: SceneGeometry, path: Path) -> None:
     if geometry.table_normal is not None and geometry.table_origin is not None:
         arrays.update(table_normal=np.asarray(geometry.table_normal, float),
                       table_origin=np.asarray(geometry.table_origin, float))
+    if geometry.camera_position is not None:
+        arrays["camera_position"] = np.asarray(geometry.camera_position, float)
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
         np.savez_compressed(f, **arrays)
 
@@ -147,7 +149,9 @@ def load_geometry(run_dir: str | Path) -> SceneGeometry:
         return SceneGeometry(points=np.asarray(z["points"], float), colors=np.asarray(z["colors"], float),
                              table_normal=np.asarray(z["table_normal"], float) if "table_normal" in z else None,
                              table_origin=np.asarray(z["table_origin"], float) if "table_origin" in z else None,
-                             object_names=tuple(str(n) for n in z["object_names"]), object_points=tuple(pts))
+                             object_names=tuple(str(n) for n in z["object_names"]), object_points=tuple(pts),
+                             camera_position=np.asarray(z["camera_position"], float) if "camera_position" in z
+                             else None)
     except KeyError as e:
         raise GflabError(f"{f}: missing array {e}") from e
 

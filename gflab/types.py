@@ -330,6 +330,8 @@ class SceneGeometry:
         table_origin: (3,) a point on the table plane, base frame, or None.
         object_names: one name per object cluster (``cluster_<id>``).
         object_points: per object, (M_i, 3) its visible points, base frame.
+        camera_position: (3,) the camera's optical centre, base frame (what was hidden lies behind the points as
+            seen from there), or None.
     """
 
     points: np.ndarray
@@ -338,6 +340,7 @@ class SceneGeometry:
     table_origin: np.ndarray | None
     object_names: tuple[str, ...] = ()
     object_points: tuple[np.ndarray, ...] = ()
+    camera_position: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if len(self.object_names) != len(self.object_points):

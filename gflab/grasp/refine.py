@@ -133,6 +133,10 @@ def refine_grasp(grasp: Grasp2D, capture: Capture, cloud: "SceneCloud", gripper:
     is_obj = np.zeros(len(P), bool)
     is_obj[np.asarray(cloud.clusters[label].indices, int)] = True
     Pn, Hn, On = P[near], H[near], is_obj[near] & (H[near] > s.min_object_height)
+    Hid = occupied_behind(cloud)  # the space just behind the visible objects counts for the fingers
+    hid_near = np.linalg.norm((Hid - ((Hid @ n) + d0)[:, None] * n[None, :]) - foot0[None], axis=1) < (
+        g.stroke / 2 + s.neighbourhood_m)
+    Pobst = np.concatenate([Pn, Hid[hid_near]])
     if On.sum() < s.min_points:
         return None, f"grasp at ({u:.0f}, {v:.0f}): too few object points under it"
     Dn = Pn - foot0[None]
@@ -165,7 +169,7 @@ def refine_grasp(grasp: Grasp2D, capture: Capture, cloud: "SceneCloud", gripper:
             h_tcp = max(top - min(top / 2, pad_len / 2), s.min_tcp_height_m, pad_len / 2 + s.table_clearance_m)
             p_tcp = foot0 + x * (a_lo + a_hi) / 2 + y * off + n * h_tcp
             R = np.stack([x, y, z], axis=1)
-            P_tcp = (Pn - p_tcp[None]) @ R
+            P_tcp = (Pobst - p_tcp[None]) @ R
             hits = sum(points_in_boxes(P_tcp, g.boxes(g.opening(width)), columns=True).values())
             cost = (width + 0.5 * abs(off) + 0.002 * abs(yaw) + 0.02 * slope
                     + (1.0 if hits > s.max_points else 0.0))
@@ -181,6 +185,16 @@ def refine_grasp(grasp: Grasp2D, capture: Capture, cloud: "SceneCloud", gripper:
     g2 = _image_grasp(capture.intrinsics, T_ct, width, top_pt, grasp)
     T_bt = (np.asarray(capture.T_base_camera, float) @ T_ct if capture.T_base_camera is not None else T_ct.copy())
     return GraspPose(T_bt, float(width), float(grasp.quality), g2, T_ct, float(top_pt[2])), "ok"
+
+
+def occupied_behind(cloud: "SceneCloud") -> np.ndarray:
+    """(K, 3) camera-frame points just behind the visible objects (:func:`gflab.pointcloud.occlusion.hidden_points`)."""
+    from gflab.pointcloud.occlusion import hidden_points
+
+    if cloud.plane is None or not cloud.clusters:
+        return np.zeros((0, 3))
+    pts = np.concatenate([np.asarray(c.points, float) for c in cloud.clusters])
+    return hidden_points(pts, cloud.plane.normal, cloud.plane.offset)
 
 
 def _duplicate(p: GraspPose, kept: Sequence[GraspPose], s: RefineSettings) -> bool:
@@ -211,6 +225,7 @@ def refine_candidates(grasps: Sequence[Grasp2D], capture: Capture, cloud: "Scene
             rejected.append(RejectedGrasp(gr, "duplicate of a better-ranked candidate"))
         else:
             kept.append(pose)
-    flags = [check_collision(p, cloud.points, cloud.plane, g, settings.max_points).free for p in kept]
+    scene_points = np.concatenate([np.asarray(cloud.points, float), occupied_behind(cloud)])
+    flags = [check_collision(p, scene_points, cloud.plane, g, settings.max_points).free for p in kept]
     order = sorted(range(len(kept)), key=lambda i: (not flags[i], i))
     return [(kept[i], flags[i]) for i in order], rejected

@@ -27,11 +27,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
 log = logging.getLogger(__name__)
 
-DEFAULT_DENSITY = 500.0
-"""kg/m³: a light, wood-like density giving sensible masses (a 4 cm cube weighs 32 g)."""
-
-DEFAULT_FRICTION = 0.8
-"""Equal static and dynamic friction of objects (PhysX averages it with the other material's)."""
+from gflab.sim.materials import NOMINAL_DENSITY as DEFAULT_DENSITY  # noqa: E402 - documented there
+from gflab.sim.materials import OBJECT_FRICTION as DEFAULT_FRICTION  # noqa: E402
 
 
 @dataclass(frozen=True)
@@ -199,14 +196,18 @@ def objects_from_scene_json(capture_dir: str | Path, *, density: float = DEFAULT
 def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float = 0.0, *,
                           density: float | None = None, friction: float = DEFAULT_FRICTION,
                           min_height: float = 0.005, names: list[str] | None = None,
-                          method: Literal["heightmap", "hull"] = "heightmap") -> list[SimObject]:
+                          method: Literal["heightmap", "hull"] = "heightmap",
+                          camera: np.ndarray | None = None) -> list[SimObject]:
     """Objects reconstructed from point-cloud clusters (real captures), standing on the table ``z = table_z``.
 
     ``method="heightmap"`` (default, :mod:`gflab.sim.reconstruct`): a height map of each cluster extruded down to the
     table, one box per run of similar columns — concavities the camera saw are kept (a bowl stays open); the mass is
-    the reconstruction's volume × :data:`gflab.sim.reconstruct.NOMINAL_DENSITY` within its bounds (``density``
+    the reconstruction's volume × the nominal density within its bounds (:mod:`gflab.sim.materials`) (``density``
     overrides the density, unbounded). ``method="hull"``: the convex hull of the points and their projections onto
     the table (solid; the earlier behaviour), mass from ``density`` (default :data:`DEFAULT_DENSITY`).
+
+    With ``camera`` (3,) (the camera's position, base frame) the height map also covers the space just behind the
+    visible surface (:func:`gflab.pointcloud.occlusion.hidden_points`), as the gripper check does.
 
     The object frame is axis-aligned with the base frame, origin at the cluster's centroid in xy and on the table.
 
@@ -225,6 +226,10 @@ def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float 
         if len(p) < 3:
             raise GflabError(f"cluster {name!r}: needs at least 3 finite points, got {len(p)}")
         if method == "heightmap":
+            if camera is not None:
+                from gflab.pointcloud.occlusion import hidden_points
+
+                p = np.concatenate([p, hidden_points(p, np.array([0.0, 0.0, 1.0]), -table_z, camera=camera)])
             try:
                 boxes = heightmap_boxes(p, table_z=table_z, min_height_m=min_height)
             except GflabError as e:
@@ -273,7 +278,7 @@ def objects_for_replay(geometry: "SceneGeometry", capture_dir: str | Path | None
     if calibrated and capture_dir is not None and (Path(capture_dir) / "scene.json").exists():
         return objects_from_scene_json(capture_dir), "scene.json"
     return objects_from_clusters(list(geometry.object_points), table_z=table_height(geometry),
-                                 names=list(geometry.object_names)), "clusters"
+                                 names=list(geometry.object_names), camera=geometry.camera_position), "clusters"
 
 
 def table_height(geometry: "SceneGeometry") -> float:

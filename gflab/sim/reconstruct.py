@@ -10,9 +10,7 @@ neighbouring column, so a hole never becomes a tall pillar. Adjacent cells of a 
 ``merge_m`` are merged into one box, so a box-shaped object is a handful of PhysX shapes, not hundreds; each box spans
 the points it was made from (never the whole cell: the footprint is not inflated by the grid).
 
-Mass: the columns' volume times :data:`NOMINAL_DENSITY`, clipped to [:data:`MIN_MASS_KG`, :data:`MAX_MASS_KG`]
-(what a 66 mm gripper is meant to lift; real household objects are mostly hollow, so a solid-volume density would
-overestimate them).
+Mass: the columns' volume times the nominal density, within the bounds of :mod:`gflab.sim.materials`.
 """
 
 from __future__ import annotations
@@ -21,13 +19,10 @@ import numpy as np
 
 from gflab.errors import GflabError
 
-NOMINAL_DENSITY = 350.0
-"""kg/m³ of a reconstructed object's solid volume (a cereal box, a filled bottle's average, hollow cans weigh
-150-600 kg/m³ of their outer volume)."""
+from gflab.sim.materials import MAX_MASS_KG, MIN_MASS_KG, NOMINAL_DENSITY, nominal_mass
+
 MIN_BOX_M = 0.003
 """Thinnest box side, metres (a run of cells seen as one line of points)."""
-MIN_MASS_KG = 0.03
-MAX_MASS_KG = 1.0
 
 
 def heightmap_boxes(points: np.ndarray, table_z: float = 0.0, cell_m: float = 0.01, merge_m: float = 0.005,
@@ -115,7 +110,9 @@ def box_vertices(centre: np.ndarray, half: np.ndarray) -> np.ndarray:
     return np.asarray(centre, float) + s * np.asarray(half, float)
 
 
-def reconstructed_mass(boxes: list[tuple[np.ndarray, np.ndarray]], density: float = NOMINAL_DENSITY) -> float:
-    """Mass (kg) of a height-map reconstruction: its volume × ``density``, within the documented bounds."""
-    volume = float(sum(np.prod(2 * h) for _, h in boxes))
-    return float(np.clip(volume * density, MIN_MASS_KG, MAX_MASS_KG))
+def reconstructed_mass(boxes: list[tuple[np.ndarray, np.ndarray]]) -> float:
+    """Mass (kg) of a height-map reconstruction (:func:`gflab.sim.materials.nominal_mass` of its volume)."""
+    return nominal_mass(float(sum(np.prod(2 * h) for _, h in boxes)))
+
+
+__all__ = ["heightmap_boxes", "box_vertices", "reconstructed_mass", "NOMINAL_DENSITY", "MIN_MASS_KG", "MAX_MASS_KG"]

@@ -43,10 +43,7 @@ GRIPPER_DAMPING = 1.0e2
 """Gripper leader PD damping, N·s/m."""
 DEFAULT_GRIP_FORCE = 40.0
 """N, leader force limit when the URDF gives no effort."""
-ROBOT_FRICTION = 0.8
-"""Static = dynamic friction of every robot link (finger pads included)."""
-TABLE_FRICTION = 0.5
-"""Static = dynamic friction of the table plane."""
+from gflab.sim.materials import ROBOT_FRICTION, TABLE_FRICTION  # noqa: E402 - documented there
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,7 @@ import pytest
 from gflab.errors import GflabError
 from gflab.geometry import make_T
 from gflab.sim import ReplayConfig, SimObject, objects_from_clusters, replay_plan, vulkan_available
+from gflab.sim.materials import NOMINAL_DENSITY
 from tests.sim.sim_plans import cube_vertices, rm65_topdown_plan
 
 CUBE_AT = np.array([0.30, 0.0, 0.02])  # a 4 cm cube resting on the table, 30 cm in front of the base
@@ -40,7 +41,7 @@ def test_centred_grasp_lifts_the_cube(good_result, good_plan):
     assert r.extra["gap_at_close_m"] == pytest.approx(0.04, abs=0.002)
     assert r.finger_gap[0] == pytest.approx(0.06, abs=1e-4)
     assert r.extra["touching_at_end"] == ["finger_left", "finger_right"]
-    assert r.extra["object_mass_kg"] == pytest.approx(500 * 0.04**3, rel=1e-3)  # density 500 kg/m³
+    assert r.extra["object_mass_kg"] == pytest.approx(NOMINAL_DENSITY * 0.04**3, rel=1e-3)  # the nominal density
     assert r.extra["tcp_err_at_grasp_m"] < 0.003  # PD + gravity compensation track the plan
     assert len(r.t) == len(r.object_height) == len(r.finger_gap)
 

@@ -29,10 +29,10 @@ from typing import Any
 import numpy as np
 
 from gflab.errors import DatasetError
+from gflab.sim.materials import nominal_mass
 
 REACH_BAND = (0.20, 0.42)
 PLACE_BAND = (0.25, 0.38)
-DENSITY = 400.0  # kg/m^3: light plastic/wood-like objects
 
 
 def make_capture_scene(out_dir: Path, seed: int, split: str = "test", n_objects: int = 3,
@@ -147,7 +147,7 @@ def make_capture_scene(out_dir: Path, seed: int, split: str = "test", n_objects:
             "index": i, "id": o.obj_id, "mask_value": i + 1, "source": object_source(o.obj_id),
             "mesh": f"meshes/{name}.obj", "mesh_units": "metres, object frame (origin at centre of mass)",
             "scale": round(o.scale, 6), "T_base_object": np.asarray(o.T_world_object).round(6).tolist(),
-            "extents_m": np.asarray(m.extents).round(4).tolist(), "mass_kg": round(min(max(vol * DENSITY, 0.02), 0.5), 4),
+            "extents_m": np.asarray(m.extents).round(4).tolist(), "mass_kg": round(nominal_mass(vol), 4),
             "color": o.appearance.color.round(4).tolist(), "n_reference_grasps": len(g),
             "grasps_base": top.to_json(),
         })
