@@ -166,6 +166,19 @@ def replay(run_dir: Path = typer.Argument(..., help="A folder written by `gflab 
 
 
 @app.command(epilog=EPILOG)
+def view(
+    paths: list[Path] = typer.Argument(..., help="Run folders (written by `gflab grasp`) or .rrd recordings."),
+    port: int = typer.Option(9090, "--port", help="HTTP port of the web viewer."),
+    grpc_port: int = typer.Option(9876, "--grpc-port", help="Port the recordings are served on (gRPC)."),
+    bind: str = typer.Option("127.0.0.1", "--bind", help="Address to listen on (0.0.0.0: every interface)."),
+) -> None:
+    """Review runs in a browser: host Rerun's web viewer with the recordings (offline; Ctrl-C stops)."""
+    from gflab.view import view as serve
+
+    serve(list(paths), port=port, grpc_port=grpc_port, bind=bind)
+
+
+@app.command(epilog=EPILOG)
 def synth(
     out: Path = typer.Argument(..., help="Output dataset root (Jacquard layout)."),
     n_scenes: int = typer.Option(100, "--n-scenes", help="Number of scenes to make."),
