@@ -81,7 +81,8 @@ def view(paths: list[Path], port: int = 9090, grpc_port: int = 9876, bind: str =
         if not port_free(bind, p):
             raise GflabError(f"{what} {p}: the port is in use on {bind} (choose another with {what})")
     cmd = serve_command(files, port, grpc_port, bind)
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    # its own process group: the `rerun` entry point runs the viewer binary as a child, and both must stop together
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
     t0 = time.monotonic()
     while port_free(bind, port) and time.monotonic() - t0 < 20:
         if proc.poll() is not None:
@@ -112,11 +113,17 @@ def view(paths: list[Path], port: int = 9090, grpc_port: int = 9876, bind: str =
 
 
 def stop(proc: subprocess.Popen) -> None:
-    """Stop a server started by :func:`view`."""
-    if proc.poll() is None:
-        proc.terminate()
+    """Stop a server started by :func:`view` (its whole process group)."""
+    import os
+    import signal
+
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            break
         try:
             proc.wait(timeout=10)
+            break
         except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+            continue

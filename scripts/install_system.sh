@@ -3,12 +3,14 @@
 #  - libusb-1.0-0: open3d's shared library links against it.
 #  - mesa-vulkan-drivers (lavapipe) >= 25 from bookworm-backports + libvulkan1: SAPIEN's renderer on a CPU.
 #  - libgl1, libgomp1, libegl1: runtime libraries of open3d / torch / sapien wheels.
+#  - chromium: the browser the tests drive with Playwright to check `gflab view` (Playwright's own browser
+#    download is not available offline).
 set -euo pipefail
 SUDO=""
 if [ "$(id -u)" != "0" ]; then SUDO="sudo"; fi
 
 need=()
-for pkg in libusb-1.0-0 libvulkan1 libgl1 libegl1 libgomp1 vulkan-tools; do
+for pkg in libusb-1.0-0 libvulkan1 libgl1 libegl1 libgomp1 vulkan-tools chromium; do
   dpkg -s "$pkg" >/dev/null 2>&1 || need+=("$pkg")
 done
 mesa_ver=$(dpkg-query -W -f='${Version}' mesa-vulkan-drivers 2>/dev/null || echo "0")
