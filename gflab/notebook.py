@@ -21,6 +21,11 @@ from __future__ import annotations
 
 import dataclasses
 import os
+
+# before rerun / open3d are imported: the embedded viewer's assets come with the rerun-notebook wheel (never from the
+# internet), and Open3D stays quiet about its Jupyter web visualiser; a user's own setting wins
+os.environ.setdefault("RERUN_NOTEBOOK_ASSET", "inline")
+os.environ.setdefault("OPEN3D_DISABLE_WEB_VISUALIZER", "true")
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -296,7 +301,7 @@ def candidate_indices(det: DetectResult, threshold: float, top_k: int | None = N
 def overlay_image(det: DetectResult, candidates: Sequence[int], selected: int | None = None,
                   zoom: bool = False, out_width: int = 640) -> np.ndarray:
     """The colour image with the candidate grasps (``det.poses`` indices, drawn with their pipeline rank) and the
-    selected one on top in blue (thicker); 2D detections that did not lift to a 6-DoF pose are drawn thin grey.
+    selected one on top in blue (thicker), colliding ones red; the detections rejected in 3-D are drawn faint grey.
 
     Args:
         zoom: show only the network's crop (``prediction.transform.crop_box``, clipped to the image), resized to
@@ -324,11 +329,12 @@ def overlay_image(det: DetectResult, candidates: Sequence[int], selected: int | 
     def view(g: "Grasp2D") -> "Grasp2D":  # original pixels -> this picture's pixels (OpenCV pixel centres)
         return g.scaled(f, (f * (0.5 - x0) - 0.5, f * (0.5 - y0) - 0.5))
 
-    lifted = {p.grasp2d for p in det.poses}
     th = max(1, int(round(max(img.shape[:2]) / 400)))
-    for g in det.prediction.grasps:
-        if g not in lifted:
-            draw_rectangle(img, view(g), (150, 150, 150), thickness=1)
+    if det.rejected:  # detections that did not become candidates: faint context, the best 15 only
+        faint = img.copy()
+        for r in det.rejected[:15]:
+            draw_rectangle(faint, view(r.grasp2d), (160, 160, 160), thickness=1)
+        img = cv2.addWeighted(faint, 0.5, img, 0.5, 0.0)
     for i in reversed(list(candidates)):
         if i == selected:
             continue
@@ -578,6 +584,16 @@ def make_run(det: DetectResult, outcome: PlanOutcome, replay: ReplayResult | Non
                     outcome.attempts, timings)
 
 
+def recording_viewer(rrd: str | Path, height: int = 640):
+    """A Rerun viewer widget (rerun-notebook) showing the recording ``rrd`` with the blueprint saved in it; its
+    assets come from the installed package (``RERUN_NOTEBOOK_ASSET=inline``), not from the internet."""
+    from rerun_notebook import Viewer
+
+    v = Viewer(width="auto", height=int(height))
+    v.send_rrd(Path(rrd).read_bytes())
+    return v
+
+
 def export_recording(det: DetectResult, outcome: PlanOutcome, replay: ReplayResult | None, path: str | Path) -> Path:
     """Write the Rerun recording of the notebook's run with :func:`gflab.runs.write_recording` (relative paths
     under :data:`REPO_ROOT`). Returns the ``.rrd`` path."""
@@ -612,6 +628,7 @@ class Inspector:
         import ipywidgets as w
 
         self.det = det
+        self.requested_top_k = int(top_k)
         n = max(len(det.poses), 1)
         self.threshold = w.FloatSlider(value=float(threshold), min=0.0, max=1.0, step=0.01,
                                        description="quality ≥", continuous_update=False)
@@ -624,9 +641,11 @@ class Inspector:
         self.maps = w.Image(format="png", width=image_width)
         self.cloud = w.Image(format="png", width=image_width)
         self.pose = w.HTML()
-        self.plan_button = w.Button(description="plan + replay selected", icon="play")
+        self.plan_button = w.Button(description="plan + replay selected", icon="play",
+                                    layout=w.Layout(width="auto"))
         self.plan_info = w.HTML()
-        self.plan_plot = w.Image(format="png", width=image_width)
+        self.plan_plot = w.Image(format="png", width=image_width, layout=w.Layout(display="none"))
+        self.viewer = None  # an embedded Rerun viewer (recording_viewer) that a press updates
         self.last: tuple[PlanOutcome, ReplayResult | None] | None = None
         self.threshold.observe(self._on_filter, names="value")
         self.top_k.observe(self._on_filter, names="value")
@@ -665,9 +684,14 @@ class Inspector:
         import html
 
         det, sel, c = self.det, self.selected, self.candidates
+        capped = (f"; top-k stops at {len(det.poses)}: only {len(det.poses)} grasps became 6-DoF candidates "
+                  f"({len(det.rejected)} rejected, grey)" if self.top_k.max < self.requested_top_k else "")
         self.status.value = (f"<b>{len(c)}</b> of {len(det.poses)} lifted grasps offered "
-                             f"(quality ≥ {self.threshold.value:.2f}, top-{self.top_k.value})"
-                             + ("" if c else " — <b>no grasp</b> to inspect"))
+                             f"(quality ≥ {self.threshold.value:.2f}, top-{self.top_k.value}{capped})"
+                             + ("" if c else " — <b>no grasp</b> to inspect")
+                             + "<br><i>the cells below use the candidate selected when they run; "
+                               "'plan + replay selected' plans the current one here (and updates the embedded "
+                               "viewer); the export cell exports the last press when there was one</i>")
         self.overlay.value = png_bytes(overlay_image(det, c, sel, zoom=self.zoom.value))
         self.maps.value = png_bytes(heatmap_panel(det.prediction, self.threshold.value, det.capture,
                                                   self.selected_pose))
@@ -692,6 +716,16 @@ class Inspector:
         outcome = plan_candidate(self.det, self.selected, self.candidates)
         replay = replay_outcome(self.det, outcome)
         self.plan_info.value = f"<pre>{html.escape(plan_text(outcome))}\n{html.escape(replay_text(replay))}</pre>"
-        self.plan_plot.value = png_bytes(height_plot(replay, outcome.plan)) if replay is not None else b""
+        if replay is not None:
+            self.plan_plot.value = png_bytes(height_plot(replay, outcome.plan))
+            self.plan_plot.layout.display = ""
+        else:  # no picture: hide the image widget rather than show a broken-image icon
+            self.plan_plot.layout.display = "none"
         self.last = (outcome, replay)
+        if self.viewer is not None and outcome.plan is not None:
+            import tempfile
+
+            with tempfile.TemporaryDirectory() as td:
+                rrd = export_recording(self.det, outcome, replay, Path(td) / "selected.rrd")
+                self.viewer.send_rrd(rrd.read_bytes())
         return outcome, replay

@@ -20,9 +20,12 @@ def draw_rectangle(img: np.ndarray, g: Grasp2D, color: tuple[int, int, int], thi
     cv2.line(img, tuple(map(int, k[3])), tuple(map(int, k[0])), color, thickness + 1, cv2.LINE_AA)
     c = tuple(int(round(v)) for v in g.center)
     cv2.circle(img, c, max(thickness, 2), color, -1, cv2.LINE_AA)
-    if label:
-        cv2.putText(img, label, (c[0] + 6, c[1] - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 3, cv2.LINE_AA)
-        cv2.putText(img, label, (c[0] + 6, c[1] - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.45, color, 1, cv2.LINE_AA)
+    if label:  # beside the rectangle (not over it), on a dark plate so any colour reads on any background
+        (tw, th), base = cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, 0.42, 1)
+        x = int(min(k[:, 0].max() + 4, img.shape[1] - tw - 3))
+        y = int(max(k[:, 1].min() + th, th + 3))
+        cv2.rectangle(img, (x - 2, y - th - 2), (x + tw + 2, y + base), (20, 20, 20), -1)
+        cv2.putText(img, label, (x, y), cv2.FONT_HERSHEY_SIMPLEX, 0.42, color, 1, cv2.LINE_AA)
 
 
 def draw_grasps(rgb: np.ndarray, pred: list[Grasp2D] | None = None, gt: list[Grasp2D] | None = None,
@@ -33,10 +36,15 @@ def draw_grasps(rgb: np.ndarray, pred: list[Grasp2D] | None = None, gt: list[Gra
 
     The best prediction is drawn in blue, or green/red when ``correct`` is given; others in orange with rank labels.
     """
+    import cv2
+
     img = np.ascontiguousarray(rgb.copy())
     scale = max(1, int(round(max(img.shape[:2]) / 400)))
-    for g in rejected or []:
-        draw_rectangle(img, g, (150, 150, 150), thickness=1)
+    if rejected:  # faint: they are context, not candidates
+        faint = img.copy()
+        for g in rejected:
+            draw_rectangle(faint, g, (160, 160, 160), thickness=1)
+        img = cv2.addWeighted(faint, 0.55, img, 0.45, 0.0)
     for g in (gt or [])[:max_gt]:
         draw_rectangle(img, g, (80, 200, 80), thickness=scale)
     for i, g in enumerate(reversed(pred or [])):
