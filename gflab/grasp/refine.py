@@ -24,8 +24,9 @@ For an image grasp lifted by :func:`gflab.grasp.lift.try_lift_grasp` (top-down a
    opens: ``width + open_margin``) must hold at most ``max_points`` cloud points, each point standing for the column
    below it down to the table — the same check as
    :func:`~gflab.grasp.gripper_model.check_collision`, which gives the final flag.
-7. **Choice**: the fitting line of least ``width + 0.5·|offset| + 0.002·|Δyaw| + 0.02·slope`` (metres, rad; the
-   slope term prefers contact faces square to the closing line), collision-free lines first.
+7. **Choice**: the fitting line of least ``0.1·width + 0.5·|offset| + 0.002·|Δyaw| + 0.02·slope`` (metres, rad): near
+   the detected line, with contact faces square to the closing line (a narrow part is not preferred for being
+   narrow: a thin arm of a cross is a worse grasp than its middle), collision-free lines first.
 
 Duplicates (tcp within ``dedupe_m`` and closing axes within ``dedupe_deg``) are dropped after the first.
 """
@@ -171,7 +172,7 @@ def refine_grasp(grasp: Grasp2D, capture: Capture, cloud: "SceneCloud", gripper:
             R = np.stack([x, y, z], axis=1)
             P_tcp = (Pobst - p_tcp[None]) @ R
             hits = sum(points_in_boxes(P_tcp, g.boxes(g.opening(width)), columns=True).values())
-            cost = (width + 0.5 * abs(off) + 0.002 * abs(yaw) + 0.02 * slope
+            cost = (0.1 * width + 0.5 * abs(off) + 0.002 * abs(yaw) + 0.02 * slope
                     + (1.0 if hits > s.max_points else 0.0))
             if best is None or cost < best[0]:
                 top_pt = foot0 + x * (a_lo + a_hi) / 2 + y * off + n * top
