@@ -111,6 +111,8 @@ def grasp(
     trials: int = typer.Option(1, "--trials", min=1, help="Replay the chosen grasp this many times, perturbed from "
                                "the second on (object poses, friction, masses, tcp offset); 1 = one exact replay."),
     seed: int = typer.Option(0, "--seed", help="Seed of the perturbed trials (the same seed repeats them)."),
+    stills: bool = typer.Option(False, "--stills", help="Also write PNG stills of the 3-D view (pre-grasp, closed, "
+                                "lifted) next to overlay.png, rendered by Rerun's headless viewer."),
 ) -> None:
     """Capture -> point cloud -> GraspFormer -> 6-DoF pose -> plan -> replay -> recording."""
     import time
@@ -121,7 +123,7 @@ def grasp(
 
     t0 = time.perf_counter()
     run = run_grasp(scene_dir, out=out, weights=weights, top_k=top_k, sim=not no_sim,
-                    replay_config=physics_preset(physics.value), trials=trials, seed=seed)
+                    replay_config=physics_preset(physics.value), trials=trials, seed=seed, stills=stills)
     print_run(run, f"gflab grasp {scene_dir}", time.perf_counter() - t0)
 
 
@@ -154,14 +156,15 @@ def detect(
 
 @app.command(epilog=EPILOG)
 def replay(run_dir: Path = typer.Argument(..., help="A folder written by `gflab grasp`."),
-           physics: Physics = typer.Option(Physics.nominal, "--physics", help=PHYSICS_HELP)) -> None:
+           physics: Physics = typer.Option(Physics.nominal, "--physics", help=PHYSICS_HELP),
+           stills: bool = typer.Option(False, "--stills", help="Also rewrite the PNG stills of the 3-D view.")) -> None:
     """Replay a saved run in the simulator from what its folder saved (no weights, no detection); rewrites its
     recording and the sim block of its grasp.json."""
     from gflab.console import replay_line
     from gflab.pipeline import replay_run
     from gflab.sim.judge import physics_preset
 
-    result = replay_run(run_dir, config=physics_preset(physics.value))
+    result = replay_run(run_dir, config=physics_preset(physics.value), stills=stills)
     typer.echo(f"replay: {replay_line(result)}; wrote {run_dir / 'run.rrd'}")
 
 

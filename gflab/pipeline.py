@@ -202,11 +202,13 @@ def replay_trials(det: DetectResult, plan: GraspPlan, n: int, seed: int = 0, *,
 def run_grasp(scene_dir: str | Path, *, out: str | Path | None = None, weights: str | Path | None = None,
               top_k: int = DEFAULT_TOP_K, sim: bool = True, verbose: bool = True,
               predictor: "Predictor | None" = None, render: bool = True,
-              replay_config: ReplayConfig = ReplayConfig(), trials: int = 1, seed: int = 0) -> GraspRun:
+              replay_config: ReplayConfig = ReplayConfig(), trials: int = 1, seed: int = 0,
+              stills: bool = False) -> GraspRun:
     """The whole chain; writes the run folder ``out`` (default ``runs/<scene>-<timestamp>``, see :mod:`gflab.runs`).
 
     ``trials`` > 1 replays the chosen grasp that many times, perturbed from the second on (``seed`` picks the
     perturbations, :mod:`gflab.sim.trials`); the recorded replay is the first, the success rate is in ``grasp.json``.
+    ``stills``: also PNG pictures of the 3-D view at the pre-grasp, closed and lifted moments (:mod:`gflab.stills`).
 
     Raises:
         NoGraspError: no candidate lifted to a 6-DoF pose.
@@ -241,11 +243,16 @@ def run_grasp(scene_dir: str | Path, *, out: str | Path | None = None, weights: 
     run = GraspRun(det, plan, rank, result, attempts, st.timings, trial_successes=outcomes, trial_seed=seed)
     with st.stage("record", f"writing {out_dir}"):
         write_run(run, out_dir)
+    if stills:
+        from gflab.stills import write_stills
+
+        with st.stage("stills", "pictures of the 3-D view (Rerun's headless viewer)"):
+            write_stills(out_dir / "run.rrd", out_dir, plan.trajectory.phases)
     return replace(run, out_dir=str(out_dir))
 
 
-def replay_run(run_dir: str | Path, *, config: ReplayConfig = ReplayConfig(), verbose: bool = True
-               ) -> ReplayResult:
+def replay_run(run_dir: str | Path, *, config: ReplayConfig = ReplayConfig(), verbose: bool = True,
+               stills: bool = False) -> ReplayResult:
     """Replay the plan saved in a run folder with the scene it saved (no weights, no detection); rewrites the
     run's ``run.rrd`` and the ``sim`` block of its ``grasp.json``."""
     from gflab.capture import load_capture
@@ -278,4 +285,9 @@ def replay_run(run_dir: str | Path, *, config: ReplayConfig = ReplayConfig(), ve
                    chosen=saved.chosen, replay=result,
                    summary={"scene": scene, "mounting": doc.get("mounting"), "sim": replay_line(result)})
         atomic_write_json(Path(run_dir) / "grasp.json", doc)
+    if stills:
+        from gflab.stills import write_stills
+
+        with st.stage("stills", "pictures of the 3-D view (Rerun's headless viewer)"):
+            write_stills(Path(run_dir) / "run.rrd", run_dir, saved.plan.trajectory.phases)
     return result
