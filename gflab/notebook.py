@@ -497,12 +497,12 @@ def replay_outcome(det: DetectResult, outcome: PlanOutcome, config: ReplayConfig
     from gflab.sim.replay import replay_plan
 
     d = outcome.det if outcome.det is not None else det
-    objs, src = objects_for_replay(d.geometry(), d.capture.path, calibrated=d.mounting == "capture")
-    if not objs:
+    scene = objects_for_replay(d.geometry(), d.capture.path, calibrated=d.mounting == "capture")
+    if not scene.objects:
         return None
     t0 = time.perf_counter()
-    rep = replay_plan(outcome.plan, objs, config=config)
-    return dataclasses.replace(rep, extra={**rep.extra, "object_source": src,
+    rep = replay_plan(outcome.plan, scene.objects, config=config, table_z=scene.table_z)
+    return dataclasses.replace(rep, extra={**rep.extra, "object_source": scene.source,
                                            "notebook_wall_s": time.perf_counter() - t0})
 
 

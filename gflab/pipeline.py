@@ -173,30 +173,20 @@ def plan_candidates(det: DetectResult, replay_config: ReplayConfig = ReplayConfi
 
 def replay(det: DetectResult, plan: GraspPlan, *, config: ReplayConfig = ReplayConfig(), seed: int = 0,
            render: bool = False) -> ReplayResult:
-    """Replay ``plan`` in the physics simulator with the objects of the detection's scene."""
-    from gflab.sim.objects import objects_for_replay, table_height
-    from gflab.sim.replay import replay_plan
-
-    geometry = det.geometry()
-    objects, source = objects_for_replay(geometry, det.capture.path, calibrated=det.mounting == "capture")
-    if not objects:
-        raise NoGraspError(f"{det.capture.path}: no object in the scene to replay the grasp with")
-    return replay_plan(plan, objects, config=config, seed=seed, render=render,
-                       table_z=table_height(geometry) if source == "clusters" else 0.0)
+    """Replay ``plan`` in the physics simulator with the objects of the detection's scene (one exact replay)."""
+    return replay_trials(det, plan, 1, seed, config=config, render=render)[0]
 
 
 def replay_trials(det: DetectResult, plan: GraspPlan, n: int, seed: int = 0, *,
                   config: ReplayConfig = ReplayConfig(), render: bool = False) -> list[ReplayResult]:
     """The deterministic replay and ``n - 1`` perturbed ones (:mod:`gflab.sim.trials`; ``seed`` picks them)."""
-    from gflab.sim.objects import objects_for_replay, table_height
+    from gflab.sim.objects import objects_for_replay
     from gflab.sim.trials import perturbed_trials
 
-    geometry = det.geometry()
-    objects, source = objects_for_replay(geometry, det.capture.path, calibrated=det.mounting == "capture")
-    if not objects:
+    scene = objects_for_replay(det.geometry(), det.capture.path, calibrated=det.mounting == "capture")
+    if not scene.objects:
         raise NoGraspError(f"{det.capture.path}: no object in the scene to replay the grasp with")
-    return perturbed_trials(plan, objects, n, seed, config=config, render=render,
-                            table_z=table_height(geometry) if source == "clusters" else 0.0)
+    return perturbed_trials(plan, scene.objects, n, seed, config=config, render=render, table_z=scene.table_z)
 
 
 def run_grasp(scene_dir: str | Path, *, out: str | Path | None = None, weights: str | Path | None = None,
@@ -261,7 +251,7 @@ def replay_run(run_dir: str | Path, *, config: ReplayConfig = ReplayConfig(), ve
     from gflab.fileio import atomic_write_json
     from gflab.record import record_run
     from gflab.runs import load_run, replay_json
-    from gflab.sim.objects import objects_for_replay, table_height
+    from gflab.sim.objects import objects_for_replay
     from gflab.sim.replay import replay_plan
 
     st = Stages(verbose=verbose)
@@ -269,11 +259,10 @@ def replay_run(run_dir: str | Path, *, config: ReplayConfig = ReplayConfig(), ve
         saved = load_run(run_dir)
     scene = saved.doc.get("scene")
     with st.stage("replay", "SAPIEN physics replay of the saved plan"):
-        objects, source = objects_for_replay(saved.geometry, scene, calibrated=saved.doc.get("mounting") == "capture")
-        if not objects:
+        sim_scene = objects_for_replay(saved.geometry, scene, calibrated=saved.doc.get("mounting") == "capture")
+        if not sim_scene.objects:
             raise NoGraspError(f"{run_dir}: the saved scene has no object to replay the grasp with")
-        result = replay_plan(saved.plan, objects, config=config,
-                             table_z=table_height(saved.geometry) if source == "clusters" else 0.0)
+        result = replay_plan(saved.plan, sim_scene.objects, config=config, table_z=sim_scene.table_z)
     with st.stage("record", f"rewriting {Path(run_dir) / 'run.rrd'}"):
         try:
             capture = load_capture(scene) if scene else None

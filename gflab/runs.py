@@ -165,13 +165,15 @@ def _load_npz(f: Path, run_dir: str | Path) -> Any:
         raise GflabError(f"{f}: not a readable .npz file ({e})") from e
 
 
-def write_recording(run: GraspRun, path: str | Path) -> Path:
-    """The Rerun recording of a run (every stage; see :func:`gflab.record.record_run`), saved to ``path``."""
+def write_recording(run: GraspRun, path: str | Path, geometry: SceneGeometry | None = None) -> Path:
+    """The Rerun recording of a run (every stage; see :func:`gflab.record.record_run`), saved to ``path``
+    (``geometry``: the run's :meth:`~gflab.results.DetectResult.geometry` when already computed)."""
     from gflab.console import summary_dict
     from gflab.record import record_run
 
     det = run.detect
-    return record_run(path, name=Path(str(det.capture.path)).name, geometry=det.geometry(), capture=det.capture,
+    geometry = det.geometry() if geometry is None else geometry
+    return record_run(path, name=Path(str(det.capture.path)).name, geometry=geometry, capture=det.capture,
                       T_base_camera=det.T_base_camera, candidates=det.poses, maps=det.prediction.maps, plan=run.plan,
                       chosen=run.chosen_pose, replay=run.replay, summary=summary_dict(run))
 
@@ -188,8 +190,9 @@ def write_run(run: GraspRun, out_dir: str | Path) -> Path:
     out_dir = Path(out_dir)
     with atomic_dir(out_dir) as tmp:
         t0 = time.perf_counter()
-        write_recording(run, tmp / "run.rrd")
-        save_geometry(det.geometry(), tmp / "geometry.npz")
+        geometry = det.geometry()
+        write_recording(run, tmp / "run.rrd", geometry)
+        save_geometry(geometry, tmp / "geometry.npz")
         if run.plan is not None:
             save_plan(run.plan, tmp / "trajectory.npz")
         with open(tmp / "maps.npz", "wb") as f:

@@ -68,8 +68,11 @@ def test_executed_grasp_is_on_an_object_and_free(name, predictor, shared, tmp_pa
     h = float(run.detect.cloud.plane.height(p.T_camera_tcp[:3, 3][None])[0])
     assert h >= robot_spec().gripper.pad_length_m / 2, h  # pad tips above the table
     assert p.width_m <= robot_spec().gripper.stroke_m
-    rej = {r.reason.split(":")[0].split(" (")[0] for r in run.detect.rejected}
-    assert all(r for r in rej)  # every rejection says why
+    known = ("not on an object", "on the table, not on an object", "outside the detected table region",
+             "object wider than the stroke", "no antipodal closing line", "too few object points",
+             "duplicate of a better-ranked candidate", "no valid depth", "lies outside the")
+    unexplained = [r.reason for r in run.detect.rejected if not any(k in r.reason for k in known)]
+    assert not unexplained, unexplained  # every rejection names one of the refinement's reasons
 
 
 def test_empty_tote_has_no_object_to_grasp(shared, tmp_path):

@@ -74,13 +74,13 @@ def reconstruction_picture(run_dir: Path, out_png: Path) -> Path:
     from gflab.capture import load_capture
     from gflab.fileio import atomic_path
     from gflab.runs import load_run
-    from gflab.sim.objects import objects_for_replay, table_height
+    from gflab.sim.objects import objects_for_replay
     from gflab.sim.pictures import render_objects, side_by_side
 
     saved = load_run(run_dir)
     cap = load_capture(saved.doc["scene"])
-    objects, _ = objects_for_replay(saved.geometry, saved.doc["scene"], calibrated=saved.doc["mounting"] == "capture")
-    img = render_objects(objects, saved.T_base_camera, cap.intrinsics, table_z=table_height(saved.geometry))
+    scene = objects_for_replay(saved.geometry, saved.doc["scene"], calibrated=saved.doc["mounting"] == "capture")
+    img = render_objects(scene.objects, saved.T_base_camera, cap.intrinsics, table_z=scene.table_z)
     with atomic_path(out_png) as tmp:  # the temporary name keeps the .png suffix OpenCV needs
         if not cv2.imwrite(str(tmp), side_by_side(cap.color, img)[..., ::-1]):
             raise GflabError(f"{out_png}: could not write the picture")

@@ -142,9 +142,10 @@ def check_collision(pose: GraspPose, points_camera: np.ndarray, plane: "TablePla
     T_tcp_camera = inv_T(np.asarray(pose.T_camera_tcp, float))
     P = transform_points(T_tcp_camera, np.asarray(points_camera, float).reshape(-1, 3))
     top_down = plane is not None and float(np.asarray(pose.T_camera_tcp)[:3, 2] @ -np.asarray(plane.normal)) > 0.996
-    counts = points_in_boxes(P, g.boxes(opening), columns=top_down)
+    boxes = g.boxes(opening)
+    counts = points_in_boxes(P, boxes, columns=top_down)
     depth = 0.0
-    for name, (c, h) in g.boxes(opening).items():
+    for c, h in boxes.values():
         if plane is not None:
             corners_cam = transform_points(np.asarray(pose.T_camera_tcp, float), _corners(c, h))
             depth = max(depth, float(-plane.height(corners_cam).min()))

@@ -102,9 +102,11 @@ def _image_grasp(K, T_camera_tcp: np.ndarray, width_m: float, top_cam: np.ndarra
 
 
 def refine_grasp(grasp: Grasp2D, capture: Capture, cloud: "SceneCloud", gripper: "GripperModel | None" = None,
-                 settings: RefineSettings = RefineSettings()) -> tuple[GraspPose | None, str]:
+                 settings: RefineSettings = RefineSettings(), behind: np.ndarray | None = None
+                 ) -> tuple[GraspPose | None, str]:
     """One image grasp → a refined 6-DoF pose (camera frame; ``T_base_tcp`` from the capture's mounting when it
-    has one, else equal to ``T_camera_tcp``), or (None, reason). See the module docstring."""
+    has one, else equal to ``T_camera_tcp``), or (None, reason). See the module docstring. ``behind``: the
+    :func:`occupied_behind` points of ``cloud`` when already computed (one call per capture)."""
     from gflab.grasp.gripper_model import GripperModel, points_in_boxes
     from gflab.grasp.lift import _object_pixels, try_lift_grasp
 
@@ -134,7 +136,7 @@ def refine_grasp(grasp: Grasp2D, capture: Capture, cloud: "SceneCloud", gripper:
     is_obj = np.zeros(len(P), bool)
     is_obj[np.asarray(cloud.clusters[label].indices, int)] = True
     Pn, Hn, On = P[near], H[near], is_obj[near] & (H[near] > s.min_object_height)
-    Hid = occupied_behind(cloud)  # the space just behind the visible objects counts for the fingers
+    Hid = occupied_behind(cloud) if behind is None else behind  # the space just behind objects counts too
     hid_near = np.linalg.norm((Hid - ((Hid @ n) + d0)[:, None] * n[None, :]) - foot0[None], axis=1) < (
         g.stroke / 2 + s.neighbourhood_m)
     Pobst = np.concatenate([Pn, Hid[hid_near]])
@@ -218,15 +220,16 @@ def refine_candidates(grasps: Sequence[Grasp2D], capture: Capture, cloud: "Scene
     g = gripper or GripperModel.default()
     kept: list[GraspPose] = []
     rejected: list[RejectedGrasp] = []
+    behind = occupied_behind(cloud)
     for gr in grasps:
-        pose, why = refine_grasp(gr, capture, cloud, g, settings)
+        pose, why = refine_grasp(gr, capture, cloud, g, settings, behind)
         if pose is None:
             rejected.append(RejectedGrasp(gr, why))
         elif _duplicate(pose, kept, settings):
             rejected.append(RejectedGrasp(gr, "duplicate of a better-ranked candidate"))
         else:
             kept.append(pose)
-    scene_points = np.concatenate([np.asarray(cloud.points, float), occupied_behind(cloud)])
+    scene_points = np.concatenate([np.asarray(cloud.points, float), behind])
     flags = [check_collision(p, scene_points, cloud.plane, g, settings.max_points).free for p in kept]
     order = sorted(range(len(kept)), key=lambda i: (not flags[i], i))
     return [(kept[i], flags[i]) for i in order], rejected

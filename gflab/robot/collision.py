@@ -101,11 +101,12 @@ class PlanningScene:
         Each object's proxy is the convex hull of its visible points and their projections onto the table (the
         camera sees the top and one side; the object is taken to stand on the table): conservative for what the arm
         must avoid. The target — the object whose bounding box lies within ``target_radius_m`` of ``target_point``
-        (3,), the grasp's tcp — is instead its height-map reconstruction (:func:`gflab.sim.reconstruct.heightmap_boxes`,
-        the same model the replay simulates), and the fingers are checked against it on the approach
+        (3,), the grasp's tcp — is instead its height-map reconstruction (:func:`gflab.sim.reconstruct.object_boxes`
+        of its visible points), and the fingers are checked against it on the approach
         (``fingers_avoid_target``).
         """
-        from gflab.sim.reconstruct import box_vertices, heightmap_boxes
+        from gflab.errors import GflabError
+        from gflab.sim.reconstruct import box_vertices, object_boxes
 
         n = np.array([0.0, 0.0, 1.0]) if geometry.table_normal is None else np.asarray(geometry.table_normal, float)
         offset = geometry.table_offset
@@ -126,8 +127,8 @@ class PlanningScene:
             return cls(table_normal=n, table_offset=offset, obstacles=obstacles, target=target)
         pts = geometry.object_points[geometry.object_names.index(target)]
         try:
-            boxes = heightmap_boxes(np.asarray(pts, float), table_z=offset)
-        except Exception:  # noqa: BLE001 - too few points above the table: keep the hull
+            boxes = object_boxes(pts, table_z=offset)  # the visible part only (the replay adds 1 cm behind it)
+        except GflabError:  # too few points above the table for a height map: keep its hull
             return cls(table_normal=n, table_offset=offset, obstacles=obstacles, target=target)
         pieces = [Obstacle(f"{target}#{j}", box_vertices(c, h), group=target) for j, (c, h) in enumerate(boxes)]
         others = [o for o in obstacles if o.name != target]

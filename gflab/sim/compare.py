@@ -68,12 +68,11 @@ def surface_error(reconstructed, true_objects) -> float:
 def compare_reconstruction(det: DetectResult, plan: GraspPlan, config: ReplayConfig = ReplayConfig()
                            ) -> ReconstructionCheck:
     """Replay ``plan`` with the capture's true objects (``scene.json``) and with the objects rebuilt from its cloud."""
-    from gflab.sim.objects import objects_for_replay, objects_from_scene_json, table_height
+    from gflab.sim.objects import objects_for_replay, objects_from_scene_json
     from gflab.sim.replay import replay_plan
 
     true_objs = objects_from_scene_json(det.capture.path)
-    geometry = det.geometry()
-    rebuilt, _ = objects_for_replay(geometry, None, calibrated=False)
+    rebuilt = objects_for_replay(det.geometry(), None, calibrated=False)
     r_true = replay_plan(plan, true_objs, config=config)
-    r_rec = replay_plan(plan, rebuilt, config=config, table_z=table_height(geometry))
-    return ReconstructionCheck(r_true, r_rec, surface_error(rebuilt, true_objs))
+    r_rec = replay_plan(plan, rebuilt.objects, config=config, table_z=rebuilt.table_z)
+    return ReconstructionCheck(r_true, r_rec, surface_error(rebuilt.objects, true_objs))

@@ -21,14 +21,16 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 
 from gflab.errors import CaptureError, GflabError
+from gflab.sim.materials import NOMINAL_DENSITY, OBJECT_FRICTION
 
 if TYPE_CHECKING:  # pragma: no cover
     from gflab.types import SceneGeometry
 
 log = logging.getLogger(__name__)
 
-from gflab.sim.materials import NOMINAL_DENSITY as DEFAULT_DENSITY  # noqa: E402 - documented there
-from gflab.sim.materials import OBJECT_FRICTION as DEFAULT_FRICTION  # noqa: E402
+#: Density (kg/m³) and friction of objects without their own: :mod:`gflab.sim.materials`.
+DEFAULT_DENSITY = NOMINAL_DENSITY
+DEFAULT_FRICTION = OBJECT_FRICTION
 
 
 @dataclass(frozen=True)
@@ -216,7 +218,7 @@ def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float 
     """
     from scipy.spatial import ConvexHull, QhullError
 
-    from gflab.sim.reconstruct import box_vertices, heightmap_boxes, reconstructed_mass
+    from gflab.sim.reconstruct import box_vertices, object_boxes, reconstructed_mass
 
     out: list[SimObject] = []
     for i, pts in enumerate(cluster_points_base):
@@ -226,12 +228,8 @@ def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float 
         if len(p) < 3:
             raise GflabError(f"cluster {name!r}: needs at least 3 finite points, got {len(p)}")
         if method == "heightmap":
-            if camera is not None:
-                from gflab.pointcloud.occlusion import hidden_points
-
-                p = np.concatenate([p, hidden_points(p, np.array([0.0, 0.0, 1.0]), -table_z, camera=camera)])
             try:
-                boxes = heightmap_boxes(p, table_z=table_z, min_height_m=min_height)
+                boxes = object_boxes(p, table_z=table_z, camera=camera, min_height_m=min_height)
             except GflabError as e:
                 raise GflabError(f"cluster {name!r}: {e}") from e
             allv = np.concatenate([box_vertices(c, h) for c, h in boxes])
@@ -267,18 +265,31 @@ def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float 
     return out
 
 
-def objects_for_replay(geometry: "SceneGeometry", capture_dir: str | Path | None = None, *,
-                       calibrated: bool = False) -> tuple[list[SimObject], str]:
-    """The objects to put on the table for a replay, and where they came from (``"scene.json"`` or ``"clusters"``).
+@dataclass(frozen=True)
+class ReplayScene:
+    """What a replay puts in the simulator: the objects, where they came from (``"scene.json"`` or ``"clusters"``)
+    and the height of the table top in the base frame, metres (pass it to ``replay_plan(table_z=...)``)."""
 
-    A synthetic capture with a calibrated ``T_base_camera`` has true meshes in ``scene.json`` (base frame): those are
-    used. Otherwise each object cluster of ``geometry`` (base frame) is rebuilt by :func:`objects_from_clusters`
-    (height map) on the table plane at :func:`table_height` (the simulator's table is put there too).
+    objects: list[SimObject]
+    source: str
+    table_z: float
+
+
+def objects_for_replay(geometry: "SceneGeometry", capture_dir: str | Path | None = None, *,
+                       calibrated: bool = False) -> ReplayScene:
+    """The scene to replay a grasp in.
+
+    A synthetic capture with a calibrated ``T_base_camera`` has true meshes in ``scene.json`` (base frame, table at
+    z = 0): those are used. Otherwise each object cluster of ``geometry`` (base frame) is rebuilt by
+    :func:`objects_from_clusters` (height map) on the table plane at :func:`table_height`, where the simulator's
+    table goes too.
     """
     if calibrated and capture_dir is not None and (Path(capture_dir) / "scene.json").exists():
-        return objects_from_scene_json(capture_dir), "scene.json"
-    return objects_from_clusters(list(geometry.object_points), table_z=table_height(geometry),
-                                 names=list(geometry.object_names), camera=geometry.camera_position), "clusters"
+        return ReplayScene(objects_from_scene_json(capture_dir), "scene.json", 0.0)
+    z = table_height(geometry)
+    return ReplayScene(objects_from_clusters(list(geometry.object_points), table_z=z,
+                                             names=list(geometry.object_names), camera=geometry.camera_position),
+                       "clusters", z)
 
 
 def table_height(geometry: "SceneGeometry") -> float:

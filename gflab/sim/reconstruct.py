@@ -104,6 +104,19 @@ def heightmap_boxes(points: np.ndarray, table_z: float = 0.0, cell_m: float = 0.
     return boxes
 
 
+def object_boxes(points: np.ndarray, table_z: float = 0.0, camera: np.ndarray | None = None,
+                 min_height_m: float = 0.004) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The reconstruction of one object (:func:`heightmap_boxes`) from its visible points (base frame), covering
+    also the space just behind them as seen from ``camera`` (3,) (:func:`gflab.pointcloud.occlusion.hidden_points`)
+    — the one model the replay simulates and the planner checks the fingers against."""
+    P = np.asarray(points, float).reshape(-1, 3)
+    if camera is not None:
+        from gflab.pointcloud.occlusion import hidden_points
+
+        P = np.concatenate([P, hidden_points(P, np.array([0.0, 0.0, 1.0]), -table_z, camera=camera)])
+    return heightmap_boxes(P, table_z=table_z, min_height_m=min_height_m)
+
+
 def box_vertices(centre: np.ndarray, half: np.ndarray) -> np.ndarray:
     """(8, 3) corners of an axis-aligned box."""
     s = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
@@ -115,4 +128,4 @@ def reconstructed_mass(boxes: list[tuple[np.ndarray, np.ndarray]]) -> float:
     return nominal_mass(float(sum(np.prod(2 * h) for _, h in boxes)))
 
 
-__all__ = ["heightmap_boxes", "box_vertices", "reconstructed_mass", "NOMINAL_DENSITY", "MIN_MASS_KG", "MAX_MASS_KG"]
+__all__ = ["heightmap_boxes", "object_boxes", "box_vertices", "reconstructed_mass", "NOMINAL_DENSITY", "MIN_MASS_KG", "MAX_MASS_KG"]

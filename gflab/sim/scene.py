@@ -26,6 +26,7 @@ import numpy as np
 
 from gflab.errors import GflabError
 from gflab.geometry import T_to_pq_wxyz, look_at, make_T
+from gflab.sim.materials import ROBOT_FRICTION, TABLE_FRICTION
 from gflab.sim.objects import SimObject
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -43,7 +44,7 @@ GRIPPER_DAMPING = 1.0e2
 """Gripper leader PD damping, N·s/m."""
 DEFAULT_GRIP_FORCE = 40.0
 """N, leader force limit when the URDF gives no effort."""
-from gflab.sim.materials import ROBOT_FRICTION, TABLE_FRICTION  # noqa: E402 - documented there
+
 
 
 @dataclass(frozen=True)

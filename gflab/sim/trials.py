@@ -33,7 +33,10 @@ class Perturbation:
     tcp_std_m: float = 0.003
 
 
-def _perturbed_objects(objects: list[SimObject], rng: np.random.Generator, p: Perturbation) -> list[SimObject]:
+def _perturbed_objects(objects: list[SimObject], rng: np.random.Generator, p: Perturbation,
+                       friction: float | None) -> list[SimObject]:
+    """The objects moved together by the tcp error, each with its mass and friction (``friction`` when given, else
+    its own) scaled by a draw."""
     shift = np.r_[rng.normal(0.0, p.tcp_std_m, 2), 0.0]
     out = []
     for o in objects:
@@ -41,7 +44,8 @@ def _perturbed_objects(objects: list[SimObject], rng: np.random.Generator, p: Pe
         T[:3, 3] += shift
         k = float(rng.uniform(*p.mass_scale))
         kw = {"mass": o.mass * k} if o.mass is not None else {"density": o.density * k}
-        out.append(replace(o, T_base_object=T, friction=o.friction * float(rng.uniform(*p.friction_scale)), **kw))
+        mu = (o.friction if friction is None else friction) * float(rng.uniform(*p.friction_scale))
+        out.append(replace(o, T_base_object=T, friction=mu, **kw))
     return out
 
 
@@ -55,15 +59,12 @@ def perturbed_trials(plan: GraspPlan, objects: list[SimObject], n: int, seed: in
         from gflab.errors import GflabError
 
         raise GflabError(f"--trials {n}: need at least one trial")
-    results = [replay_plan(plan, objects, config=config, table_z=table_z, render=render)]
+    results = [replay_plan(plan, objects, config=config, seed=seed, table_z=table_z, render=render)]
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x7A1]))
     for k in range(1, n):
-        objs = _perturbed_objects(objects, rng, perturbation)
+        objs = _perturbed_objects(objects, rng, perturbation, config.object_friction)
         fr = float(rng.uniform(*perturbation.friction_scale))
         cfg = replace(config, pose_noise_m=perturbation.pose_std_m, robot_friction=config.robot_friction * fr,
-                      object_friction=None)
-        if config.object_friction is not None:
-            objs = [replace(o, friction=config.object_friction * o.friction / objects[i].friction)
-                    for i, o in enumerate(objs)]
+                      object_friction=None)  # each object carries its drawn friction
         results.append(replay_plan(plan, objs, config=cfg, seed=int(rng.integers(2**31)), table_z=table_z))
     return results

@@ -136,13 +136,9 @@ def _load_file(path: str):
 def _load_normalised(obj_id: str):
     import trimesh
 
-    if is_user_object(obj_id):
-        mesh = _load_file(obj_id[len(FILE_PREFIX):]).copy()
-        kind = "file"
-    else:
-        kind, num = _parse_id(obj_id)
+    kind, num = ("file", -1) if is_user_object(obj_id) else _parse_id(obj_id)
     if kind == "file":
-        pass
+        mesh = _load_file(obj_id[len(FILE_PREFIX):]).copy()
     elif kind == "rnd":
         path = pybullet_data_dir() / "random_urdfs" / f"{num:03d}" / f"{num:03d}.obj"
         if not path.is_file():
