@@ -63,6 +63,14 @@ class DepthKind(str, Enum):
     stereo = "stereo"
 
 
+class TrainDepth(str, Enum):
+    """Which Jacquard depth image training reads (mixed: either, at random per read)."""
+
+    perfect = "perfect"
+    stereo = "stereo"
+    mixed = "mixed"
+
+
 class ObjectSet(str, Enum):
     """Object split of synthetic scenes."""
 
@@ -76,6 +84,13 @@ class SceneKind(str, Enum):
     single = "single"
     clutter = "clutter"
     mixed = "mixed"
+
+
+class SynthCamera(str, Enum):
+    """Camera placement of synthetic scenes."""
+
+    workspace = "workspace"
+    topdown = "topdown"
 
 
 class Renderer(str, Enum):
@@ -195,12 +210,30 @@ def synth(
     views: int = typer.Option(1, "--views", help="Camera views per scene (images per scene folder)."),
     max_open: Optional[float] = typer.Option(None, "--max-open", help="Gripper stroke the labels assume, metres "
                                              "(default: the robot's gripper, 0.066 m)."),
+    camera: SynthCamera = typer.Option(SynthCamera.workspace, "--camera", help="workspace: oblique to top-down "
+                                       "(35-90 deg), any azimuth, aimed at the table; topdown: tilt <= 6 deg, "
+                                       "centred (the older data)."),
+    shard: Optional[str] = typer.Option(None, "--shard", metavar="K/N", help="Make only the K-th of N disjoint "
+                                        "parts (scenes i with i % N == K-1), e.g. one per Slurm array task."),
 ) -> None:
     """Generate labelled synthetic grasp data in the Jacquard format (resumable)."""
     from gflab.data.synth.generate import generate_dataset
 
     generate_dataset(out, n_scenes=n_scenes, split=split.value, seed=seed, jobs=jobs, kind=kind.value, size=size,
-                     renderer=renderer.value, noise=noise, views=views, max_open=max_open)
+                     renderer=renderer.value, noise=noise, views=views, max_open=max_open, camera=camera.value,
+                     shard=_parse_shard(shard))
+
+
+def _parse_shard(text: Optional[str]) -> Optional[tuple[int, int]]:
+    if text is None:
+        return None
+    try:
+        k, n = (int(x) for x in text.split("/"))
+    except ValueError:
+        raise typer.BadParameter(f"{text!r}: give the shard as K/N, e.g. 3/8", param_hint="--shard") from None
+    if not 1 <= k <= n:
+        raise typer.BadParameter(f"{text!r}: K must be between 1 and N", param_hint="--shard")
+    return k, n
 
 
 @app.command(epilog=EPILOG)
@@ -216,20 +249,27 @@ def train(
     lr_step: int = typer.Option(25, "--lr-step", help="Halve the learning rate every this many epochs."),
     split: SplitKind = typer.Option(SplitKind.object, "--split", help="How the test split is held out."),
     size: int = typer.Option(224, "--size", help="Input size in pixels (multiple of 32)."),
-    depth: DepthKind = typer.Option(DepthKind.perfect, "--depth", help="Jacquard depth image."),
+    depth: TrainDepth = typer.Option(TrainDepth.perfect, "--depth", help="Jacquard depth image (mixed: perfect or "
+                                     "stereo at random per image read)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the splits, the initialisation and the batches."),
     resume: bool = typer.Option(False, "--resume", help="Continue from RUN_DIR/last.pt."),
+    init: Optional[Path] = typer.Option(None, "--init", help="Start from this checkpoint's weights (fine-tuning; "
+                                        "same model)."),
+    augment: Optional[bool] = typer.Option(None, "--augment/--no-augment", help="Rotation, zoom, crop and flip "
+                                           "augmentation (default per dataset: off for jacquard as in the paper, "
+                                           "on for synth and cornell)."),
     workers: int = typer.Option(0, "--workers", help="DataLoader worker processes."),
     threads: int = typer.Option(0, "--threads", help="torch CPU threads (0 = default)."),
     max_minutes: float = typer.Option(0.0, "--max-minutes", help="Stop cleanly after this wall time (0 = no limit)."),
 ) -> None:
     """Train a grasp detector (paper recipe by default)."""
-    from gflab.train import TrainConfig, train as run_train
+    from gflab.train import TrainConfig, default_augment, train as run_train
 
     cfg = TrainConfig(model=model, dataset=dataset.value, root=str(root), out=str(out), epochs=epochs,
                       batches_per_epoch=batches_per_epoch, batch_size=batch_size, lr=lr, lr_step=lr_step,
                       split=split.value, size=size, depth=depth.value, seed=seed, workers=workers, threads=threads,
-                      max_minutes=max_minutes)
+                      max_minutes=max_minutes, init=str(init) if init else "",
+                      augment=default_augment(dataset.value) if augment is None else augment)
     run_train(cfg, resume=resume)
 
 
@@ -239,17 +279,23 @@ def eval_cmd(
     dataset: DatasetKind = typer.Option(DatasetKind.synth, "--dataset", help="Dataset format of --root."),
     root: Path = typer.Option(..., "--root", help="Dataset root."),
     split: EvalSplit = typer.Option(EvalSplit.test, "--split", help="test: the held-out split; all: every image."),
-    split_kind: SplitKind = typer.Option(SplitKind.object, "--split-kind", help="How the test split was held out."),
+    split_kind: Optional[SplitKind] = typer.Option(None, "--split-kind", help="How the test split was held out "
+                                                   "(default: the checkpoint's when --root is its training data, "
+                                                   "else object)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write results JSON here."),
     save_overlays: Optional[Path] = typer.Option(None, "--save-overlays", help="Folder for overlay images."),
     depth: DepthKind = typer.Option(DepthKind.perfect, "--depth", help="Jacquard depth image."),
-    seed: int = typer.Option(0, "--seed", help="Split seed (must match training)."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Split seed (default: the checkpoint's when --root is "
+                                       "its training data, else 0)."),
+    model: Optional[str] = typer.Option(None, "--model", help="Evaluate a parameter-free baseline instead of a "
+                                        "checkpoint: geometric or center_guess."),
 ) -> None:
     """Top-1 rectangle-metric accuracy on an untouched split."""
     from gflab.eval import evaluate_cli
 
-    evaluate_cli(weights=weights, dataset=dataset.value, root=root, split=split.value, split_kind=split_kind.value,
-                 json_out=json_out, save_overlays=save_overlays, depth=depth.value, seed=seed)
+    evaluate_cli(weights=weights, dataset=dataset.value, root=root, split=split.value,
+                 split_kind=split_kind.value if split_kind else None, json_out=json_out,
+                 save_overlays=save_overlays, depth=depth.value, seed=seed, model_name=model)
 
 
 @app.command(epilog=EPILOG)

@@ -12,11 +12,14 @@ import os
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from gflab.errors import GflabError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from gflab.data.factory import DatasetConfig
 
 
 def predict_top1(model, config: dict[str, Any], x) -> "list":
@@ -84,7 +87,7 @@ def evaluate_model(model, config: dict[str, Any], base, indices: list[int],
     was_training = model.training
     model.eval()
     size = int(config.get("size", 224))
-    device = next(model.parameters()).device
+    device = next(model.parameters(), torch.empty(0)).device  # parameter-free baselines run on the CPU
     per_obj: dict[str, list[int]] = {}
     items = []
     advance = progress if callable(progress) else None
@@ -133,27 +136,80 @@ def _combine(results: list[dict[str, Any]]) -> dict[str, Any]:
             "skipped_no_ground_truth": sum(r["skipped_no_ground_truth"] for r in results)}
 
 
-def evaluate_cli(weights: Path | None, dataset: str, root: Path, split: str = "test", split_kind: str = "object",
-                 json_out: Path | None = None, save_overlays: Path | None = None, depth: str = "perfect",
-                 seed: int = 0) -> dict[str, Any]:
-    """`gflab eval`: load a checkpoint (default: shipped), pick the split, evaluate, print and optionally save JSON.
+def split_config(config: dict[str, Any], dataset: str, root: Path, depth: str = "perfect",
+                 split_kind: str | None = None, seed: int | None = None) -> "DatasetConfig":
+    """The :class:`gflab.data.DatasetConfig` an evaluation rebuilds its splits from.
 
-    The split comes from :func:`gflab.data.make_dataset` with the training defaults (test fraction 0.1) and
-    ``seed``: ``split="test"`` is the held-out test split ``split_kind``-wise (for a synthetic root: ``test/``
-    object-wise, held-out scenes of ``train/`` image-wise), ``split="all"`` every image of the root(s).
+    When ``root`` is the dataset the checkpoint was trained on (its config's ``dataset``: same kind and folder), the
+    split kind, seed and fractions are the checkpoint's, so the test split is the one training held out; a
+    different ``split_kind`` or ``seed`` given by the user is an error (it would test on training images). For any
+    other dataset the user's values (default: object-wise, seed 0) are used.
+
+    Raises:
+        GflabError: a split option contradicts the checkpoint's training split.
+    """
+    from gflab.data.factory import DatasetConfig
+
+    trained = config.get("dataset") or {}
+    same = (trained.get("kind") == dataset and bool(trained.get("root"))
+            and Path(trained["root"]).expanduser().resolve() == Path(root).expanduser().resolve())
+    if not same:
+        return DatasetConfig(kind=dataset, root=str(root), depth=depth, split=split_kind or "object",
+                             seed=0 if seed is None else int(seed))
+    t_split, t_seed = trained.get("split", "object"), int(trained.get("seed", 0))
+    for name, given, want in (("--split-kind", split_kind, t_split), ("--seed", seed, t_seed)):
+        if given is not None and given != want:
+            raise GflabError(f"{root}: the checkpoint was trained on this dataset with {name} {want}; evaluating "
+                             f"with {given} would test on images it trained on (leave {name} out)")
+    return DatasetConfig(kind=dataset, root=str(root), depth=depth, split=t_split, seed=t_seed,
+                         test_fraction=float(trained.get("test_fraction", 0.1)),
+                         val_fraction=float(trained.get("val_fraction", 0.1)),
+                         max_val_items=int(trained.get("max_val_items", 300)))
+
+
+def load_evaluated(weights: Path | None, model_name: str | None = None) -> tuple[Any, dict[str, Any], str]:
+    """The model to evaluate: a parameter-free baseline by name, else a checkpoint (default: the shipped weights).
+
+    Returns (model, config, label for tables).
+    """
+    if model_name is not None:
+        from gflab.grasp.baselines import baseline_config, is_parameter_free
+        from gflab.grasp.registry import create_model
+
+        if weights is not None:
+            raise GflabError("give either --weights (a checkpoint) or --model (a parameter-free baseline), not both")
+        model = create_model(model_name)
+        if not is_parameter_free(model):
+            raise GflabError(f"model {model_name!r} has weights to learn: evaluate a checkpoint of it with --weights")
+        return model, baseline_config(model_name), model_name
+    from gflab.grasp.checkpoint import load_checkpoint
+    from gflab.weights import default_weights
+
+    wpath = Path(weights) if weights is not None else default_weights()
+    model, config = load_checkpoint(wpath)
+    return model, config, str(wpath)
+
+
+def evaluate_cli(weights: Path | None, dataset: str, root: Path, split: str = "test", split_kind: str | None = None,
+                 json_out: Path | None = None, save_overlays: Path | None = None, depth: str = "perfect",
+                 seed: int | None = None, model_name: str | None = None) -> dict[str, Any]:
+    """`gflab eval`: load a checkpoint (default: shipped) or a baseline, pick the split, evaluate, print, save JSON.
+
+    The split comes from :func:`gflab.data.make_dataset` with :func:`split_config`: on the training dataset the
+    checkpoint's own split (kind, seed, fractions), elsewhere the given ``split_kind``/``seed``. ``split="test"`` is
+    the held-out test split (for a synthetic root: ``test/`` object-wise, held-out scenes of ``train/`` image-wise),
+    ``split="all"`` every image of the root(s).
     """
     from rich.console import Console
     from rich.table import Table
 
-    from gflab.data.factory import DatasetConfig, make_dataset
-    from gflab.grasp.checkpoint import load_checkpoint
-    from gflab.weights import default_weights
+    from gflab.data.factory import make_dataset
 
     if split not in ("test", "all"):
         raise GflabError(f"unknown split {split!r}; use test or all")
-    wpath = Path(weights) if weights is not None else default_weights()
-    model, config = load_checkpoint(wpath)
-    splits = make_dataset(DatasetConfig(kind=dataset, root=str(root), depth=depth, split=split_kind, seed=seed))
+    model, config, label = load_evaluated(weights, model_name)
+    wpath = Path(label)
+    splits = make_dataset(split_config(config, dataset, root, depth, split_kind, seed))
     subsets = splits.subsets(split)
     total = sum(len(s) for s in subsets)
     with eval_progress(total) as advance:
@@ -167,11 +223,11 @@ def evaluate_cli(weights: Path | None, dataset: str, root: Path, split: str = "t
         tab.add_row(k, f"{100 * v:.1f} %")
     if len(res["per_object"]) <= 40:
         con.print(tab)
-    con.print(f"accuracy {100 * res['accuracy']:.2f} %  ({res['correct']}/{res['n']})  weights {wpath}")
+    con.print(f"accuracy {100 * res['accuracy']:.2f} %  ({res['correct']}/{res['n']})  {label}")
     if json_out is not None:
         payload = {"accuracy": res["accuracy"], "n": res["n"], "correct": res["correct"],
-                   "per_object": res["per_object"], "weights": str(wpath), "dataset": dataset, "root": str(root),
-                   "split": split, "split_kind": split_kind,
+                   "per_object": res["per_object"], "weights": label, "dataset": dataset, "root": str(root),
+                   "split": split, "split_kind": splits.config.split, "seed": splits.config.seed,
                    "skipped_no_ground_truth": res["skipped_no_ground_truth"]}
         from gflab.fileio import atomic_write_json
 

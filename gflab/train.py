@@ -4,6 +4,12 @@ Defaults follow the paper's recipe: smooth-L1 on the four maps (summed), AdamW w
 100 epochs of 200 batches of 32 images at 224×224. Batches are drawn at random (with replacement) from the training
 items each epoch, so an "epoch" is ``batches_per_epoch`` batches whatever the dataset size, as in the paper.
 
+Which defaults are the paper's and which are ours: the loss, optimiser, learning rate and its schedule, epochs,
+batches, batch size and input size are the paper's; augmentation is stated per dataset (:data:`AUGMENT_BY_DATASET`:
+off for Jacquard as in the paper, on for Cornell and for gflab's synthetic data, our choice); ``--depth mixed``,
+``--init`` (fine-tuning from a checkpoint), ``--max-minutes`` and the validation split that picks ``best.pt`` are
+gflab's additions (the paper reports its last epoch).
+
 Splits come from :func:`gflab.data.make_dataset` (the same call ``gflab eval`` makes): the test split is held out
 first (image-wise or object-wise, seeded) and never touched here; a validation split is carved from the remaining
 training items only, and picks ``best.pt``. For gflab's synthetic data, a root
@@ -65,6 +71,17 @@ class TrainConfig:
     max_val_items: int = 300
     augment: bool = True
     model_kwargs: dict[str, Any] = field(default_factory=dict)
+    init: str = ""  # a checkpoint of the same model to start from (fine-tuning); "" = random initialisation
+
+
+#: Augmentation by dataset when the user does not say: the paper trains Jacquard without augmentation (its 54k
+#: images vary enough); Cornell (885 images) needs it in every paper of the field; gflab's synthetic data is ours.
+AUGMENT_BY_DATASET = {"jacquard": False, "cornell": True, "synth": True}
+
+
+def default_augment(dataset: str) -> bool:
+    """Whether training on ``dataset`` augments by default (:data:`AUGMENT_BY_DATASET`)."""
+    return AUGMENT_BY_DATASET.get(dataset, True)
 
 
 def dataset_config(cfg: TrainConfig) -> "DatasetConfig":
@@ -101,7 +118,8 @@ def model_config(cfg: TrainConfig, base_desc: str) -> dict[str, Any]:
         "model": cfg.model, "in_chans": 4, "model_kwargs": dict(cfg.model_kwargs), "width_norm": cfg.width_norm,
         "input_norm": INPUT_NORM, "size": cfg.size,
         "dataset": {"kind": cfg.dataset, "root": str(cfg.root), "split": cfg.split, "depth": cfg.depth,
-                    "seed": cfg.seed, "description": base_desc},
+                    "seed": cfg.seed, "test_fraction": cfg.test_fraction, "val_fraction": cfg.val_fraction,
+                    "max_val_items": cfg.max_val_items, "description": base_desc},
         "train": asdict(cfg),
     }
 
@@ -178,6 +196,15 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
             print(f"[gflab] resuming {last_path} at epoch {start_epoch} (best val acc {best_acc:.3f})")
     elif resume and rank == 0:
         print(f"[gflab] --resume: {last_path} not found, starting fresh")
+    if start_epoch == 0 and cfg.init:
+        from gflab.grasp.checkpoint import load_state_into, read_checkpoint
+
+        ck = read_checkpoint(cfg.init, map_location="cpu")
+        if (ck.get("config") or {}).get("model") not in (None, cfg.model):
+            raise DatasetError(f"{cfg.init}: a {ck['config']['model']} checkpoint cannot start a {cfg.model} run")
+        load_state_into(model, {k: v.float() for k, v in ck["state_dict"].items()}, cfg.init)
+        if rank == 0:
+            print(f"[gflab] starting from the weights of {cfg.init}")
     if rank == 0:
         (out / "config.json").write_text(json.dumps(mcfg, indent=2))
 

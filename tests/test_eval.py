@@ -147,6 +147,61 @@ def test_gflab_eval_cli_test_split_is_make_datasets(known_answer_root: Path, fix
         assert (payload["correct"], payload["n"]) == (sum(expected), len(expected))
 
 
+def test_splits_come_from_the_checkpoint_on_its_training_data(known_answer_root: Path, tmp_path: Path,
+                                                             monkeypatch) -> None:
+    """On the dataset a checkpoint was trained on, eval rebuilds the checkpoint's split (kind, seed, fraction); a
+    contradicting --seed is an error; on another dataset the user's values hold."""
+    from typer.testing import CliRunner
+
+    from gflab.cli import app
+    from gflab.data import DatasetConfig, make_dataset
+    from gflab.errors import GflabError
+    from gflab.eval import split_config
+    from gflab.grasp import registry
+    from gflab.grasp.checkpoint import save_checkpoint
+
+    trained = {"kind": "jacquard", "root": str(known_answer_root), "split": "image", "seed": 5,
+               "test_fraction": 0.25, "val_fraction": 0.1}
+    cfg = split_config({"dataset": trained}, "jacquard", known_answer_root)
+    assert (cfg.split, cfg.seed, cfg.test_fraction) == ("image", 5, 0.25)
+    with pytest.raises(GflabError, match="--seed 5"):
+        split_config({"dataset": trained}, "jacquard", known_answer_root, seed=0)
+    with pytest.raises(GflabError, match="--split-kind image"):
+        split_config({"dataset": trained}, "jacquard", known_answer_root, split_kind="object")
+    other = split_config({"dataset": trained}, "jacquard", tmp_path, seed=2)
+    assert (other.split, other.seed, other.test_fraction) == ("object", 2, 0.1)
+
+    monkeypatch.setitem(registry._MODELS, CONFIG["model"], FixedGraspModel)
+    ck = save_checkpoint(tmp_path / "trained.pt", FixedGraspModel(), {**CONFIG, "dataset": trained})
+    test = make_dataset(DatasetConfig(kind="jacquard", root=str(known_answer_root), split="image", seed=5,
+                                      test_fraction=0.25)).test
+    expected = [CASES[i][1] for i in test.indices if CASES[i][1] is not None]
+    out = tmp_path / "r.json"
+    r = CliRunner().invoke(app, ["eval", "--weights", str(ck), "--dataset", "jacquard", "--root",
+                                 str(known_answer_root), "--json", str(out)])
+    assert r.exit_code == 0, r.output
+    payload = json.loads(out.read_text())
+    assert (payload["n"], payload["seed"], payload["split_kind"]) == (len(expected), 5, "image")
+    r = CliRunner().invoke(app, ["eval", "--weights", str(ck), "--dataset", "jacquard", "--root",
+                                 str(known_answer_root), "--seed", "1"])
+    assert r.exit_code != 0 and "would test on images it trained on" in str(r.exception)
+
+
+def test_eval_of_a_parameter_free_baseline(known_answer_root: Path, tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from gflab.cli import app
+
+    out = tmp_path / "g.json"
+    r = CliRunner().invoke(app, ["eval", "--model", "center_guess", "--dataset", "jacquard", "--root",
+                                 str(known_answer_root), "--split", "all", "--json", str(out)])
+    assert r.exit_code == 0, r.output
+    assert json.loads(out.read_text())["weights"] == "center_guess"
+    r = CliRunner().invoke(app, ["eval", "--model", "ggcnn", "--dataset", "jacquard", "--root",
+                                 str(known_answer_root)])
+    assert r.exit_code != 0 and "--weights" in str(r.exception)
+
+
 def test_eval_progress_bar_on_stderr(capsys) -> None:
     from gflab.eval import eval_progress, progress_enabled
 

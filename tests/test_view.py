@@ -5,8 +5,6 @@ artefact (``$GFLAB_TEST_ARTIFACTS`` or the test's temp folder)."""
 
 from __future__ import annotations
 
-import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -16,9 +14,9 @@ import pytest
 
 from gflab.errors import GflabError
 from gflab.view import recordings, view, stop
+from tests.browser_util import NO_CHROMIUM, artifact_path, block_external, collect_errors, have_chromium, launch
 
 REPO = Path(__file__).resolve().parents[1]
-CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 
 
 def test_bad_inputs_are_clear_errors(tmp_path):
@@ -39,31 +37,19 @@ def scene01_run(tmp_path_factory):
     return out
 
 
-@pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian's chromium is not installed (make install adds it)")
+@pytest.mark.skipif(not have_chromium(), reason=NO_CHROMIUM)
 def test_recording_renders_in_a_real_browser(scene01_run, tmp_path):
     playwright = pytest.importorskip("playwright.sync_api")
     from rerun.chunk import RrdReader
 
     (entry,) = RrdReader(scene01_run / "run.rrd").recordings()
     proc = view([scene01_run], port=9391, grpc_port=9392, wait=False)
-    errors: list[str] = []
     try:
         with playwright.sync_playwright() as pw:
-            browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=[
-                "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist", "--no-sandbox",
-                "--disable-background-networking", "--disable-component-update", "--no-first-run"])
+            browser = launch(pw)
             page = browser.new_page(viewport={"width": 1280, "height": 800})
-            blocked: list[str] = []
-
-            def route(r):  # answer the viewer's optional internet requests locally (404), pass the rest
-                if not r.request.url.startswith("http://localhost:"):
-                    blocked.append(r.request.url)
-                    r.fulfill(status=404, body="")
-                else:
-                    r.continue_()
-
-            page.route("**/*", route)
-            page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+            blocked = block_external(page)  # the viewer's optional internet requests, answered locally (404)
+            errors = collect_errors(page)
             page.goto("http://localhost:9391/?url=rerun%2Bhttp%3A%2F%2Flocalhost%3A9392%2Fproxy")
             page.wait_for_function("() => window._handle !== undefined", timeout=90_000)
             page.wait_for_function("id => new TextDecoder('latin1').decode(window._handle.viewer_state())"
@@ -71,8 +57,7 @@ def test_recording_renders_in_a_real_browser(scene01_run, tmp_path):
             state = page.evaluate("() => new TextDecoder('latin1').decode(window._handle.viewer_state())")
             page.wait_for_timeout(3000)
             assert not page.evaluate("() => window._handle.has_panicked()")
-            shot = Path(os.environ.get("GFLAB_TEST_ARTIFACTS", tmp_path)) / "gflab_view_scene01.png"
-            shot.parent.mkdir(parents=True, exist_ok=True)
+            shot = artifact_path("gflab_view_scene01.png", tmp_path)
             page.screenshot(path=str(shot))
             browser.close()
     finally:
@@ -83,5 +68,5 @@ def test_recording_renders_in_a_real_browser(scene01_run, tmp_path):
     img = cv2.imread(str(shot))
     assert img is not None and float(np.std(img)) > 10.0  # not a blank page
     # the answered optional requests (fonts, telemetry, examples list) show as failed resources; anything else is real
-    real = [e for e in errors if "Failed to load resource" not in e]
+    real = [e for e in errors if "Failed to load resource" not in e.text]
     assert not real, (real, blocked)

@@ -28,7 +28,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from gflab.data.dataset import GraspDatasetLike
 
 DatasetKind = Literal["jacquard", "cornell", "synth"]
-DepthKind = Literal["perfect", "stereo"]
+DepthKind = Literal["perfect", "stereo", "mixed"]
 SplitKind = Literal["object", "image"]
 SubsetName = Literal["train", "val", "test", "all"]
 
@@ -40,7 +40,8 @@ class DatasetConfig:
     Attributes:
         kind: "jacquard", "cornell" or "synth" (gflab's synthetic data, Jacquard layout).
         root: dataset folder (for "synth", ideally the folder holding ``train/`` and ``test/``).
-        depth: Jacquard/synthetic depth file: "perfect" (rendered) or "stereo" (simulated stereo). Ignored by Cornell.
+        depth: Jacquard/synthetic depth file: "perfect" (rendered), "stereo" (simulated stereo) or "mixed" (either at
+            random per read; for training). Ignored by Cornell.
         split: how the test split is held out: "object" (whole objects) or "image".
         test_fraction: share of objects (object-wise) or images (image-wise) held out for test, in [0, 1).
         seed: split seed; training and evaluation must use the same one.
@@ -127,7 +128,8 @@ def open_dataset(kind: str, root: str | Path, depth: str = "perfect") -> "GraspD
     if kind == "cornell":
         from gflab.data.cornell import CornellDataset
 
-        return CornellDataset(root)
+        zmap = root / "z.txt"  # Cornell's own image -> object map, shipped at the top of the archive
+        return CornellDataset(root, object_map=zmap if zmap.is_file() else None)
     raise GflabError(f"unknown dataset {kind!r}; use jacquard, cornell or synth")
 
 

@@ -30,7 +30,7 @@ from gflab.errors import DatasetError
 from gflab.types import Grasp2D
 
 _GRASPS_RE = re.compile(r"^(\d+)_(.+)_grasps\.txt$")
-DepthKind = Literal["perfect", "stereo"]
+DepthKind = Literal["perfect", "stereo", "mixed"]
 
 
 def read_jacquard_grasps(path: Path) -> list[Grasp2D]:
@@ -58,7 +58,8 @@ class JacquardDataset:
 
     Args:
         root: dataset folder (one sub-folder per object).
-        depth: which depth file to read: ``"perfect"`` (rendered) or ``"stereo"`` (simulated stereo).
+        depth: which depth file to read: ``"perfect"`` (rendered), ``"stereo"`` (simulated stereo) or, for
+            training, ``"mixed"``: either at random on every read (numpy's global RNG, seeded per epoch by training).
         load_mask: read the ``_mask.png`` (``sample.mask`` is None when False or when the file is absent).
 
     Attributes:
@@ -71,8 +72,8 @@ class JacquardDataset:
     """
 
     def __init__(self, root: str | Path, depth: DepthKind = "perfect", load_mask: bool = True) -> None:
-        if depth not in ("perfect", "stereo"):
-            raise ValueError(f"depth must be 'perfect' or 'stereo', got {depth!r}")
+        if depth not in ("perfect", "stereo", "mixed"):
+            raise ValueError(f"depth must be 'perfect', 'stereo' or 'mixed', got {depth!r}")
         self.root = Path(root).expanduser()
         self.depth_kind: DepthKind = depth
         self.load_mask = load_mask
@@ -120,9 +121,10 @@ class JacquardDataset:
         i = int(i) % len(self)
         f = self.files(i)
         rgb = read_rgb(f["rgb"])
-        depth = read_depth_tiff(f[f"{self.depth_kind}_depth"])
+        kind = self.depth_kind if self.depth_kind != "mixed" else ("stereo" if np.random.random() < 0.5 else "perfect")
+        depth = read_depth_tiff(f[f"{kind}_depth"])
         if depth.shape != rgb.shape[:2]:
-            raise DatasetError(f"{f[f'{self.depth_kind}_depth']}: depth shape {depth.shape} differs from "
+            raise DatasetError(f"{f[f'{kind}_depth']}: depth shape {depth.shape} differs from "
                                f"RGB shape {rgb.shape[:2]}")
         mask = None
         if self.load_mask and f["mask"].exists():

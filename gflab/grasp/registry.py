@@ -23,7 +23,7 @@ from torch import nn
 from gflab.errors import GflabError
 
 _MODELS: dict[str, Callable[..., nn.Module]] = {}
-_MODEL_MODULES = ("gflab.grasp.graspformer", "gflab.grasp.ggcnn", "gflab.grasp.grconvnet")
+_MODEL_MODULES = ("gflab.grasp.graspformer", "gflab.grasp.ggcnn", "gflab.grasp.grconvnet", "gflab.grasp.baselines")
 
 
 class UnknownModelError(GflabError, ValueError):

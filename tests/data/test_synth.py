@@ -26,9 +26,9 @@ def _images(root: Path):
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory) -> Path:
-    """A small mixed dataset (test split, 2 views per scene)."""
+    """A small mixed dataset of top-down views (test split, 2 views per scene); workspace views: test_synth_workspace."""
     root = tmp_path_factory.mktemp("synth") / "ds"
-    generate_dataset(root, n_scenes=6, split="test", seed=3, kind="mixed", views=2, progress=False)
+    generate_dataset(root, n_scenes=6, split="test", seed=3, kind="mixed", views=2, progress=False, camera="topdown")
     return root
 
 
@@ -115,7 +115,8 @@ def test_dataset_uses_only_its_split(dataset):
 # ------------------------------------------------------------------------------------- determinism/resume
 def test_same_seed_gives_identical_files(tmp_path, dataset):
     other = tmp_path / "again"
-    generate_dataset(other, n_scenes=2, split="test", seed=3, kind="mixed", views=2, jobs=1, progress=False)
+    generate_dataset(other, n_scenes=2, split="test", seed=3, kind="mixed", views=2, jobs=1, progress=False,
+                     camera="topdown")
     for sid in (scene_id("test", 0), scene_id("test", 1)):
         for f in sorted((other / sid).iterdir()):
             assert f.read_bytes() == (dataset / sid / f.name).read_bytes(), f.name
@@ -209,7 +210,8 @@ def test_box_labels_known_answer():
     assert len(g3) > 20
     closing = np.degrees(np.mod(np.arctan2(g3.axis[:, 1], g3.axis[:, 0]), np.pi))
     off = np.minimum(np.abs(closing - 120), 180 - np.abs(closing - 120))  # vs the box's short axis
-    assert np.all(off <= math.degrees(math.atan(0.5)) / 2 + 1e-6)
+    assert np.all(off <= math.degrees(math.atan(0.5)) + 1e-6)  # inside the friction cone
+    assert off.max() > math.degrees(math.atan(0.5)) / 2  # the whole cone is sampled, not only its middle
     # contact distance along the closing line across the 4 cm side
     np.testing.assert_allclose(g3.width, 0.04 / np.cos(np.radians(off)), atol=1e-4)
     assert np.all(g3.depth >= 0.01 - 1e-9) and np.all(g3.center[:, 2] >= 0.006 - 1e-9)

@@ -34,6 +34,7 @@ from gflab.fileio import atomic_write_json
 from gflab.errors import DatasetError
 
 KINDS = ("single", "clutter", "mixed")
+CAMERAS = ("workspace", "topdown")
 RENDERERS = ("auto", "open3d", "sapien")
 SPLIT_CODE = {"train": 1, "test": 2, "all": 3}
 
@@ -53,6 +54,14 @@ class SynthConfig:
     clutter_objects: tuple[int, int] = (2, 6)
     nthreads: int = 1
     max_open: float | None = None  # None: the robot declaration's stroke
+    camera: str = "workspace"  # "workspace": oblique 35–90°, any azimuth, aimed at the table; "topdown": ≤ 6° tilt
+    p_empty: float = 0.05  # workspace cameras: share of scenes with an empty table (negatives)
+    workspace_objects: tuple[int, int] = (1, 8)
+
+
+def _object_kinds(cfg: SynthConfig) -> tuple[str, ...]:
+    """Catalogue families a dataset draws from (the household shapes came with the workspace cameras)."""
+    return ("rnd", "proc", "home") if cfg.camera == "workspace" else ("rnd", "proc")
 
 
 def scene_id(split: str, index: int) -> str:
@@ -67,7 +76,7 @@ def _scene_rng(cfg: SynthConfig, index: int) -> np.random.Generator:
 def _object_order(cfg: SynthConfig) -> list[str]:
     from .objects import list_objects
 
-    pool = list_objects(cfg.split)
+    pool = list_objects(cfg.split, kinds=_object_kinds(cfg))
     perm = np.random.default_rng(np.random.SeedSequence([int(cfg.seed), SPLIT_CODE[cfg.split], 0x0B1EC7])).permutation(len(pool))
     return [pool[i] for i in perm]
 
@@ -104,6 +113,8 @@ def build_scene_folder(folder: Path, sid: str, index: int, cfg: SynthConfig,
     from . import scene as S
     from .objects import object_source
 
+    if cfg.camera == "workspace":
+        return _build_workspace_scene(folder, sid, index, cfg, objects_order)
     rng = _scene_rng(cfg, index)
     kind = cfg.kind if cfg.kind != "mixed" else ("single" if rng.random() < cfg.p_single else "clutter")
     order = objects_order if objects_order is not None else _object_order(cfg)
@@ -175,6 +186,67 @@ def build_scene_folder(folder: Path, sid: str, index: int, cfg: SynthConfig,
     return summary
 
 
+def _build_workspace_scene(folder: Path, sid: str, index: int, cfg: SynthConfig,
+                           objects_order: list[str] | None = None) -> dict[str, Any]:
+    """A scene as ``gflab grasp`` sees tables: 0–8 objects (touching allowed) spread over a workspace, each view a
+    :func:`~gflab.data.synth.scene.workspace_camera` aimed at a random point of it (objects are not centred and
+    may leave the image). ``kind``: ``single`` = one object, ``clutter`` = 2–8, ``mixed`` = 1–8 uniformly with a
+    share ``p_empty`` of empty tables (no rows: the quality map must stay dark there)."""
+    from . import labels as Lb
+    from . import render as R
+    from . import scene as S
+    from .objects import object_source
+
+    rng = _scene_rng(cfg, index)
+    order = objects_order if objects_order is not None else _object_order(cfg)
+    spec = Lb.LabelGripper.for_robot(cfg.max_open)
+    lo, hi = cfg.workspace_objects
+    if cfg.kind == "single":
+        n_obj = 1
+    elif cfg.kind == "clutter":
+        n_obj = int(rng.integers(max(2, lo), hi + 1))
+    else:
+        n_obj = 0 if rng.random() < cfg.p_empty else int(rng.integers(lo, hi + 1))
+    kind = "empty" if n_obj == 0 else "single" if n_obj == 1 else "clutter"
+    half = float(rng.uniform(0.06, 0.1)) + 0.012 * n_obj  # a crowded table is a bigger one
+    ids_ = [str(x) for x in rng.choice(order, size=n_obj, replace=False)] if n_obj else []
+    gap = float(rng.uniform(0.0, 0.006))  # 0 = touching footprints
+    placed = S.arrange_objects(rng, ids_, (0.0, 0.0), (half, half), gap=gap, scale_range=(0.03, 0.15))
+    base = S.make_table_scene(rng, placed)
+    rs = R.build_raycasting_scene(base)
+    g3 = Lb.scene_grasps(base, rng, spec, rs_world=rs, nthreads=cfg.nthreads) if placed else Lb.Grasps3D.empty()
+    obj_meta = [{"index": k, "id": o.obj_id, "source": object_source(o.obj_id), "scale": round(o.scale, 6),
+                 "appearance": o.appearance.to_json()} for k, o in enumerate(placed)]
+    folder.mkdir(parents=True, exist_ok=True)
+    views: list[dict[str, Any]] = []
+    per_obj = np.bincount(g3.obj, minlength=len(placed)) if len(g3) else np.zeros(len(placed), int)
+    for n in range(cfg.views):
+        sc = base if n == 0 else S.make_table_scene(rng, placed)  # new table texture and light per view
+        aim = rng.uniform(-0.6, 0.6, 2) * half
+        cam = S.workspace_camera(rng, aim, size=cfg.size)
+        r = render_view(sc, cam, rng, cfg.renderer, cfg.noise, rs=rs, nthreads=cfg.nthreads)
+        g2, _ = Lb.project_grasps(g3, cam, spec, ids=r.ids)
+        rows = [g.to_jacquard_row() for g in g2]
+        stereo = R.stereo_noise(r.depth, rng, cam.intrinsics.fx) if cfg.noise else r.depth.copy()
+        _write_view(folder, n, sid, r.rgb, r.depth, stereo, r.ids, rows)
+        views.append({
+            "N": n, "camera": cam.to_json(), "rows": len(rows),
+            "objects": [{"index": k, "id": o.obj_id, "scale": round(o.scale, 6),
+                         "T_world_object": o.T_world_object.round(6).tolist(), "stable_pose": o.stable_pose,
+                         "grasps_3d": int(per_obj[k])} for k, o in enumerate(placed)],
+            "plane_pattern": sc.plane_pattern, "light_direction": sc.lighting.direction.round(4).tolist(),
+        })
+    summary = {
+        "scene_id": sid, "index": index, "kind": kind, "split": cfg.split, "seed": cfg.seed,
+        "renderer": cfg.renderer, "size": cfg.size, "noise": cfg.noise, "camera": "workspace",
+        "world_frame": "z up, table top z = 0; cameras OpenCV, T_world_camera maps camera to world",
+        "depth": "camera z-depth in metres (float32 TIFF); stereo: 0 = invalid",
+        "gripper": asdict(spec), "objects": obj_meta, "views": views,
+    }
+    atomic_write_json(folder / "scene.json", summary, indent=1)
+    return summary
+
+
 def _short(summary: dict[str, Any]) -> dict[str, Any]:
     views = summary["views"]
     return {"kind": summary["kind"], "objects": [o["id"] for o in summary["objects"]],
@@ -212,7 +284,8 @@ def _init_worker() -> None:
 
 def generate_dataset(out: Path, n_scenes: int, split: str, seed: int, jobs: int = 1, kind: str = "mixed",
                      size: int = 224, renderer: str = "auto", noise: bool = True, views: int = 1,
-                     progress: bool | None = None, max_open: float | None = None) -> None:
+                     progress: bool | None = None, max_open: float | None = None, camera: str = "workspace",
+                     shard: tuple[int, int] | None = None) -> None:
     """Generate (or complete) a labelled synthetic dataset in the Jacquard layout (see module docstring).
 
     Args:
@@ -221,13 +294,20 @@ def generate_dataset(out: Path, n_scenes: int, split: str, seed: int, jobs: int 
         split: object split, ``train`` or ``test`` (objects of the other split never appear) or ``all``.
         seed: dataset seed (the object split itself is fixed and does not depend on it).
         jobs: worker processes.
-        kind: ``single`` (one object per scene), ``clutter`` (2–6 objects) or ``mixed`` (60 % single).
+        kind: ``single`` (one object per scene), ``clutter`` (several) or ``mixed`` (workspace cameras: 1–8
+            objects uniformly and 5 % empty tables; top-down cameras: 60 % single, else 2–6).
         size: square image size, pixels.
         renderer: ``auto`` (= open3d), ``open3d`` (ray casting) or ``sapien`` (needs Vulkan).
         noise: stereo-like noise and holes in ``*_stereo_depth.tiff`` and sensor noise in the RGB.
         views: images per scene folder.
         max_open: gripper stroke the labels assume, metres; None (default): the robot declaration's (0.066 m for
             the RM65-B's gripper). The shipped weights were trained with 0.085 m (a generic parallel-jaw gripper).
+        camera: ``workspace`` (default: oblique to top-down, 35–90° elevation, any azimuth, aimed at the table,
+            the view of the run-time tiles) or ``topdown`` (the older Jacquard-like views, tilt ≤ 6°, centred).
+        shard: ``(K, N)``: make only the K-th (1-based) of N disjoint parts (scenes ``i`` with ``i % N == K - 1``),
+            byte-identical to those scenes of the unsharded dataset; the part's manifest is
+            ``manifest-shard-K-of-N.json``. Shards may share ``out`` or live in sub-folders of one root: the
+            loaders read every scene folder under the root.
         progress: show a rich progress bar (default: when stderr is a terminal and ``GFLAB_NO_PROGRESS``
             is unset).
 
@@ -253,16 +333,22 @@ def generate_dataset(out: Path, n_scenes: int, split: str, seed: int, jobs: int 
         if not sapien_available():
             raise DatasetError("renderer sapien needs a Vulkan device (mesa-vulkan-drivers >= 25); use open3d")
     renderer = "open3d" if renderer == "auto" else renderer
+    if camera not in CAMERAS:
+        raise DatasetError(f"camera {camera!r}: use workspace or topdown")
+    if shard is not None and not (len(shard) == 2 and 1 <= shard[0] <= shard[1]):
+        raise DatasetError(f"shard {shard!r}: use K/N with 1 <= K <= N")
     if max_open is not None and not 0.01 <= max_open <= 0.3:
         raise DatasetError(f"max_open={max_open} m: use a gripper stroke between 0.01 and 0.3 m")
     cfg = SynthConfig(split=split, seed=int(seed), kind=kind, size=int(size), renderer=renderer, noise=bool(noise),
-                      views=int(views), max_open=None if max_open is None else float(max_open))
+                      views=int(views), max_open=None if max_open is None else float(max_open), camera=camera)
     out.mkdir(parents=True, exist_ok=True)
     options = {"split": cfg.split, "seed": cfg.seed, "kind": cfg.kind, "size": cfg.size, "renderer": cfg.renderer,
                "noise": cfg.noise, "views": cfg.views}
     if cfg.max_open is not None:  # recorded only when it overrides the robot's stroke (older manifests lack it)
         options["max_open"] = cfg.max_open
-    man_path = out / "manifest.json"
+    if cfg.camera != "topdown":  # older (top-down) manifests lack it
+        options["camera"] = cfg.camera
+    man_path = out / ("manifest.json" if shard is None else f"manifest-shard-{shard[0]}-of-{shard[1]}.json")
     old: dict[str, Any] = {}
     if man_path.exists():
         try:
@@ -277,7 +363,8 @@ def generate_dataset(out: Path, n_scenes: int, split: str, seed: int, jobs: int 
 
     summaries: dict[str, dict[str, Any]] = {}
     todo = []
-    for i in range(n_scenes):
+    indices = range(n_scenes) if shard is None else range(shard[0] - 1, n_scenes, shard[1])
+    for i in indices:
         sid = scene_id(split, i)
         sj = out / sid / "scene.json"
         if sj.is_file():
@@ -310,7 +397,7 @@ def generate_dataset(out: Path, n_scenes: int, split: str, seed: int, jobs: int 
                 pool.close()
                 pool.join()
 
-    _write_manifest(out, options, summaries, n_scenes)
+    _write_manifest(man_path, options, summaries, len(indices), shard)
 
 
 def _consume(it, total: int, progress: bool, label: str) -> None:
@@ -327,7 +414,8 @@ def _consume(it, total: int, progress: bool, label: str) -> None:
             bar.advance(task)
 
 
-def _write_manifest(out: Path, options: dict[str, Any], summaries: dict[str, dict[str, Any]], n_scenes: int) -> None:
+def _write_manifest(path: Path, options: dict[str, Any], summaries: dict[str, dict[str, Any]], n_scenes: int,
+                    shard: tuple[int, int] | None = None) -> None:
     from .objects import list_objects
 
     ids = sorted(summaries)
@@ -344,12 +432,16 @@ def _write_manifest(out: Path, options: dict[str, Any], summaries: dict[str, dic
                    "single": sum(1 for s in summaries.values() if s["kind"] == "single"),
                    "clutter": sum(1 for s in summaries.values() if s["kind"] == "clutter"),
                    "objects_used": len(objs_used),
-                   "objects_in_split": len(list_objects(options["split"])),
+                   "empty": sum(1 for s in summaries.values() if s["kind"] == "empty"),
+                   "objects_in_split": len(list_objects(options["split"], kinds=_object_kinds(
+                       SynthConfig(camera=options.get("camera", "topdown"))))),
                    "fraction_objects_with_grasps": (n_obj_grasp / n_obj_views) if n_obj_views else 0.0},
         "objects_used": objs_used,
         "scenes": {k: summaries[k] for k in ids},
     }
-    atomic_write_json(out / "manifest.json", manifest, indent=1)
+    if shard is not None:
+        manifest["shard"] = {"k": shard[0], "n": shard[1], "rule": "scenes i with i % n == k - 1"}
+    atomic_write_json(path, manifest, indent=1)
 
 
 def read_grasps_txt(path: Path) -> list:

@@ -170,7 +170,7 @@ def antipodal_grasps(scene: TableScene, k: int, rng: np.random.Generator, spec: 
     if len(pts) == 0:
         return Grasps3D.empty()
     d = -nrm[:, :2] / np.linalg.norm(nrm[:, :2], axis=1, keepdims=True)
-    yaw = rng.uniform(-0.5, 0.5, len(pts)) * spec.cone_half_angle
+    yaw = rng.uniform(-1.0, 1.0, len(pts)) * spec.cone_half_angle  # the whole friction cone
     c, s = np.cos(yaw), np.sin(yaw)
     d = np.stack([c * d[:, 0] - s * d[:, 1], s * d[:, 0] + c * d[:, 1], np.zeros(len(pts))], 1)
 

@@ -6,6 +6,8 @@ Object ids:
   generated blobs shipped inside the ``pybullet`` wheel).
 - ``proc-NNN`` (NNN = 000..499): procedural shapes made with trimesh from a seed derived from NNN alone
   (boxes, cylinders, capsules, ellipsoids, spheres, L/T/U/cross extrusions, rings, prisms, tori).
+- ``home-NNN`` (NNN = 000..299): procedural members of the families real tabletops hold (cans, bottles, bowls,
+  plates, mugs with handles, cups, packages, tools with a handle and a head), revolved or assembled with trimesh.
 
 Split (fixed, independent of any dataset seed): an id whose number ends in 0 is ``test``, every other id
 is ``train``. So no object appears in both splits.
@@ -26,10 +28,14 @@ from gflab.errors import DatasetError
 
 N_RANDOM_URDFS = 1000
 N_PROCEDURAL = 500
+N_HOUSEHOLD = 300
 # pybullet_data meshes that cannot be used (rnd-168's OBJ has only NaN vertices); found by loading all of them
 BROKEN = frozenset({"rnd-168"})
 PROC_KINDS = ("box", "cylinder", "capsule", "ellipsoid", "sphere", "L", "T", "U", "cross", "ring", "prism",
               "torus")
+HOME_KINDS = ("can", "bottle", "bowl", "plate", "mug", "cup", "package", "tool")
+#: id prefixes of the catalogue, and how many ids each has
+CATALOGUE = {"rnd": N_RANDOM_URDFS, "proc": N_PROCEDURAL, "home": N_HOUSEHOLD}
 
 
 def pybullet_data_dir() -> Path:
@@ -83,10 +89,9 @@ def list_objects(split: str, kinds: tuple[str, ...] = ("rnd", "proc")) -> list[s
     if split not in ("train", "test", "all"):
         raise DatasetError(f"unknown object split {split!r}: use train, test or all")
     ids: list[str] = []
-    if "rnd" in kinds:
-        ids += [f"rnd-{i:03d}" for i in range(N_RANDOM_URDFS)]
-    if "proc" in kinds:
-        ids += [f"proc-{i:03d}" for i in range(N_PROCEDURAL)]
+    for prefix, n in CATALOGUE.items():
+        if prefix in kinds:
+            ids += [f"{prefix}-{i:03d}" for i in range(n)]
     return sorted(i for i in ids if (split == "all" or object_split(i) == split) and i not in BROKEN)
 
 
@@ -97,6 +102,8 @@ def object_source(obj_id: str) -> str:
     kind, num = _parse_id(obj_id)
     if kind == "rnd":
         return f"pybullet_data/random_urdfs/{num:03d}/{num:03d}.obj"
+    if kind == "home":
+        return f"household:{household_kind(num)}:seed={num}"
     return f"procedural:{procedural_kind(num)}:seed={num}"
 
 
@@ -106,9 +113,10 @@ def _parse_id(obj_id: str) -> tuple[str, int]:
         num = int(num_s)
     except ValueError:
         raise DatasetError(f"bad synthetic object id {obj_id!r}: expected rnd-NNN or proc-NNN") from None
-    if kind == "rnd" and 0 <= num < N_RANDOM_URDFS or kind == "proc" and 0 <= num < N_PROCEDURAL:
+    if kind in CATALOGUE and 0 <= num < CATALOGUE[kind]:
         return kind, num
-    raise DatasetError(f"bad synthetic object id {obj_id!r}: expected rnd-000..999 or proc-000..{N_PROCEDURAL - 1}")
+    raise DatasetError(f"bad synthetic object id {obj_id!r}: expected rnd-000..999, proc-000..{N_PROCEDURAL - 1} "
+                       f"or home-000..{N_HOUSEHOLD - 1}")
 
 
 def procedural_kind(num: int) -> str:
@@ -116,7 +124,11 @@ def procedural_kind(num: int) -> str:
     return PROC_KINDS[(num // 10 * 7 + num) % len(PROC_KINDS)]
 
 
-@functools.lru_cache(maxsize=2048)
+def household_kind(num: int) -> str:
+    """Family of ``home-<num>`` (round-robin over :data:`HOME_KINDS`, every family in both splits)."""
+    return HOME_KINDS[(num // 10 * 3 + num) % len(HOME_KINDS)]
+
+
 @functools.lru_cache(maxsize=256)
 def _load_file(path: str):
     import trimesh
@@ -144,6 +156,8 @@ def _load_normalised(obj_id: str):
         if not path.is_file():
             raise DatasetError(f"{path}: pybullet_data mesh missing")
         mesh = trimesh.load(path, force="mesh", process=True)
+    elif kind == "home":
+        mesh = _household_mesh(num)
     else:
         mesh = _procedural_mesh(num)
     if len(mesh.faces) == 0 or not np.all(np.isfinite(mesh.vertices)):
@@ -355,3 +369,57 @@ def _procedural_mesh(num: int):
         return trimesh.creation.torus(major_radius=0.35, minor_radius=u(0.1, 0.17), major_sections=24,
                                       minor_sections=10)
     raise AssertionError(kind)  # pragma: no cover
+
+
+def _revolve(profile: list[tuple[float, float]], sections: int = 32):
+    """Solid of revolution about z of a closed (radius, z) profile, listed counter-clockwise (watertight)."""
+    import trimesh
+
+    return trimesh.creation.revolve(np.asarray(profile, float), sections=sections)
+
+
+def _household_mesh(num: int):
+    """A member of a household family (unit-less; normalised by the caller), seeded by ``num`` alone."""
+    import trimesh
+
+    rng = np.random.default_rng([0x40A5E, num])
+    kind = household_kind(num)
+    u = lambda lo, hi: float(rng.uniform(lo, hi))  # noqa: E731
+    if kind == "can":
+        r, h = u(0.25, 0.45), 1.0
+        return _revolve([(0, 0), (r * 0.92, 0), (r, 0.03), (r, h - 0.03), (r * 0.9, h), (0, h)])
+    if kind == "bottle":
+        r, h = u(0.14, 0.22), 1.0
+        neck, z_sh = r * u(0.3, 0.5), u(0.5, 0.7)
+        return _revolve([(0, 0), (r, 0), (r, z_sh), (neck, z_sh + u(0.12, 0.2)), (neck, h), (0, h)])
+    if kind in ("bowl", "cup", "mug"):
+        if kind == "bowl":
+            r_top, r_bot, h, t = 1.0, u(0.45, 0.6), u(0.35, 0.55), u(0.03, 0.05)
+        else:
+            r_top, h, t = u(0.35, 0.5), 1.0, u(0.04, 0.07)
+            r_bot = r_top * u(0.75, 1.0)
+        prof = [(0, 0), (r_bot, 0), (r_top, h), (r_top - t, h), (r_bot - t, t), (0, t)]
+        body = _revolve(prof, sections=40)
+        if kind != "mug":
+            return body
+        # a handle: a half torus on the side, its ends inside the wall
+        R_h, r_h = h * u(0.22, 0.3), t * u(0.8, 1.2)
+        handle = trimesh.creation.torus(major_radius=R_h, minor_radius=r_h, major_sections=20, minor_sections=8)
+        handle.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))
+        r_mid = (r_top + r_bot) / 2
+        handle.apply_translation([r_mid + R_h * 0.55, 0.0, h * 0.5])
+        return trimesh.util.concatenate([body, handle])
+    if kind == "plate":
+        r, h, t = 1.0, u(0.06, 0.12), u(0.02, 0.035)
+        r_in = r * u(0.55, 0.7)
+        return _revolve([(0, 0), (r_in, 0), (r, h), (r - t, h + 0.005), (r_in, t), (0, t)], sections=48)
+    if kind == "package":
+        return trimesh.creation.box(extents=[1.0, u(0.3, 0.8), u(0.1, 0.6)])
+    # tool: a cylindrical handle and a box head (hammer, spatula, brush-like)
+    L, r = 1.0, u(0.04, 0.08)
+    handle = trimesh.creation.cylinder(radius=r, height=L * u(0.6, 0.75), sections=16)
+    handle.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0]))
+    hl = float(handle.extents[0])
+    head = trimesh.creation.box(extents=[L - hl, u(0.12, 0.35), u(0.06, 0.2)])
+    head.apply_translation([hl / 2 + (L - hl) / 2 - 0.01, 0.0, 0.0])
+    return trimesh.util.concatenate([handle, head])

@@ -366,6 +366,34 @@ def topdown_camera(rng: np.random.Generator, target: np.ndarray, size: int = 224
     return Camera(CameraIntrinsics(size, size, f, f, c, c), T)
 
 
+def workspace_camera(rng: np.random.Generator, aim_xy: np.ndarray, size: int = 224,
+                     elevation_deg: tuple[float, float] = (35.0, 90.0), distance: tuple[float, float] = (0.4, 0.9),
+                     view_width: tuple[float, float] = (0.28, 0.45)) -> Camera:
+    """A square camera as the run-time ``tiles`` crops see the table: oblique or top-down, any azimuth.
+
+    The camera sits ``distance`` m from the aim point (``aim_xy`` on the table, world xy), at an elevation
+    sampled uniformly in ``elevation_deg`` over the table plane (90 = straight down) and an azimuth uniform over
+    360°, with the image's up direction pointing away from the camera's foot (as a real camera on a stand) and a
+    small random roll. The focal length makes the image ``view_width`` m wide at the aim point, the metric
+    scale of a 0.35 m tile of a 640×480 capture resized to 224 px.
+    """
+    d = float(rng.uniform(*distance))
+    el = math.radians(rng.uniform(*elevation_deg))
+    az = rng.uniform(0, 2 * np.pi)
+    w = float(rng.uniform(*view_width))
+    aim = np.array([float(aim_xy[0]), float(aim_xy[1]), 0.0])
+    eye = aim + d * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+    away = -np.array([math.cos(az), math.sin(az), 0.0])  # from the camera's foot towards the aim point
+    roll = math.radians(rng.uniform(-10.0, 10.0))
+    if el > math.radians(88.0):  # straight down: any roll
+        roll = rng.uniform(0, 2 * np.pi)
+    up = math.cos(roll) * away + math.sin(roll) * np.array([-away[1], away[0], 0.0]) + np.array([0.0, 0.0, 1e-3])
+    T = look_at(eye, aim, up)
+    f = size * d / w
+    c = (size - 1) / 2.0
+    return Camera(CameraIntrinsics(size, size, f, f, c, c), T)
+
+
 def oblique_camera(rng: np.random.Generator, target: np.ndarray, distance: tuple[float, float] = (0.5, 0.7),
                    elevation_deg: tuple[float, float] = (40.0, 65.0), azimuth_deg: tuple[float, float] = (-70, 70),
                    width: int = 640, height: int = 480, fx: float = 615.0, fy: float = 615.0) -> Camera:
