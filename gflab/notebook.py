@@ -587,7 +587,11 @@ def make_run(det: DetectResult, outcome: PlanOutcome, replay: ReplayResult | Non
 def recording_viewer(rrd: str | Path, height: int = 640):
     """A Rerun viewer widget (rerun-notebook) showing the recording ``rrd`` with the blueprint saved in it; its
     assets come from the installed package (``RERUN_NOTEBOOK_ASSET=inline``), not from the internet."""
-    from rerun_notebook import Viewer
+    import contextlib
+    import io
+
+    with contextlib.redirect_stdout(io.StringIO()):  # its import prints "Loading inline widget ..." into the cell
+        from rerun_notebook import Viewer
 
     v = Viewer(width="auto", height=int(height))
     v.send_rrd(Path(rrd).read_bytes())

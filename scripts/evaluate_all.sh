@@ -1,19 +1,27 @@
 #!/usr/bin/env bash
-# Evaluates the three trained detectors on the same untouched data (MODEL_CARD.md's table):
-#   synthetic object-wise test (data/synth/test: objects never in train), synthetic image-wise test (held-out
-#   scenes of data/synth/train, never trained on), and the real Jacquard samples (never trained or tuned on).
+# Evaluates detectors and the two parameter-free floors on the same untouched data (MODEL_CARD.md's table):
+#   workspace test: data/synth_ws/test (oblique to top-down views, 0-8 objects, objects never trained on; stereo
+#                   depth, the deployed sensor)
+#   top-down test:  data/synth/test (the older near-top-down views, perfect depth)
+#   Jacquard samples (never trained or tuned on), perfect and stereo depth.
+# CONTENDERS: checkpoints (files) and baseline names; results go to $OUTDIR/<name>/eval_*.json.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 G=.venv/bin/gflab
-DATA=${DATA:-data/synth}
-RUNS=${RUNS:-runs/ship}
+WS=${WS:-data/synth_ws/test}
+TD=${TD:-data/synth/test}
 JAC=${JAC:-../shared/data/jacquard_samples}
-for m in ${MODELS:-graspformer_s ggcnn grconvnet}; do
-  w="$RUNS/$m/best.pt"
-  $G eval --weights "$w" --dataset synth --root "$DATA" --split test --split-kind object --json "$RUNS/$m/eval_synth_object.json"
-  $G eval --weights "$w" --dataset synth --root "$DATA" --split test --split-kind image --json "$RUNS/$m/eval_synth_image.json"
+OUTDIR=${OUTDIR:-runs/eval}
+export GFLAB_NO_PROGRESS=1
+for c in ${CONTENDERS:-center_guess geometric gflab/weights/graspformer_synth.pt}; do
+  if [ -f "$c" ]; then sel=(--weights "$c"); name=$(echo "${c%.pt}" | tr '/' '_'); else sel=(--model "$c"); name=$c; fi
+  d="$OUTDIR/$name"
+  mkdir -p "$d"
+  [ -d "$WS" ] && $G eval "${sel[@]}" --dataset synth --root "$WS" --split all --depth stereo --json "$d/eval_workspace.json"
+  [ -d "$TD" ] && $G eval "${sel[@]}" --dataset synth --root "$TD" --split all --json "$d/eval_topdown.json"
   if [ -d "$JAC" ]; then
-    $G eval --weights "$w" --dataset jacquard --root "$JAC" --split all --json "$RUNS/$m/eval_jacquard_samples.json" \
-      --save-overlays "$RUNS/$m/overlays_jacquard"
+    for depth in perfect stereo; do
+      $G eval "${sel[@]}" --dataset jacquard --root "$JAC" --split all --depth $depth --json "$d/eval_jacquard_$depth.json"
+    done
   fi
 done

@@ -1,17 +1,22 @@
 #!/usr/bin/env python
-"""Print MODEL_CARD.md's comparison table (markdown) from the evaluation and benchmark JSON files.
+"""Print MODEL_CARD.md's comparison table (markdown) from the JSON files of scripts/evaluate_all.sh.
 
-    .venv/bin/python scripts/model_card_table.py --runs runs/ship --bench runs/ship/bench_models.json
+    .venv/bin/python scripts/model_card_table.py --evals runs/eval [--bench runs/eval/bench_models.json]
+
+One row per sub-folder of ``--evals`` (a contender: a checkpoint or a parameter-free baseline), the floors first.
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 from pathlib import Path
 
-NAMES = {"graspformer_s": "GraspFormer-S", "ggcnn": "GG-CNN", "grconvnet": "GR-ConvNet", "graspformer": "GraspFormer"}
+COLUMNS = (("eval_workspace.json", "workspace test (unseen objects, stereo depth)"),
+           ("eval_topdown.json", "top-down test (unseen objects)"),
+           ("eval_jacquard_perfect.json", "Jacquard samples, perfect depth"),
+           ("eval_jacquard_stereo.json", "Jacquard samples, stereo depth"))
+FLOORS = ("center_guess", "geometric")
 
 
 def _acc(p: Path) -> str:
@@ -23,24 +28,15 @@ def _acc(p: Path) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--runs", type=Path, default=Path("runs/ship"))
-    ap.add_argument("--bench", type=Path, default=Path("runs/ship/bench_models.json"))
-    ap.add_argument("--models", default="graspformer_s,ggcnn,grconvnet")
+    ap.add_argument("--evals", type=Path, default=Path("runs/eval"))
     a = ap.parse_args()
-    bench = json.loads(a.bench.read_text())["models"] if a.bench.exists() else {}
-    print("| model | synthetic object-wise test | synthetic image-wise test | Jacquard samples (13, never trained on) "
-          "| params | GFLOPs (224²) | CPU latency (ms, batch 1) | epochs / images seen | best val acc |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for m in a.models.split(","):
-        r = a.runs / m
-        rows = list(csv.DictReader((r / "metrics.csv").open())) if (r / "metrics.csv").exists() else []
-        bs = json.loads((r / "config.json").read_text())["train"]["batch_size"] if (r / "config.json").exists() else 0
-        seen = sum(int(x["batches"]) for x in rows) * bs
-        best = max((float(x["val_acc"]) for x in rows), default=float("nan"))
-        b = bench.get(m, {})
-        print(f"| {NAMES.get(m, m)} | {_acc(r / 'eval_synth_object.json')} | {_acc(r / 'eval_synth_image.json')} | "
-              f"{_acc(r / 'eval_jacquard_samples.json')} | {b.get('params', '—'):,} | {b.get('gflops', float('nan')):.2f} | "
-              f"{b.get('latency_ms', float('nan')):.1f} | {len(rows)} / {seen:,} | {100 * best:.1f} % |")
+    rows = sorted((p for p in a.evals.iterdir() if p.is_dir()),
+                  key=lambda p: (FLOORS.index(p.name) if p.name in FLOORS else len(FLOORS), p.name))
+    print("| contender | " + " | ".join(c for _, c in COLUMNS) + " |")
+    print("|---" * (len(COLUMNS) + 1) + "|")
+    for r in rows:
+        name = r.name + (" (floor)" if r.name in FLOORS else "")
+        print(f"| {name} | " + " | ".join(_acc(r / f) for f, _ in COLUMNS) + " |")
 
 
 if __name__ == "__main__":

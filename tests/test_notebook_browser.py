@@ -30,6 +30,7 @@ import subprocess
 import sys
 import time
 import urllib.request
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -57,10 +58,21 @@ def _api(base: str, token: str, path: str, method: str = "GET"):
     return json.loads(body) if body else None
 
 
+@dataclass(frozen=True)
+class Lab:
+    base: str  # http://127.0.0.1:PORT
+    token: str
+    out: Path  # $GFLAB_NOTEBOOK_OUT: where the notebook writes its recording
+    log: Path  # the server's output
+    started: float  # time.perf_counter() when the fixture began
+
+
 @pytest.fixture
 def lab(tmp_path):
-    """A JupyterLab server on a free localhost port serving a copy of the notebook; yields (base URL, token, folder
-    the notebook writes its recording to, server log). Nothing of the user's Jupyter settings is read or written."""
+    """A JupyterLab server on a free localhost port serving a copy of the notebook. Nothing of the user's Jupyter
+    settings is read or written: config, data and runtime dirs are temp folders."""
+    started = time.perf_counter()
+    pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install -e '.[dev]')")
     pytest.importorskip("jupyterlab", reason="jupyterlab is not installed (pip install -e '.[dev]')")
     pytest.importorskip("ipykernel")
     from gflab.weights import DEFAULT_WEIGHTS, WEIGHTS_DIR
@@ -68,7 +80,8 @@ def lab(tmp_path):
     assert (WEIGHTS_DIR / DEFAULT_WEIGHTS).exists(), "the shipped weights are part of the repository"
     root, out = tmp_path / "root", tmp_path / "out"
     cfg, data, runtime, jpath = (tmp_path / d for d in ("config", "data", "runtime", "jupyter_path"))
-    for d in (root, out, cfg / "labconfig", data, runtime, jpath / "kernels" / "python3"):
+    tracker = cfg / "lab" / "user-settings" / "@jupyterlab" / "notebook-extension"
+    for d in (root, out, cfg / "labconfig", tracker, data, runtime, jpath / "kernels" / "python3"):
         d.mkdir(parents=True)
     shutil.copy(NOTEBOOK, root / NOTEBOOK.name)  # the repository's notebook is never opened, so never saved
     # a kernelspec for THIS interpreter, found first through JUPYTER_PATH (the notebook asks for "python3")
@@ -78,6 +91,8 @@ def lab(tmp_path):
     # the announcements plugin (news feed, update checks) is not loaded at all
     (cfg / "labconfig" / "page_config.json").write_text(json.dumps(
         {"disabledExtensions": {"@jupyterlab/apputils-extension:announcements": True}}))
+    # every cell attached to the page whatever this JupyterLab's default windowing mode, so the test sees them all
+    (tracker / "tracker.jupyterlab-settings").write_text(json.dumps({"windowingMode": "none"}))
     env = {k: v for k, v in os.environ.items() if k != "GFLAB_WEIGHTS"}  # the shipped weights, as a user gets them
     env.update({"JUPYTER_CONFIG_DIR": str(cfg), "JUPYTER_DATA_DIR": str(data), "JUPYTER_RUNTIME_DIR": str(runtime),
                 "JUPYTER_PATH": str(jpath), "JUPYTER_PLATFORM_DIRS": "1", "IPYTHONDIR": str(tmp_path / "ipython"),
@@ -106,7 +121,7 @@ def lab(tmp_path):
                 if proc.poll() is not None or time.monotonic() > deadline:
                     pytest.fail(f"JupyterLab did not start:\n{log.read_text()[-3000:]}")
                 time.sleep(0.5)
-        yield base, token, out, log
+        yield Lab(base, token, out, log, started)
     finally:
         try:  # shuts the kernels down, then the server
             _api(base, token, "/api/shutdown", method="POST")
@@ -120,6 +135,8 @@ def lab(tmp_path):
             except subprocess.TimeoutExpired:
                 os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait()
+        print(f"\n[test_notebook_browser] wall time {time.perf_counter() - started:.1f} s "
+              "(server start to shutdown)")
 
 
 def _viewer_events(payload: str | bytes) -> list[dict]:
@@ -145,24 +162,29 @@ def _viewer_events(payload: str | bytes) -> list[dict]:
     return [event] if isinstance(event, dict) and "type" in event else []
 
 
-# all code cells have an execution count and the kernel is idle (the status bar names the kernel, so it is ours)
-_ALL_RAN = """([kernel]) => {
+_PROMPTS = "() => [...document.querySelectorAll('.jp-Notebook .jp-CodeCell .jp-InputPrompt')].map(e => e.textContent.trim())"
+
+# the kernel is idle (the status bar names the kernel, so it is ours) and either all code cells have an execution
+# count, or a cell failed (Run All then stops: the cells after it never run)
+_RUN_ENDED = """([kernel]) => {
     const prompts = [...document.querySelectorAll('.jp-Notebook .jp-CodeCell .jp-InputPrompt')]
         .map(e => e.textContent.trim());
     const idle = [...document.querySelectorAll('.jp-StatusBar-Widget')]
         .some(e => e.innerText.includes(kernel + ' | Idle'));
-    return prompts.length > 0 && prompts.every(t => /^\\[\\d+\\]:$/.test(t)) && idle;
+    const failed = [...document.querySelectorAll('.jp-Notebook .jp-OutputArea-output')]
+        .some(e => e.innerText.includes('Traceback'));
+    return idle && (failed || (prompts.length > 0 && prompts.every(t => /^\\[\\d+\\]:$/.test(t))));
 }"""
 
 
 @pytest.mark.skipif(not have_chromium(), reason=NO_CHROMIUM)
 def test_notebook_runs_in_jupyterlab(lab, tmp_path):
-    playwright = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
     import cv2
+    from playwright import sync_api as playwright
     from rerun.chunk import RrdReader
 
-    t0 = time.perf_counter()
-    base, token, out, log = lab
+    t0 = lab.started
+    base, token, out = lab.base, lab.token, lab.out
     t_server = time.perf_counter() - t0
     events: list[dict] = []
     with playwright.sync_playwright() as pw:
@@ -182,7 +204,7 @@ def test_notebook_runs_in_jupyterlab(lab, tmp_path):
             # Run → Run All Cells
             page.locator(".lm-MenuBar-item", has_text=re.compile(r"^Run$")).click()
             page.locator(".lm-Menu-item:has(.lm-Menu-itemLabel:text-is('Run All Cells'))").click()
-            page.wait_for_function(_ALL_RAN, arg=[KERNEL_NAME], timeout=RUN_TIMEOUT_MS, polling=1000)
+            page.wait_for_function(_RUN_ENDED, arg=[KERNEL_NAME], timeout=RUN_TIMEOUT_MS, polling=1000)
             t_run = time.perf_counter() - t0
 
             # no error output, no widget that failed to display
@@ -190,6 +212,8 @@ def test_notebook_runs_in_jupyterlab(lab, tmp_path):
             stderr = page.locator('.jp-OutputArea-output[data-mime-type="application/vnd.jupyter.stderr"]')
             bad = [t for t in texts + stderr.all_inner_texts() if re.search(r"Traceback|\w*Error\b", t)]
             assert not bad, bad
+            prompts = page.evaluate(_PROMPTS)
+            assert len(prompts) == n_code and all(re.fullmatch(r"\[\d+\]:", p) for p in prompts), prompts
             notebook_text = page.locator(".jp-Notebook").inner_text()
             assert "Error displaying widget" not in notebook_text
             rrd = out / "inspect_scene.rrd"
@@ -231,7 +255,7 @@ def test_notebook_runs_in_jupyterlab(lab, tmp_path):
 
             # the Inspector's button: plan + replay in the kernel, result and plot shown, that run in the viewer
             page.get_by_role("button", name=PLAN_BUTTON).click()
-            info = page.locator(".widget-html pre", has_text="replay: ")
+            info = page.locator(".widget-html pre", has_text=re.compile(r"replay: |^error:"))
             info.wait_for(timeout=RUN_TIMEOUT_MS)
             result = info.inner_text()
             assert "error:" not in result and "plan for candidate #" in result, result
@@ -240,19 +264,25 @@ def test_notebook_runs_in_jupyterlab(lab, tmp_path):
                     "() => [...document.querySelectorAll('.jp-Notebook img.widget-image')]"
                     ".every(e => getComputedStyle(e).display !== 'none' && e.complete && e.naturalWidth > 0)",
                     timeout=30_000)
+                def pressed_run_opened():
+                    return [e for e in events if e.get("type") == "recording_open"
+                            and e.get("recording_id") != entry.recording_id]
+
                 deadline = time.monotonic() + 120
-                while len([e for e in events if e.get("type") == "recording_open"]) < 2 \
-                        and time.monotonic() < deadline:
+                while not pressed_run_opened() and time.monotonic() < deadline:
                     page.wait_for_timeout(500)
-                opened = [e for e in events if e.get("type") == "recording_open"]
-                assert len(opened) >= 2 and opened[1]["recording_id"] != entry.recording_id, opened
+                assert pressed_run_opened(), f"the pressed run's recording never opened (events: {events})"
             t_press = time.perf_counter() - t0
             page.wait_for_timeout(2000)
 
-            # the whole notebook in one picture: a viewport as tall as the notebook, scrolled to the top
-            height = page.evaluate("() => document.querySelector('.jp-WindowedPanel-outer').scrollHeight")
+            # the whole notebook in one picture: a viewport as tall as the notebook's cells, scrolled to the top
+            height = page.evaluate("""() => {
+                const outer = document.querySelector('.jp-WindowedPanel-outer');
+                const cells = outer.querySelectorAll('.jp-Cell');
+                return cells[cells.length - 1].getBoundingClientRect().bottom - outer.getBoundingClientRect().top
+                    + outer.scrollTop; }""")
             page.evaluate("() => document.querySelector('.jp-WindowedPanel-outer').scrollTo(0, 0)")
-            page.set_viewport_size({"width": 1280, "height": min(int(height) + 160, 16000)})
+            page.set_viewport_size({"width": 1280, "height": min(int(height) + 180, 16000)})
             page.wait_for_timeout(2000)
             shot = artifact_path("gflab_notebook_lab.png", tmp_path)
             page.screenshot(path=str(shot))
@@ -263,9 +293,10 @@ def test_notebook_runs_in_jupyterlab(lab, tmp_path):
     assert full is not None and float(np.std(full)) > 10.0
     # The viewer asks api.github.com for its latest release (an update notice); block_external answers it 404 and
     # chromium logs "Failed to load resource" for it. Only failed loads of the URLs we answered are filtered.
-    real = [e for e in errors if not (e.text.startswith("Failed to load resource") and e.url in blocked)]
-    assert not real, (real, blocked)
-    wall = time.perf_counter() - t0
-    print(f"\n[test_notebook_browser] wall {wall:.1f} s: server {t_server:.1f} s, lab open {t_open - t_server:.1f} s, "
+    filtered = [e for e in errors if e.text.startswith("Failed to load resource") and e.url in blocked]
+    real = [e for e in errors if e not in filtered]
+    assert not real, (real, blocked, lab.log.read_text()[-3000:])
+    print(f"\n[test_notebook_browser] server {t_server:.1f} s, lab open {t_open - t_server:.1f} s, "
           f"run all {t_run - t_open:.1f} s, viewer {t_viewer - t_run:.1f} s, button {t_press - t_viewer:.1f} s; "
-          f"screenshots {shot} and {viewer_shot}; blocked {blocked}")
+          f"screenshots {shot} and {viewer_shot}; answered 404: {blocked}; filtered console errors: "
+          f"{[(e.text, e.url) for e in filtered]}")

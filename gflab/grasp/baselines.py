@@ -78,14 +78,15 @@ def foreground_mask(depth: np.ndarray, height: float = 0.01, iterations: int = 4
     return fg.reshape(h, w)
 
 
-def geometric_grasps(depth: np.ndarray, height: float = 0.01, min_area_frac: float = 0.002
-                     ) -> list[tuple[float, float, float, float, float]]:
+def geometric_grasps(depth: np.ndarray, height: float = 0.01, min_area_frac: float = 0.002,
+                     max_width_frac: float = 0.22) -> list[tuple[float, float, float, float, float]]:
     """Grasps of the geometric rule on one depth image: ``(cx, cy, angle_rad, width_px, score)`` per segment.
 
     Segments: connected parts of :func:`foreground_mask` (after a 3×3 opening) covering at least ``min_area_frac``
     of the image. ``angle`` is the closing direction in image coordinates (x right, y down), the minor axis of the
     segment; ``width`` its extent along that axis plus 10 %; ``score`` grows with the segment's area (bigger
-    segments are more likely the object and less likely noise) and is in (0, 1].
+    segments are more likely the object and less likely noise) and is in (0, 1], ten times lower for a segment
+    wider than ``max_width_frac`` of the image (the gripper's 66 mm stroke over the 0.28-0.45 m the views cover).
     """
     import cv2
 
@@ -108,7 +109,9 @@ def geometric_grasps(depth: np.ndarray, height: float = 0.01, min_area_frac: flo
         minor = evecs[:, 0]
         proj = (pts - c) @ minor
         width = float(proj.max() - proj.min()) * 1.1 + 2.0
-        out.append((float(c[0]), float(c[1]), math.atan2(minor[1], minor[0]), width, area / amax))
+        fits = width <= max_width_frac * max(depth.shape)
+        out.append((float(c[0]), float(c[1]), math.atan2(minor[1], minor[0]), width,
+                    (area / amax) * (1.0 if fits else 0.1)))
     out.sort(key=lambda g: -g[4])
     return out
 
