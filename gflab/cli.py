@@ -119,7 +119,7 @@ TOP_K_HELP = ("How many 6-DoF grasp candidates to keep, report and try in planni
 def grasp(
     scene_dir: Path = typer.Argument(..., help="Capture folder (color.png, depth.png, camera.json)."),
     out: Optional[Path] = typer.Option(None, "--out", help="Output folder (default runs/<scene>-<timestamp>/)."),
-    weights: Optional[Path] = typer.Option(None, "--weights", help="Model checkpoint (default: the shipped GraspFormer)."),
+    weights: Optional[Path] = typer.Option(None, "--weights", help="Model checkpoint (default: the shipped GraspFormer), or a parameter-free baseline: geometric."),
     top_k: int = typer.Option(8, "--top-k", min=1, help=TOP_K_HELP),
     no_sim: bool = typer.Option(False, "--no-sim", help="Skip the SAPIEN replay."),
     physics: Physics = typer.Option(Physics.nominal, "--physics", help=PHYSICS_HELP),
@@ -147,7 +147,7 @@ def detect(
     scene_dir: Path = typer.Argument(..., help="Capture folder."),
     top_k: int = typer.Option(8, "--top-k", min=1, help=TOP_K_HELP),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write the ranked grasps as JSON here."),
-    weights: Optional[Path] = typer.Option(None, "--weights", help="Model checkpoint (default: shipped)."),
+    weights: Optional[Path] = typer.Option(None, "--weights", help="Model checkpoint (default: shipped), or a parameter-free baseline: geometric."),
 ) -> None:
     """Detect ranked 6-DoF grasps in a capture."""
     from gflab.console import print_detections
@@ -330,7 +330,7 @@ def bench_sim(
                                 "mesh files (OBJ/STL/PLY in metres: your own objects)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the trial set (scene seeds are derived from it)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write results JSON here."),
-    weights: Optional[Path] = typer.Option(None, "--weights", help="Model checkpoint (default: the shipped GraspFormer)."),
+    weights: Optional[Path] = typer.Option(None, "--weights", help="Model checkpoint (default: the shipped GraspFormer), or a parameter-free baseline: geometric."),
     keep: Optional[Path] = typer.Option(None, "--keep", help="Keep the scenes and runs in this folder (default: temp)."),
     n_objects: int = typer.Option(3, "--n-objects", min=1, max=8, help="Objects per scene."),
     noise: bool = typer.Option(True, "--noise/--no-noise", help="D435i-like depth noise in the captures."),
@@ -378,7 +378,7 @@ def bench_ablation(
 def bench_captures(
     dirs: list[Path] = typer.Argument(..., help="Capture folders (color.png, depth.png, camera.json)."),
     json_out: Optional[Path] = typer.Option(None, "--json", help="Write results JSON here."),
-    weights: Optional[Path] = typer.Option(None, "--weights", help="Model checkpoint (default: the shipped GraspFormer)."),
+    weights: Optional[Path] = typer.Option(None, "--weights", help="Model checkpoint (default: the shipped GraspFormer), or a parameter-free baseline: geometric."),
     keep: Optional[Path] = typer.Option(None, "--keep", help="Keep the run folders here (default: temp)."),
     physics: Physics = typer.Option(Physics.nominal, "--physics", help=PHYSICS_HELP),
     pictures: Optional[Path] = typer.Option(None, "--pictures", help="Write each capture beside its simulated scene "

@@ -67,24 +67,34 @@ class Stages:
 
 
 def resolve_weights(weights: str | Path | None) -> Path:
-    """The checkpoint to load: ``weights``, or the shipped default when None (clear error when missing)."""
+    """The checkpoint to load: ``weights``, or the shipped default when None (clear error when missing). The name of
+    a parameter-free baseline (``geometric``, ``center_guess``; :mod:`gflab.grasp.baselines`) passes as is."""
+    from gflab.grasp.baselines import BASELINES
     from gflab.weights import default_weights
 
     if weights is None:
         return default_weights()
     p = Path(weights)
+    if str(weights) in BASELINES and not p.exists():
+        return p
     if not p.is_file():
-        raise GflabError(f"{p}: weights file not found")
+        raise GflabError(f"{p}: weights file not found (or name a baseline: {', '.join(BASELINES)})")
     return p
 
 
 def load_predictor(weights: str | Path | None = None):
     """The detector ``gflab grasp`` uses: :class:`~gflab.grasp.predictor.GraspPredictor` from ``weights`` (default:
-    the shipped checkpoint) with the metric ``"tiles"`` crop policy. Benchmarks load it here so they measure exactly
-    what the command does."""
+    the shipped checkpoint; or a baseline's name) with the metric ``"tiles"`` crop policy. Benchmarks load it here so
+    they measure exactly what the command does."""
+    from gflab.grasp.baselines import BASELINES, baseline_config
     from gflab.grasp.predictor import GraspPredictor
 
-    return GraspPredictor.from_checkpoint(resolve_weights(weights), policy="tiles")
+    path = resolve_weights(weights)
+    if str(path) in BASELINES and not path.exists():
+        from gflab.grasp.registry import create_model
+
+        return GraspPredictor(create_model(str(path)), baseline_config(str(path)), policy="tiles")
+    return GraspPredictor.from_checkpoint(path, policy="tiles")
 
 
 def run_detect(scene_dir: str | Path, *, weights: str | Path | None = None, top_k: int = DEFAULT_TOP_K,

@@ -60,3 +60,15 @@ def test_empty_table_gives_no_segment_and_baselines_are_registered():
     out = create_model("center_guess")(torch.zeros(2, 4, 224, 224))
     g, = decode_maps(*(out[k][1, 0].numpy() for k in ("quality", "cos", "sin", "width")), top_k=1, threshold=0.0)
     assert abs(g.center[0] - 111.5) <= 1 and abs(g.center[1] - 111.5) <= 1 and abs(g.width - 56) < 1
+
+
+def test_the_geometric_rule_drives_the_grasp_pipeline():
+    """``--weights geometric`` runs the whole detection of ``gflab grasp`` with the rule instead of a network."""
+    from pathlib import Path
+
+    from gflab.grasp.baselines import GeometricBaseline
+    from gflab.pipeline import load_predictor, run_detect
+
+    assert isinstance(load_predictor("geometric").model, GeometricBaseline)
+    det = run_detect(Path(__file__).resolve().parents[2] / "samples" / "scene01", weights="geometric")
+    assert det.weights == "geometric" and len(det.poses) >= 1
