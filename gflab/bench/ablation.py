@@ -6,14 +6,16 @@ Protocol (identical for every variant; only the constructor options of
 
 - data: a gflab synthetic root with ``train/`` and ``test/`` (default ``data/synth``; when no root is given and it is
   absent, a small one is generated into a temporary folder with :func:`gflab.data.synth.generate.generate_dataset`). Training and its
-  validation carve-out use ``train/`` only (:func:`gflab.train.training_items`); accuracy is measured on ``test/``,
-  whose objects never appear in ``train/`` (object-wise, untouched);
+  validation carve-out use ``train/`` only (:func:`gflab.data.make_dataset`); the test split is ``test/``, whose
+  objects never appear in ``train/`` (object-wise);
 - training: :func:`gflab.train.train` with ``budget_batches`` batches of ``batch_size`` (two "epochs" of half the
   budget — an odd budget is rounded up to even — the learning rate halved for the second), AdamW, smooth-L1 on the four maps, the same seed, so every
-  variant sees the same batches in the same order (initial weights differ where the architectures differ). No
-  validation-based selection: the final weights are evaluated (``max_val_items=0``);
-- evaluation: :func:`gflab.eval.evaluate_model`, top-1 rectangle metric on the whole test split (or its first
-  ``max_test`` images);
+  variant sees the same batches in the same order (initial weights differ where the architectures differ); the final
+  weights of each variant are kept (no selection inside a run);
+- selection on validation, test touched once: every variant is scored (:func:`gflab.eval.evaluate_model`, top-1
+  rectangle metric) on the validation images carved from ``train/`` (the same images for every variant); the variant
+  with the best validation accuracy is then evaluated once on the object-wise test split (or its first ``max_test``
+  images). The table reports validation accuracies; only the selected variant has a test figure;
 - parameters: the whole model, the attention modules (HIGSA or MSA, every GTB), the Grasp Transformer blocks and the
   DCMs.
 
@@ -29,7 +31,9 @@ attention parameter ratio reported here is ``attn_params(higsa) / attn_params(ms
 JSON (``--json``, written atomically)::
 
     {"variants": [{"name", "description", "model_kwargs", "params", "attn_params", "gtb_params", "dcm_params",
-                   "accuracy", "correct", "n_test", "train_batches", "final_train_loss", "train_s", "eval_s"}, ...],
+                   "val_accuracy", "val_correct", "n_val", "train_batches", "final_train_loss", "train_s", "eval_s",
+                   "checkpoint"}, ...],
+     "selected": {"name", "val_accuracy", "test_accuracy", "test_correct", "n_test"},
      "attn_param_ratio_higsa_msa", "model", "budget_batches", "batch_size", "size", "lr", "seed", "root",
      "generated_data", "n_train_images", "n_test_images", "machine", "date", "command"}
 """
@@ -42,7 +46,7 @@ import shutil
 import tempfile
 import time
 from contextlib import nullcontext
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -138,12 +142,15 @@ def _final_loss(run_dir: Path) -> float | None:
 
 def run_variant(variant: Variant, data_root: Path, run_dir: Path, *, model: str = "graspformer_s",
                 budget_batches: int = 600, batch_size: int = 16, size: int = 128, lr: float = 5e-4, seed: int = 0,
-                threads: int = 0, max_test: int = 0, depth: str = "perfect", test_base=None) -> dict[str, Any]:
-    """Train one variant with the shared budget and evaluate it on the test split; returns its table row."""
-    from gflab.data.factory import open_dataset, synth_roots
+                threads: int = 0, depth: str = "perfect", val=None) -> dict[str, Any]:
+    """Train one variant with the shared budget and score it on the validation split; returns its table row.
+
+    ``val``: the validation :class:`gflab.data.factory.Subset` (default: the one training carves from ``train/``).
+    """
+    from gflab.data.factory import make_dataset
     from gflab.eval import evaluate_model
     from gflab.grasp.checkpoint import load_checkpoint
-    from gflab.train import TrainConfig, train
+    from gflab.train import TrainConfig, dataset_config, train
 
     epochs = 2 if budget_batches >= 2 else 1
     cfg = TrainConfig(model=model, dataset="synth", root=str(data_root), out=str(run_dir), epochs=epochs,
@@ -154,20 +161,30 @@ def run_variant(variant: Variant, data_root: Path, run_dir: Path, *, model: str 
     res = train(cfg)
     train_s = time.perf_counter() - t0
     net, config = load_checkpoint(res["last"])
-    if test_base is None:
-        test_base = open_dataset("synth", synth_roots(data_root)[1], depth)
-    idx = list(range(len(test_base)))
-    if max_test > 0:
-        idx = idx[:max_test]
+    if val is None:
+        val = make_dataset(replace(dataset_config(cfg), max_val_items=300)).val
     t1 = time.perf_counter()
-    ev = evaluate_model(net, config, test_base, idx, progress=False)
+    ev = evaluate_model(net, config, val.base, val.indices, progress=False)
     row = {"name": variant.name, "description": variant.description, "model_kwargs": dict(variant.model_kwargs)}
     row.update(param_counts(net))
-    row.update({"accuracy": float(ev["accuracy"]), "correct": int(ev["correct"]), "n_test": int(ev["n"]),
+    row.update({"val_accuracy": float(ev["accuracy"]), "val_correct": int(ev["correct"]), "n_val": int(ev["n"]),
                 "train_batches": int(sum(r["batches"] for r in res["epochs"])),
                 "final_train_loss": _final_loss(run_dir), "train_s": round(train_s, 2),
-                "eval_s": round(time.perf_counter() - t1, 2)})
+                "eval_s": round(time.perf_counter() - t1, 2), "checkpoint": str(res["last"])})
     return row
+
+
+def evaluate_selected(rows: list[dict[str, Any]], test_base, max_test: int = 0) -> dict[str, Any]:
+    """Evaluate the variant with the best validation accuracy (first on ties) once on the test split."""
+    from gflab.eval import evaluate_model
+    from gflab.grasp.checkpoint import load_checkpoint
+
+    best = max(rows, key=lambda r: r["val_accuracy"])
+    net, config = load_checkpoint(best["checkpoint"])
+    idx = list(range(len(test_base)))[: max_test or None]
+    ev = evaluate_model(net, config, test_base, idx, progress=False)
+    return {"name": best["name"], "val_accuracy": best["val_accuracy"], "test_accuracy": float(ev["accuracy"]),
+            "test_correct": int(ev["correct"]), "n_test": int(ev["n"])}
 
 
 def run_ablation(budget_batches: int = 600, size: int = 128, root: str | Path | None = None,
@@ -209,9 +226,13 @@ def run_ablation(budget_batches: int = 600, size: int = 128, root: str | Path | 
     try:
         with con.status("preparing data", spinner="dots") if progress else nullcontext():
             data_root, generated = ensure_data(root, size, seed=seed, scenes=fallback_scenes, tmp_parent=work)
+        from gflab.data.factory import DatasetConfig, make_dataset
+
         tr_root, te_root = synth_roots(data_root)
         test_base = open_dataset("synth", te_root, depth)
         n_train = len(open_dataset("synth", tr_root, depth))
+        val = make_dataset(DatasetConfig(kind="synth", root=str(data_root), depth=depth, seed=seed,
+                                         max_val_items=300)).val
         rows = []
         runs_root = Path(keep) if keep is not None else work / "runs"
         with Progress(TextColumn("[bold]bench ablation"), BarColumn(), MofNCompleteColumn(),
@@ -219,14 +240,16 @@ def run_ablation(budget_batches: int = 600, size: int = 128, root: str | Path | 
                       disable=not progress) as prog:
             task = prog.add_task("ablation", total=len(chosen), stage="")
             for v in chosen:
-                prog.update(task, stage=f"{v.name}: training {budget_batches} batches, then test")
+                prog.update(task, stage=f"{v.name}: training {budget_batches} batches, then validation")
                 row = run_variant(v, data_root, runs_root / v.name, model=model, budget_batches=budget_batches,
                                   batch_size=batch_size, size=size, lr=lr, seed=seed, threads=threads,
-                                  max_test=max_test, depth=depth, test_base=test_base)
+                                  depth=depth, val=val)
                 rows.append(row)
-                con.print(f"[green]✓[/] {v.name:<16} acc {100 * row['accuracy']:.1f} % ({row['correct']}/"
-                          f"{row['n_test']})  params {row['params']:,}  train {row['train_s']:.0f} s")
+                con.print(f"[green]✓[/] {v.name:<16} val acc {100 * row['val_accuracy']:.1f} % ({row['val_correct']}/"
+                          f"{row['n_val']})  params {row['params']:,}  train {row['train_s']:.0f} s")
                 prog.update(task, advance=1)
+            prog.update(task, stage="the best on validation, once on test")
+            selected = evaluate_selected(rows, test_base, max_test)
     finally:
         shutil.rmtree(work, ignore_errors=True)
 
@@ -239,7 +262,8 @@ def run_ablation(budget_batches: int = 600, size: int = 128, root: str | Path | 
         cmd += " (data generated: " + ", ".join(f"{k} {v} scenes" for k, v in
                                                  dict(FALLBACK_SCENES, **(fallback_scenes or {})).items()) + ")"
     return {
-        "variants": rows, "attn_param_ratio_higsa_msa": None if ratio is None else round(ratio, 4),
+        "variants": rows, "selected": selected,
+        "attn_param_ratio_higsa_msa": None if ratio is None else round(ratio, 4),
         "model": model, "budget_batches": budget_batches, "batch_size": batch_size, "size": size, "lr": lr,
         "seed": seed, "depth": depth, "root": None if generated else str(data_root), "generated_data": generated,
         "n_train_images": n_train, "n_test_images": len(test_base), "max_test": max_test,
@@ -253,16 +277,20 @@ def print_ablation_table(doc: dict[str, Any], console=None) -> None:
 
     con = console or report_console()
     tab = Table(title=f"gflab bench ablation — {doc['model']}, {doc['budget_batches']} batches × {doc['batch_size']} "
-                      f"at {doc['size']} px, top-1 on {doc['variants'][0]['n_test'] if doc['variants'] else 0} "
-                      f"unseen-object test images")
-    for c in ("variant", "top-1 acc", "params", "attention params", "GTB params", "DCM params", "train s", "eval s",
+                      f"at {doc['size']} px, top-1 on {doc['variants'][0]['n_val'] if doc['variants'] else 0} "
+                      f"validation images")
+    for c in ("variant", "val top-1", "params", "attention params", "GTB params", "DCM params", "train s", "eval s",
               "final loss"):
         tab.add_column(c, justify="left" if c == "variant" else "right")
     for r in doc["variants"]:
         loss = "" if r["final_train_loss"] is None else f"{r['final_train_loss']:.4f}"
-        tab.add_row(r["name"], f"{100 * r['accuracy']:.1f} %", f"{r['params']:,}", f"{r['attn_params']:,}",
+        tab.add_row(r["name"], f"{100 * r['val_accuracy']:.1f} %", f"{r['params']:,}", f"{r['attn_params']:,}",
                     f"{r['gtb_params']:,}", f"{r['dcm_params']:,}", f"{r['train_s']:.0f}", f"{r['eval_s']:.0f}", loss)
     con.print(tab)
+    sel = doc.get("selected")
+    if sel:
+        con.print(f"selected on validation: {sel['name']}; its test top-1 (the test split's only use): "
+                  f"{100 * sel['test_accuracy']:.1f} % ({sel['test_correct']}/{sel['n_test']} unseen-object images)")
     if doc.get("attn_param_ratio_higsa_msa") is not None:
         con.print(f"HIGSA / MSA attention parameters: {100 * doc['attn_param_ratio_higsa_msa']:.1f} % "
                   f"(paper Table 1: about 2 % of a transformer block)")

@@ -1,6 +1,6 @@
 """`gflab bench ablation`: every variant trained with the same tiny budget and evaluated on the same test split.
 
-Runs at a smoke-test budget (4 batches of 2 at 64 px, ``graspformer_test`` widths, a generated 10 + 3 scene
+Runs at a smoke-test budget (4 batches of 2 at 64 px, ``graspformer_test`` widths, a generated 24 + 3 scene
 dataset), so it checks the protocol, the table and the parameter bookkeeping, not the accuracies themselves.
 """
 
@@ -34,7 +34,7 @@ def data_root(tmp_path_factory):
     from gflab.data.synth.generate import generate_dataset
 
     root = tmp_path_factory.mktemp("abl_data")
-    generate_dataset(root / "train", n_scenes=10, split="train", seed=0, size=64, kind="single", progress=False)
+    generate_dataset(root / "train", n_scenes=24, split="train", seed=0, size=64, kind="single", progress=False)
     generate_dataset(root / "test", n_scenes=3, split="test", seed=1, size=64, kind="single", progress=False)
     return root
 
@@ -52,13 +52,20 @@ def cli_run(data_root, tmp_path_factory):
 def test_every_variant_has_params_and_accuracy(cli_run):
     doc, output = cli_run
     assert [v["name"] for v in doc["variants"]] == list(VARIANT_NAMES)
-    n_test = {v["n_test"] for v in doc["variants"]}
-    assert len(n_test) == 1 and n_test.pop() >= 1  # the same test images for every variant
+    n_val = {v["n_val"] for v in doc["variants"]}
+    assert len(n_val) == 1 and n_val.pop() >= 1  # the same validation images for every variant
     for v in doc["variants"]:
-        assert 0.0 <= v["accuracy"] <= 1.0 and v["correct"] == round(v["accuracy"] * v["n_test"])
+        assert 0.0 <= v["val_accuracy"] <= 1.0 and v["val_correct"] == round(v["val_accuracy"] * v["n_val"])
+        assert "accuracy" not in v and "n_test" not in v  # no variant is scored on the test split
         assert v["params"] > v["gtb_params"] > v["attn_params"] > 0 and v["dcm_params"] > 0
         assert v["train_batches"] == 4 and v["final_train_loss"] > 0
         assert v["name"] in output
+    # the test split is used once, for the variant validation picked
+    sel = doc["selected"]
+    assert sel["val_accuracy"] == max(v["val_accuracy"] for v in doc["variants"])
+    assert sel["name"] == next(v["name"] for v in doc["variants"] if v["val_accuracy"] == sel["val_accuracy"])
+    assert sel["n_test"] >= 1 and sel["test_correct"] == round(sel["test_accuracy"] * sel["n_test"])
+    assert "selected on validation" in output
     assert doc["generated_data"] is False and doc["budget_batches"] == 4 and doc["size"] == 64
     assert "HIGSA / MSA attention parameters" in output
 
