@@ -183,3 +183,37 @@ def test_torchrun_two_processes_end_with_the_same_weights(tiny_jacquard, tmp_pat
     assert weights_digest(saved) == d0  # rank 0's checkpoint holds the common weights
     torch.manual_seed(0)
     assert weights_digest(create_model("ggcnn_test")) != d0  # and they were trained
+
+
+def test_init_starts_from_a_checkpoint_and_refuses_another_model(tiny_jacquard, tmp_path):
+    """``--init``: with a zero learning rate the run ends exactly at the initial checkpoint's weights (not at the
+    seeded random initialisation); a checkpoint of another architecture is refused."""
+    from gflab.errors import GflabError
+    from gflab.grasp.checkpoint import load_checkpoint
+
+    first = train(_cfg(tiny_jacquard, tmp_path / "a", epochs=1, batches_per_epoch=3))
+    init_model, _ = load_checkpoint(first["last"])
+    res = train(_cfg(tiny_jacquard, tmp_path / "b", epochs=1, batches_per_epoch=2, lr=0.0, init=str(first["last"])))
+    assert res["weights_digest"] == weights_digest(init_model)
+    assert res["weights_digest"] != weights_digest(_untrained(_cfg(tiny_jacquard, tmp_path / "b")))
+    with pytest.raises(GflabError, match="cannot start"):
+        train(_cfg(tiny_jacquard, tmp_path / "c", model="ggcnn_test", init=str(first["last"])))
+
+
+def test_mixed_depth_reads_both_depth_images(tiny_jacquard):
+    import numpy as np
+    import tifffile
+
+    from gflab.data.jacquard import JacquardDataset
+
+    perfect, stereo = JacquardDataset(tiny_jacquard, depth="perfect"), JacquardDataset(tiny_jacquard, depth="stereo")
+    f = stereo.files(0)["stereo_depth"]
+    tifffile.imwrite(f, tifffile.imread(f) + np.float32(0.01))  # make the two depth images of image 0 differ
+    assert not np.array_equal(perfect[0].depth, stereo[0].depth)
+    mixed = JacquardDataset(tiny_jacquard, depth="mixed")
+    np.random.seed(0)
+    seen = set()
+    for _ in range(20):
+        d = mixed[0].depth
+        seen |= {name for name, ds in (("perfect", perfect), ("stereo", stereo)) if np.array_equal(d, ds[0].depth)}
+    assert seen == {"perfect", "stereo"}
