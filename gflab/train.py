@@ -124,6 +124,19 @@ def model_config(cfg: TrainConfig, base_desc: str) -> dict[str, Any]:
     }
 
 
+def validation_base(cfg: TrainConfig, splits) -> Any:
+    """The base dataset validation reads: the training base, except that ``depth="mixed"`` validates on the stereo
+    depth (the deployed sensor), so the accuracy that picks ``best.pt`` is not redrawn at random every epoch. The
+    validation indices are the same (the same root, listed in the same order)."""
+    if cfg.depth != "mixed":
+        return splits.val.base
+    from dataclasses import replace
+
+    from gflab.data.factory import make_dataset
+
+    return make_dataset(replace(dataset_config(cfg), depth="stereo")).val.base
+
+
 def restore_training_state(path: str | Path, model, opt, sched) -> tuple[int, float]:
     """Load a ``last.pt`` written by :func:`train` into ``model``, the optimizer ``opt`` and the scheduler ``sched``.
 
@@ -180,6 +193,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     splits = make_dataset(dataset_config(cfg))
     base, tr_idx, va_idx = splits.train.base, splits.train.indices, splits.val.indices
+    val_base = validation_base(cfg, splits)
     if len(tr_idx) < 2:
         raise DatasetError(f"{cfg.root}: only {len(tr_idx)} training images; need at least 2")
     desc = f"{cfg.dataset}:{cfg.root} ({len(tr_idx)} train / {len(va_idx)} val images)"
@@ -256,7 +270,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
                                "seconds": round(time.time() - t_ep, 2)}
         row.update({f"train_{k}": round(v / max(n_b, 1), 6) for k, v in sums.items()})
         if rank == 0:
-            val = evaluate_model(model, mcfg, base, va_idx, progress=False) if va_idx else {"accuracy": float("nan")}
+            val = evaluate_model(model, mcfg, val_base, va_idx, progress=False) if va_idx else {"accuracy": float("nan")}
             row["val_acc"] = round(float(val["accuracy"]), 4)
             is_best = row["val_acc"] > best_acc
             best_acc = max(best_acc, row["val_acc"])

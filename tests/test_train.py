@@ -217,3 +217,16 @@ def test_mixed_depth_reads_both_depth_images(tiny_jacquard):
         d = mixed[0].depth
         seen |= {name for name, ds in (("perfect", perfect), ("stereo", stereo)) if np.array_equal(d, ds[0].depth)}
     assert seen == {"perfect", "stereo"}
+
+
+def test_mixed_depth_validates_on_stereo(tiny_jacquard, tmp_path):
+    from gflab.data.factory import make_dataset
+    from gflab.train import dataset_config, validation_base
+
+    cfg = _cfg(tiny_jacquard, tmp_path / "m", depth="mixed")
+    splits = make_dataset(dataset_config(cfg))
+    vb = validation_base(cfg, splits)
+    assert vb.depth_kind == "stereo" and splits.train.base.depth_kind == "mixed"
+    assert vb.items == splits.val.base.items  # the validation indices mean the same images
+    plain = _cfg(tiny_jacquard, tmp_path / "p")
+    assert validation_base(plain, make_dataset(dataset_config(plain))).depth_kind == "perfect"
