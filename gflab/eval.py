@@ -173,15 +173,11 @@ def load_evaluated(weights: Path | None, model_name: str | None = None) -> tuple
     Returns (model, config, label for tables).
     """
     if model_name is not None:
-        from gflab.grasp.baselines import baseline_config, is_parameter_free
-        from gflab.grasp.registry import create_model
+        from gflab.grasp.baselines import load_baseline
 
         if weights is not None:
             raise GflabError("give either --weights (a checkpoint) or --model (a parameter-free baseline), not both")
-        model = create_model(model_name)
-        if not is_parameter_free(model):
-            raise GflabError(f"model {model_name!r} has weights to learn: evaluate a checkpoint of it with --weights")
-        return model, baseline_config(model_name), model_name
+        return (*load_baseline(model_name), model_name)
     from gflab.grasp.checkpoint import load_checkpoint
     from gflab.weights import default_weights
 
@@ -208,7 +204,6 @@ def evaluate_cli(weights: Path | None, dataset: str, root: Path, split: str = "t
     if split not in ("test", "all"):
         raise GflabError(f"unknown split {split!r}; use test or all")
     model, config, label = load_evaluated(weights, model_name)
-    wpath = Path(label)
     splits = make_dataset(split_config(config, dataset, root, depth, split_kind, seed))
     subsets = splits.subsets(split)
     total = sum(len(s) for s in subsets)
@@ -216,7 +211,7 @@ def evaluate_cli(weights: Path | None, dataset: str, root: Path, split: str = "t
         res = _combine([evaluate_model(model, config, s.base, s.indices, overlay_dir=save_overlays,
                                        progress=advance) for s in subsets])
     con = Console()
-    tab = Table(title=f"top-1 rectangle metric — {dataset} {split} ({wpath.name})")
+    tab = Table(title=f"top-1 rectangle metric — {dataset} {split} ({Path(label).name})")
     tab.add_column("object")
     tab.add_column("accuracy", justify="right")
     for k, v in res["per_object"].items():

@@ -69,13 +69,13 @@ class Stages:
 def resolve_weights(weights: str | Path | None) -> Path:
     """The checkpoint to load: ``weights``, or the shipped default when None (clear error when missing). The name of
     a parameter-free baseline (``geometric``, ``center_guess``; :mod:`gflab.grasp.baselines`) passes as is."""
-    from gflab.grasp.baselines import BASELINES
+    from gflab.grasp.baselines import BASELINES, is_baseline_name
     from gflab.weights import default_weights
 
     if weights is None:
         return default_weights()
     p = Path(weights)
-    if str(weights) in BASELINES and not p.exists():
+    if is_baseline_name(weights):
         return p
     if not p.is_file():
         raise GflabError(f"{p}: weights file not found (or name a baseline: {', '.join(BASELINES)})")
@@ -86,14 +86,12 @@ def load_predictor(weights: str | Path | None = None):
     """The detector ``gflab grasp`` uses: :class:`~gflab.grasp.predictor.GraspPredictor` from ``weights`` (default:
     the shipped checkpoint; or a baseline's name) with the metric ``"tiles"`` crop policy. Benchmarks load it here so
     they measure exactly what the command does."""
-    from gflab.grasp.baselines import BASELINES, baseline_config
+    from gflab.grasp.baselines import is_baseline_name, load_baseline
     from gflab.grasp.predictor import GraspPredictor
 
     path = resolve_weights(weights)
-    if str(path) in BASELINES and not path.exists():
-        from gflab.grasp.registry import create_model
-
-        return GraspPredictor(create_model(str(path)), baseline_config(str(path)), policy="tiles")
+    if is_baseline_name(path):
+        return GraspPredictor(*load_baseline(str(path)), policy="tiles")
     return GraspPredictor.from_checkpoint(path, policy="tiles")
 
 

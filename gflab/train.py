@@ -127,14 +127,9 @@ def model_config(cfg: TrainConfig, base_desc: str) -> dict[str, Any]:
 def validation_base(cfg: TrainConfig, splits) -> Any:
     """The base dataset validation reads: the training base, except that ``depth="mixed"`` validates on the stereo
     depth (the deployed sensor), so the accuracy that picks ``best.pt`` is not redrawn at random every epoch. The
-    validation indices are the same (the same root, listed in the same order)."""
-    if cfg.depth != "mixed":
-        return splits.val.base
-    from dataclasses import replace
-
-    from gflab.data.factory import make_dataset
-
-    return make_dataset(replace(dataset_config(cfg), depth="stereo")).val.base
+    validation indices are the same (the same index of the root). Cornell has one depth and ignores it."""
+    base = splits.val.base
+    return base.with_depth("stereo") if cfg.depth == "mixed" and hasattr(base, "with_depth") else base
 
 
 def restore_training_state(path: str | Path, model, opt, sched) -> tuple[int, float]:

@@ -99,6 +99,16 @@ class JacquardDataset:
     def __len__(self) -> int:
         return len(self.items)
 
+    def with_depth(self, depth: DepthKind) -> "JacquardDataset":
+        """The same images (same index, no rescan of the root) read with another depth file."""
+        if depth not in ("perfect", "stereo", "mixed"):
+            raise ValueError(f"depth must be 'perfect', 'stereo' or 'mixed', got {depth!r}")
+        import copy
+
+        other = copy.copy(self)
+        other.depth_kind = depth
+        return other
+
     def __repr__(self) -> str:
         return (f"JacquardDataset({str(self.root)!r}, depth={self.depth_kind!r}: {len(self)} images, "
                 f"{len(set(self.object_ids))} objects)")

@@ -36,6 +36,27 @@ def baseline_config(name: str, size: int = 224) -> dict[str, Any]:
             "input_norm": INPUT_NORM, "size": int(size), "parameter_free": True}
 
 
+def is_baseline_name(weights: object) -> bool:
+    """True when ``weights`` (a ``--weights`` value) names a baseline of this module and no such file exists."""
+    from pathlib import Path
+
+    return str(weights) in BASELINES and not Path(str(weights)).exists()
+
+
+def load_baseline(name: str) -> tuple[nn.Module, dict[str, Any]]:
+    """A baseline and its config, as :func:`gflab.grasp.checkpoint.load_checkpoint` returns a network and its config.
+
+    Raises: GflabError when ``name`` is not a parameter-free baseline.
+    """
+    from gflab.errors import GflabError
+    from gflab.grasp.registry import create_model
+
+    model = create_model(name)
+    if not is_parameter_free(model):
+        raise GflabError(f"model {name!r} has weights to learn: evaluate a checkpoint of it with --weights")
+    return model, baseline_config(name)
+
+
 def is_parameter_free(model: nn.Module) -> bool:
     """True for the models of this module (nothing to load or train)."""
     return not any(True for _ in model.parameters())
@@ -116,12 +137,17 @@ def geometric_grasps(depth: np.ndarray, height: float = 0.01, min_area_frac: flo
     return out
 
 
-class GeometricBaseline(nn.Module):
-    """The ``geometric`` rule as a model (see the module docstring); no parameters."""
+class _MapRule(nn.Module):
+    """A parameter-free rule drawing the four maps: ``width_norm`` (pixels) as the checkpoints', ``sigma`` the
+    quality blob's radius (model pixels)."""
 
     def __init__(self, in_chans: int = 4, width_norm: float = DEFAULT_WIDTH_NORM, sigma: float = 3.0) -> None:
         super().__init__()
         self.in_chans, self.width_norm, self.sigma = in_chans, float(width_norm), float(sigma)
+
+
+class GeometricBaseline(_MapRule):
+    """The ``geometric`` rule as a model (see the module docstring); no parameters."""
 
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
         B, _, H, W = x.shape
@@ -130,7 +156,7 @@ class GeometricBaseline(nn.Module):
             d = x[b, 0].detach().float().cpu().numpy()
             grasps = geometric_grasps(d)
             own = np.full((H, W), -1.0, np.float32)  # which grasp's angle/width a pixel carries: the strongest
-            for i, (cx, cy, ang, w, score) in enumerate(grasps):
+            for cx, cy, ang, w, score in grasps:
                 blob = score * _blob((H, W), cx, cy, self.sigma)
                 take = blob > own
                 own = np.where(take, blob, own)
@@ -141,12 +167,8 @@ class GeometricBaseline(nn.Module):
         return {k: torch.from_numpy(v) for k, v in maps.items()}
 
 
-class CenterGuess(nn.Module):
+class CenterGuess(_MapRule):
     """The ``center_guess`` floor: one grasp at the image centre, closing along x, a quarter of the image wide."""
-
-    def __init__(self, in_chans: int = 4, width_norm: float = DEFAULT_WIDTH_NORM, sigma: float = 3.0) -> None:
-        super().__init__()
-        self.in_chans, self.width_norm, self.sigma = in_chans, float(width_norm), float(sigma)
 
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
         B, _, H, W = x.shape

@@ -161,23 +161,39 @@ def build_scene_folder(folder: Path, sid: str, index: int, cfg: SynthConfig,
             sc = S.make_table_scene(rng, sc_base.objects)
             rs, g3 = rs_base, grasps_base
             cam = S.topdown_camera(rng, centroid, size=cfg.size, view_width=(0.32, 0.45), shift=0.02)
-        r = render_view(sc, cam, rng, cfg.renderer, cfg.noise, rs=rs, nthreads=cfg.nthreads)
-        g2, _ = Lb.project_grasps(g3, cam, spec, ids=r.ids)
-        rows = [g.to_jacquard_row() for g in g2]
-        stereo = R.stereo_noise(r.depth, rng, cam.intrinsics.fx) if cfg.noise else r.depth.copy()
-        _write_view(folder, n, sid, r.rgb, r.depth, stereo, r.ids, rows)
-        per_obj = np.bincount(g3.obj, minlength=len(sc.objects)) if len(g3) else np.zeros(len(sc.objects), int)
-        views.append({
-            "N": n, "camera": cam.to_json(), "rows": len(rows),
-            "objects": [{"index": k, "id": o.obj_id, "scale": round(o.scale, 6), "T_world_object": o.T_world_object.round(6).tolist(),
-                         "stable_pose": o.stable_pose, "grasps_3d": int(per_obj[k])}
-                        for k, o in enumerate(sc.objects)],
-            "plane_pattern": sc.plane_pattern,
-            "light_direction": sc.lighting.direction.round(4).tolist(),
-        })
+        views.append(_labelled_view(folder, n, sid, sc, cam, rs, g3, spec, cfg, rng))
+    return _write_summary(folder, sid, index, kind, cfg, spec, obj_meta, views)
+
+
+def _labelled_view(folder: Path, n: int, sid: str, sc, cam, rs, g3, spec, cfg: SynthConfig,
+                   rng: np.random.Generator) -> dict[str, Any]:
+    """Render view ``n`` of scene ``sc`` from ``cam``, project the scene's 3-D grasps ``g3`` into it, write its files;
+    returns the view's entry of ``scene.json``."""
+    from . import labels as Lb
+    from . import render as R
+
+    r = render_view(sc, cam, rng, cfg.renderer, cfg.noise, rs=rs, nthreads=cfg.nthreads)
+    g2, _ = Lb.project_grasps(g3, cam, spec, ids=r.ids)
+    rows = [g.to_jacquard_row() for g in g2]
+    stereo = R.stereo_noise(r.depth, rng, cam.intrinsics.fx) if cfg.noise else r.depth.copy()
+    _write_view(folder, n, sid, r.rgb, r.depth, stereo, r.ids, rows)
+    per_obj = np.bincount(g3.obj, minlength=len(sc.objects)) if len(g3) else np.zeros(len(sc.objects), int)
+    return {
+        "N": n, "camera": cam.to_json(), "rows": len(rows),
+        "objects": [{"index": k, "id": o.obj_id, "scale": round(o.scale, 6),
+                     "T_world_object": o.T_world_object.round(6).tolist(), "stable_pose": o.stable_pose,
+                     "grasps_3d": int(per_obj[k])} for k, o in enumerate(sc.objects)],
+        "plane_pattern": sc.plane_pattern,
+        "light_direction": sc.lighting.direction.round(4).tolist(),
+    }
+
+
+def _write_summary(folder: Path, sid: str, index: int, kind: str, cfg: SynthConfig, spec, obj_meta: list,
+                   views: list, **extra: Any) -> dict[str, Any]:
+    """Write the scene folder's ``scene.json`` (last, so a folder with it is complete) and return it."""
     summary = {
         "scene_id": sid, "index": index, "kind": kind, "split": cfg.split, "seed": cfg.seed,
-        "renderer": cfg.renderer, "size": cfg.size, "noise": cfg.noise,
+        "renderer": cfg.renderer, "size": cfg.size, "noise": cfg.noise, **extra,
         "world_frame": "z up, table top z = 0; cameras OpenCV, T_world_camera maps camera to world",
         "depth": "camera z-depth in metres (float32 TIFF); stereo: 0 = invalid",
         "gripper": asdict(spec), "objects": obj_meta, "views": views,
@@ -219,32 +235,12 @@ def _build_workspace_scene(folder: Path, sid: str, index: int, cfg: SynthConfig,
                  "appearance": o.appearance.to_json()} for k, o in enumerate(placed)]
     folder.mkdir(parents=True, exist_ok=True)
     views: list[dict[str, Any]] = []
-    per_obj = np.bincount(g3.obj, minlength=len(placed)) if len(g3) else np.zeros(len(placed), int)
     for n in range(cfg.views):
         sc = base if n == 0 else S.make_table_scene(rng, placed)  # new table texture and light per view
         aim = rng.uniform(-0.6, 0.6, 2) * half
         cam = S.workspace_camera(rng, aim, size=cfg.size)
-        r = render_view(sc, cam, rng, cfg.renderer, cfg.noise, rs=rs, nthreads=cfg.nthreads)
-        g2, _ = Lb.project_grasps(g3, cam, spec, ids=r.ids)
-        rows = [g.to_jacquard_row() for g in g2]
-        stereo = R.stereo_noise(r.depth, rng, cam.intrinsics.fx) if cfg.noise else r.depth.copy()
-        _write_view(folder, n, sid, r.rgb, r.depth, stereo, r.ids, rows)
-        views.append({
-            "N": n, "camera": cam.to_json(), "rows": len(rows),
-            "objects": [{"index": k, "id": o.obj_id, "scale": round(o.scale, 6),
-                         "T_world_object": o.T_world_object.round(6).tolist(), "stable_pose": o.stable_pose,
-                         "grasps_3d": int(per_obj[k])} for k, o in enumerate(placed)],
-            "plane_pattern": sc.plane_pattern, "light_direction": sc.lighting.direction.round(4).tolist(),
-        })
-    summary = {
-        "scene_id": sid, "index": index, "kind": kind, "split": cfg.split, "seed": cfg.seed,
-        "renderer": cfg.renderer, "size": cfg.size, "noise": cfg.noise, "camera": "workspace",
-        "world_frame": "z up, table top z = 0; cameras OpenCV, T_world_camera maps camera to world",
-        "depth": "camera z-depth in metres (float32 TIFF); stereo: 0 = invalid",
-        "gripper": asdict(spec), "objects": obj_meta, "views": views,
-    }
-    atomic_write_json(folder / "scene.json", summary, indent=1)
-    return summary
+        views.append(_labelled_view(folder, n, sid, sc, cam, rs, g3, spec, cfg, rng))
+    return _write_summary(folder, sid, index, kind, cfg, spec, obj_meta, views, camera="workspace")
 
 
 def _short(summary: dict[str, Any]) -> dict[str, Any]:
@@ -301,7 +297,8 @@ def generate_dataset(out: Path, n_scenes: int, split: str, seed: int, jobs: int 
         noise: stereo-like noise and holes in ``*_stereo_depth.tiff`` and sensor noise in the RGB.
         views: images per scene folder.
         max_open: gripper stroke the labels assume, metres; None (default): the robot declaration's (0.066 m for
-            the RM65-B's gripper). The shipped weights were trained with 0.085 m (a generic parallel-jaw gripper).
+            the RM65-B's gripper, what the shipped weights were trained with; 0.085 m: a generic parallel-jaw
+            gripper, the older top-down test set).
         camera: ``workspace`` (default: oblique to top-down, 35–90° elevation, any azimuth, aimed at the table,
             the view of the run-time tiles) or ``topdown`` (the older Jacquard-like views, tilt ≤ 6°, centred).
         shard: ``(K, N)``: make only the K-th (1-based) of N disjoint parts (scenes ``i`` with ``i % N == K - 1``),
