@@ -61,7 +61,7 @@ __all__ = [
     "STAGES", "Recorder", "default_blueprint", "entity_name",
     "log_stage", "log_sim_time", "log_capture", "log_pointcloud", "log_table_plane", "log_clusters",
     "log_maps", "log_grasps_2d", "log_grasp_pose", "log_grasp_candidates", "log_trajectory",
-    "log_joint_trajectory", "log_replay", "log_replay_result", "log_summary", "record_run",
+    "log_joint_trajectory", "log_replay", "log_replay_result", "log_summary", "record_run", "workspace_eye",
 ]
 
 #: Pipeline stages on the ``stage`` timeline.
@@ -105,6 +105,9 @@ class Recorder:
         recording_name: human-readable name shown in the viewer's recording list (e.g. the scene name).
         recording_id: stable id; a fresh UUID4 when None.
         blueprint: send :func:`default_blueprint` as the file's default blueprint on :meth:`save`.
+        eye: ``(position (3,), look target (3,))`` of the 3-D view's eye in the base frame, metres (attribute, may
+            be set after construction); None lets the viewer frame everything (a real capture's far background
+            makes the table tiny).
 
     Example::
 
@@ -115,7 +118,8 @@ class Recorder:
     """
 
     def __init__(self, application_id: str = "gflab", recording_name: str | None = None, *,
-                 recording_id: str | None = None, blueprint: bool = True) -> None:
+                 recording_id: str | None = None, blueprint: bool = True,
+                 eye: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         self.application_id = application_id
         self.recording_name = recording_name
         self.stream = rr.RecordingStream(application_id, recording_id=recording_id or uuid.uuid4().hex,
@@ -125,6 +129,7 @@ class Recorder:
         if recording_name:
             self.stream.send_recording_name(recording_name)
         self.blueprint = blueprint
+        self.eye = eye
         self.saved_path: Path | None = None
         self.stream.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
 
@@ -162,7 +167,7 @@ class Recorder:
 
         try:
             with atomic_path(path) as tmp:
-                self.stream.save(tmp, default_blueprint=default_blueprint() if self.blueprint else None)
+                self.stream.save(tmp, default_blueprint=default_blueprint(self.eye) if self.blueprint else None)
                 self.stream.flush()
                 self.stream.disconnect()  # finalises the file sink (writes the rrd footer)
                 if not tmp.is_file() or tmp.stat().st_size == 0:
@@ -639,16 +644,19 @@ def log_summary(rec: RecLike, summary: Mapping[str, Any], *, title: str = "gflab
     return text
 
 
-def default_blueprint() -> rrb.Blueprint:
+def default_blueprint(eye: tuple[np.ndarray, np.ndarray] | None = None) -> rrb.Blueprint:
     """The default viewer layout: 3D scene | camera image, depth and maps | time series, summary.
 
-    The time panel opens on the ``sim_time`` timeline.
+    ``eye``: ``(position (3,), look target (3,))`` of the 3-D view's eye, base frame (m), z up; None: the viewer
+    frames the whole scene. The time panel opens on the ``sim_time`` timeline.
     """
+    eye_controls = None if eye is None else rrb.EyeControls3D(
+        position=[float(v) for v in eye[0]], look_target=[float(v) for v in eye[1]], eye_up=[0.0, 0.0, 1.0])
     return rrb.Blueprint(
         rrb.Horizontal(
             # the depth image is left out of 3D (world/points already shows the back-projected cloud)
             rrb.Spatial3DView(origin="world", name="scene (base frame)",
-                              contents=["+ $origin/**", "- world/camera/image/depth"]),
+                              contents=["+ $origin/**", "- world/camera/image/depth"], eye_controls=eye_controls),
             rrb.Vertical(
                 rrb.Spatial2DView(origin="world/camera/image", name="camera + grasps",
                                   contents=["+ $origin/**", "- $origin/depth"]),
@@ -679,6 +687,23 @@ def default_blueprint() -> rrb.Blueprint:
 # ------------------------------------------------------------------------------------------------------
 # the recording of a run
 # ------------------------------------------------------------------------------------------------------
+EYE_OFFSET_M = (0.55, -0.65, 0.45)
+"""Where the 3-D view's eye sits relative to what it looks at (base frame, m): in front of the robot and to its right,
+above the table, so that the arm, the gripper and the objects around the grasp fill the view."""
+
+
+def workspace_eye(geometry: SceneGeometry, plan: GraspPlan | None = None) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(eye position, look target)`` (base frame, m) for a run's 3-D view: looking at the planned grasp, or at the
+    middle of the objects when there is no plan, from :data:`EYE_OFFSET_M`; None when there is neither."""
+    if plan is not None:
+        target = np.asarray(plan.T_base_tcp, float)[:3, 3]
+    elif len(geometry.object_points) and sum(len(p) for p in geometry.object_points):
+        target = np.concatenate([np.asarray(p, float).reshape(-1, 3) for p in geometry.object_points]).mean(axis=0)
+    else:
+        return None
+    return target + np.asarray(EYE_OFFSET_M), target
+
+
 def record_run(path: str | os.PathLike[str], *, name: str, geometry: SceneGeometry, capture: Capture | None,
                T_base_camera: np.ndarray | None, candidates: Sequence[GraspPose],
                maps: Mapping[str, np.ndarray] | None = None, plan: GraspPlan | None = None,
@@ -700,7 +725,7 @@ def record_run(path: str | os.PathLike[str], *, name: str, geometry: SceneGeomet
     """
     from gflab.robot.kinematics import get_robot
 
-    rec = Recorder(recording_name=f"gflab grasp {name}")
+    rec = Recorder(recording_name=f"gflab grasp {name}", eye=workspace_eye(geometry, plan))
     T = np.eye(4) if T_base_camera is None else np.asarray(T_base_camera, float)
     log_stage(rec, "capture")
     if capture is not None:

@@ -203,3 +203,23 @@ def test_replay_result_adapter(tmp_path: Path) -> None:
     sim_rows, chunks = _read(tmp_path / "r.rrd")
     assert sim_rows["/world/robot/link6"] == 12 and sim_rows["/plots/finger_gap"] == 12
     assert sim_rows["/sim/camera"] == 2
+
+
+def test_workspace_eye_looks_at_the_grasp_or_the_objects() -> None:
+    from types import SimpleNamespace
+
+    from gflab.types import SceneGeometry
+
+    objs = [np.array([[0.30, 0.10, 0.02], [0.34, 0.10, 0.06]]), np.array([[0.40, -0.10, 0.03]])]
+    geo = SceneGeometry(np.zeros((0, 3)), np.zeros((0, 3)), np.array([0.0, 0.0, 1.0]), np.zeros(3),
+                        object_names=("cluster_0", "cluster_1"), object_points=tuple(objs))
+    pos, target = record.workspace_eye(geo)
+    np.testing.assert_allclose(target, np.concatenate(objs).mean(axis=0))
+    np.testing.assert_allclose(pos - target, record.EYE_OFFSET_M)
+    plan = SimpleNamespace(T_base_tcp=make_T(np.eye(3), [0.3, 0.0, 0.12]))
+    pos, target = record.workspace_eye(geo, plan)
+    np.testing.assert_allclose(target, [0.3, 0.0, 0.12])
+    assert pos[2] > target[2]  # from above the table
+    assert record.workspace_eye(SceneGeometry(np.zeros((0, 3)), np.zeros((0, 3)), None, None)) is None
+    bp = record.default_blueprint((pos, target))  # the eye goes into the 3-D view's blueprint
+    assert bp is not None

@@ -101,12 +101,13 @@ class PlanningScene:
         Each object's proxy is the convex hull of its visible points and their projections onto the table (the
         camera sees the top and one side; the object is taken to stand on the table): conservative for what the arm
         must avoid. The target — the object whose bounding box lies within ``target_radius_m`` of ``target_point``
-        (3,), the grasp's tcp — is instead its height-map reconstruction (:func:`gflab.sim.reconstruct.object_boxes`
-        of its visible points), and the fingers are checked against it on the approach
-        (``fingers_avoid_target``).
+        (3,), the grasp's tcp — is instead its height-map reconstruction
+        (:func:`gflab.sim.reconstruct.scene_object_boxes`: its visible points and the space just behind them from
+        ``geometry.camera_position``, on the grid its neighbours share — the very boxes the replay of a real capture
+        simulates), and the fingers are checked against it on the approach (``fingers_avoid_target``).
         """
         from gflab.errors import GflabError
-        from gflab.sim.reconstruct import box_vertices, object_boxes
+        from gflab.sim.reconstruct import box_vertices, scene_object_boxes
 
         n = np.array([0.0, 0.0, 1.0]) if geometry.table_normal is None else np.asarray(geometry.table_normal, float)
         offset = geometry.table_offset
@@ -125,9 +126,12 @@ class PlanningScene:
                 target = obstacles[k].name
         if target is None or abs(float(n[2])) < 0.996:  # no target, or a table that is not level in the base frame
             return cls(table_normal=n, table_offset=offset, obstacles=obstacles, target=target)
-        pts = geometry.object_points[geometry.object_names.index(target)]
+        k = geometry.object_names.index(target)
         try:
-            boxes = object_boxes(pts, table_z=offset)  # the visible part only (the replay adds 1 cm behind it)
+            # the replay's own model of it: the visible surface and the space just behind it seen from the camera,
+            # on the grid its neighbours share
+            boxes = scene_object_boxes([np.asarray(p, float) for p in geometry.object_points], table_z=offset,
+                                       camera=geometry.camera_position)[k]
         except GflabError:  # too few points above the table for a height map: keep its hull
             return cls(table_normal=n, table_offset=offset, obstacles=obstacles, target=target)
         pieces = [Obstacle(f"{target}#{j}", box_vertices(c, h), group=target) for j, (c, h) in enumerate(boxes)]

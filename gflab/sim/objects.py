@@ -22,6 +22,7 @@ import numpy as np
 
 from gflab.errors import CaptureError, GflabError
 from gflab.sim.materials import NOMINAL_DENSITY, OBJECT_FRICTION
+from gflab.sim.reconstruct import MIN_OBJECT_HEIGHT_M
 
 if TYPE_CHECKING:  # pragma: no cover
     from gflab.types import SceneGeometry
@@ -197,7 +198,7 @@ def objects_from_scene_json(capture_dir: str | Path, *, density: float = DEFAULT
 
 def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float = 0.0, *,
                           density: float | None = None, friction: float = DEFAULT_FRICTION,
-                          min_height: float = 0.005, names: list[str] | None = None,
+                          min_height: float = MIN_OBJECT_HEIGHT_M, names: list[str] | None = None,
                           method: Literal["heightmap", "hull"] = "heightmap",
                           camera: np.ndarray | None = None) -> list[SimObject]:
     """Objects reconstructed from point-cloud clusters (real captures), standing on the table ``z = table_z``.
@@ -209,7 +210,8 @@ def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float 
     the table (solid; the earlier behaviour), mass from ``density`` (default :data:`DEFAULT_DENSITY`).
 
     With ``camera`` (3,) (the camera's position, base frame) the height map also covers the space just behind the
-    visible surface (:func:`gflab.pointcloud.occlusion.hidden_points`), as the gripper check does.
+    visible surface (:func:`gflab.pointcloud.occlusion.hidden_points`), as the gripper check does. The height maps
+    share one grid and no two objects overlap (:func:`gflab.sim.reconstruct.scene_object_boxes`).
 
     The object frame is axis-aligned with the base frame, origin at the cluster's centroid in xy and on the table.
 
@@ -218,20 +220,28 @@ def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float 
     """
     from scipy.spatial import ConvexHull, QhullError
 
-    from gflab.sim.reconstruct import box_vertices, object_boxes, reconstructed_mass
+    from gflab.sim.reconstruct import box_vertices, heightmap_boxes, reconstructed_mass, scene_object_boxes
 
-    out: list[SimObject] = []
-    for i, pts in enumerate(cluster_points_base):
-        name = names[i] if names is not None else f"cluster_{i}"
+    clean: list[np.ndarray] = []
+    all_names = [names[i] if names is not None else f"cluster_{i}" for i in range(len(cluster_points_base))]
+    for name, pts in zip(all_names, cluster_points_base):
         p = np.asarray(pts, dtype=np.float64).reshape(-1, 3)
         p = p[np.all(np.isfinite(p), axis=1)]
         if len(p) < 3:
             raise GflabError(f"cluster {name!r}: needs at least 3 finite points, got {len(p)}")
         if method == "heightmap":
-            try:
-                boxes = object_boxes(p, table_z=table_z, camera=camera, min_height_m=min_height)
+            try:  # the cluster alone must make a height map (the error names it)
+                heightmap_boxes(p, table_z, min_height_m=min_height)
             except GflabError as e:
                 raise GflabError(f"cluster {name!r}: {e}") from e
+        clean.append(p)
+    scene_boxes = scene_object_boxes(clean, table_z, camera=camera, min_height_m=min_height) if (
+        method == "heightmap") else None
+    out: list[SimObject] = []
+    for i, (name, p) in enumerate(zip(all_names, clean)):
+        n_pts = int(len(p))
+        if scene_boxes is not None:
+            boxes = scene_boxes[i]
             allv = np.concatenate([box_vertices(c, h) for c, h in boxes])
             origin = np.array([allv[:, 0].mean(), allv[:, 1].mean(), table_z])
             pieces = tuple(box_vertices(c, h) - origin for c, h in boxes)
@@ -240,7 +250,7 @@ def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float 
             T[:3, 3] = origin
             out.append(SimObject(name=name, T_base_object=T, vertices=allv - origin, pieces=pieces, mass=mass,
                                  density=density or DEFAULT_DENSITY, friction=friction,
-                                 meta={"source": "cluster", "reconstruction": "heightmap", "n_points": int(len(p)),
+                                 meta={"source": "cluster", "reconstruction": "heightmap", "n_points": n_pts,
                                        "n_boxes": len(boxes)}))
             continue
         p[:, 2] = np.maximum(p[:, 2], table_z)
@@ -261,7 +271,7 @@ def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float 
         T[:3, 3] = origin
         out.append(SimObject(name=name, T_base_object=T, vertices=v - origin, density=density or DEFAULT_DENSITY,
                              friction=friction, meta={"source": "cluster", "reconstruction": "hull",
-                                                      "n_points": int(len(pts))}))
+                                                      "n_points": n_pts}))
     return out
 
 

@@ -24,9 +24,13 @@ from gflab.sim.materials import MAX_MASS_KG, MIN_MASS_KG, NOMINAL_DENSITY, nomin
 MIN_BOX_M = 0.003
 """Thinnest box side, metres (a run of cells seen as one line of points)."""
 
+MIN_OBJECT_HEIGHT_M = 0.005
+"""Points lower than this above the table are table noise, not object, in a reconstruction, metres."""
+
 
 def heightmap_boxes(points: np.ndarray, table_z: float = 0.0, cell_m: float = 0.01, merge_m: float = 0.005,
-                    min_height_m: float = 0.004) -> list[tuple[np.ndarray, np.ndarray]]:
+                    min_height_m: float = 0.004, grid_origin: np.ndarray | None = None,
+                    blocked: np.ndarray | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
     """Boxes ``(centre (3,), half extents (3,))`` (base frame, axis-aligned, metres) of a cluster's height map.
 
     Args:
@@ -34,6 +38,10 @@ def heightmap_boxes(points: np.ndarray, table_z: float = 0.0, cell_m: float = 0.
         cell_m: cell size on the table.
         merge_m: neighbouring cells of a row whose tops differ by less than this become one box.
         min_height_m: columns lower than this above the table are left out (table noise).
+        grid_origin: (2,) xy of the corner of cell (0, 0) of a grid shared with other objects (default: a grid of
+            this cluster's own); every box then stays inside the cells that hold its points or filled holes (but for
+            the thickening of a too thin box towards the object's middle).
+        blocked: (X, Y) bool over that shared grid: cells that belong to another object, never filled as holes.
     """
     P = np.asarray(points, float).reshape(-1, 3)
     P = P[np.all(np.isfinite(P), axis=1)]
@@ -41,9 +49,19 @@ def heightmap_boxes(points: np.ndarray, table_z: float = 0.0, cell_m: float = 0.
     P, h = P[h > min_height_m], h[h > min_height_m]
     if len(P) < 3:
         raise GflabError(f"a cluster needs at least 3 points above the table, got {len(P)}")
-    lo = P[:, :2].min(axis=0) - cell_m
+    if grid_origin is None:
+        lo = P[:, :2].min(axis=0) - cell_m
+        off = np.zeros(2, int)
+    else:  # a window of the shared grid, one free cell around the points
+        off = np.floor((P[:, :2].min(axis=0) - np.asarray(grid_origin, float)) / cell_m).astype(int) - 1
+        lo = np.asarray(grid_origin, float) + off * cell_m
     ij = np.floor((P[:, :2] - lo) / cell_m).astype(int)
     shape = ij.max(axis=0) + 2
+    taken = np.zeros(shape, bool)  # cells of other objects, in this window
+    if blocked is not None:
+        gi, gj = np.meshgrid(np.arange(shape[0]) + off[0], np.arange(shape[1]) + off[1], indexing="ij")
+        inside = (gi >= 0) & (gj >= 0) & (gi < blocked.shape[0]) & (gj < blocked.shape[1])
+        taken[inside] = blocked[gi[inside], gj[inside]]
     top = np.full(shape, np.nan)
     order = np.lexsort((h, ij[:, 1], ij[:, 0]))
     ij_s, h_s = ij[order], h[order]
@@ -64,7 +82,7 @@ def heightmap_boxes(points: np.ndarray, table_z: float = 0.0, cell_m: float = 0.
         neigh = np.stack([pad[1 + di:shape[0] + 1 + di, 1 + dj:shape[1] + 1 + dj]
                           for di in (-1, 0, 1) for dj in (-1, 0, 1) if di or dj])
         count = np.sum(~np.isnan(neigh), axis=0)
-        fill = hole & (count >= 5)
+        fill = hole & (count >= 5) & ~taken
         if not fill.any():
             break
         top[fill] = np.nanmin(np.where(np.isnan(neigh), np.inf, neigh), axis=0)[fill]
@@ -104,17 +122,82 @@ def heightmap_boxes(points: np.ndarray, table_z: float = 0.0, cell_m: float = 0.
     return boxes
 
 
-def object_boxes(points: np.ndarray, table_z: float = 0.0, camera: np.ndarray | None = None,
-                 min_height_m: float = 0.004) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The reconstruction of one object (:func:`heightmap_boxes`) from its visible points (base frame), covering
-    also the space just behind them as seen from ``camera`` (3,) (:func:`gflab.pointcloud.occlusion.hidden_points`)
-    — the one model the replay simulates and the planner checks the fingers against."""
+def _with_hidden(points: np.ndarray, table_z: float, camera: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """(visible (N, 3), hidden (K, 3)) finite points of one object; hidden: just behind the visible ones from
+    ``camera`` (:func:`gflab.pointcloud.occlusion.hidden_points`), none without a camera."""
     P = np.asarray(points, float).reshape(-1, 3)
-    if camera is not None:
-        from gflab.pointcloud.occlusion import hidden_points
+    P = P[np.all(np.isfinite(P), axis=1)]
+    if camera is None:
+        return P, np.zeros((0, 3))
+    from gflab.pointcloud.occlusion import hidden_points
 
-        P = np.concatenate([P, hidden_points(P, np.array([0.0, 0.0, 1.0]), -table_z, camera=camera)])
-    return heightmap_boxes(P, table_z=table_z, min_height_m=min_height_m)
+    return P, hidden_points(P, np.array([0.0, 0.0, 1.0]), -table_z, camera=camera)
+
+
+def object_boxes(points: np.ndarray, table_z: float = 0.0, camera: np.ndarray | None = None,
+                 min_height_m: float = MIN_OBJECT_HEIGHT_M) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The reconstruction of one object on its own (:func:`heightmap_boxes`) from its visible points (base frame),
+    covering also the space just behind them as seen from ``camera`` (3,)
+    (:func:`gflab.pointcloud.occlusion.hidden_points`). In a scene of several objects use
+    :func:`scene_object_boxes`, which keeps neighbours from overlapping."""
+    P, H = _with_hidden(points, table_z, camera)
+    return heightmap_boxes(np.concatenate([P, H]), table_z=table_z, min_height_m=min_height_m)
+
+
+def scene_object_boxes(clusters: list[np.ndarray], table_z: float = 0.0, camera: np.ndarray | None = None,
+                       min_height_m: float = MIN_OBJECT_HEIGHT_M, cell_m: float = 0.01
+                       ) -> list[list[tuple[np.ndarray, np.ndarray]]]:
+    """The reconstructions of all the objects of a scene, one list of boxes per cluster (same order) — the one model
+    the replay of a real capture simulates and the planner checks the fingers against.
+
+    Each object is :func:`object_boxes` (its visible points and the space just behind them), but all are built on one
+    grid of ``cell_m`` cells on the table and every cell belongs to one object only: the one with most visible points
+    in it, or, where no object was seen, the one whose hidden space reaches it with most points. An object keeps only
+    its points in its own cells, so no two reconstructions overlap. (Where they did, PhysX pushed them apart from the
+    first step and a still scene started to slide: touching objects and the hidden space behind one object reaching
+    into its neighbour.) A cluster left with fewer than 3 points above the table in its own cells is built from all
+    its visible points (logged).
+
+    Raises:
+        GflabError: a cluster without 3 finite points above the table.
+    """
+    import logging
+
+    parts = [_with_hidden(c, table_z, camera) for c in clusters]
+    above = [[X[np.asarray(X[:, 2] - table_z > min_height_m)] for X in vh] for vh in parts]
+    allxy = np.concatenate([X[:, :2] for vh in above for X in vh] + [np.zeros((0, 2))])
+    if not len(allxy):
+        return [heightmap_boxes(np.asarray(c, float), table_z, min_height_m=min_height_m) for c in clusters]
+    origin = allxy.min(axis=0) - cell_m
+    shape = tuple(np.floor((allxy.max(axis=0) - origin) / cell_m).astype(int) + 2)
+
+    def cells(X: np.ndarray) -> np.ndarray:
+        return np.floor((X[:, :2] - origin) / cell_m).astype(int)
+
+    def counts(X: np.ndarray) -> np.ndarray:
+        c = np.zeros(shape)
+        if len(X):
+            ij = cells(X)
+            np.add.at(c, (ij[:, 0], ij[:, 1]), 1.0)
+        return c
+
+    seen = np.stack([counts(v) for v, _ in above])
+    behind = np.stack([counts(h) for _, h in above])
+    owner = np.where(seen.max(axis=0) > 0, seen.argmax(axis=0), np.where(behind.max(axis=0) > 0,
+                                                                         behind.argmax(axis=0), -1))
+    out = []
+    for k, (v, h) in enumerate(above):
+        X = np.concatenate([v, h])
+        ij = cells(X)
+        mine = X[owner[ij[:, 0], ij[:, 1]] == k]
+        if len(mine) < 3:
+            logging.getLogger(__name__).info("object %d: %d points in cells of its own; built from all its visible "
+                                             "points", k, len(mine))
+            out.append(heightmap_boxes(parts[k][0], table_z, cell_m, min_height_m=min_height_m))
+            continue
+        out.append(heightmap_boxes(mine, table_z, cell_m, min_height_m=min_height_m, grid_origin=origin,
+                                   blocked=(owner >= 0) & (owner != k)))
+    return out
 
 
 def box_vertices(centre: np.ndarray, half: np.ndarray) -> np.ndarray:
@@ -128,4 +211,4 @@ def reconstructed_mass(boxes: list[tuple[np.ndarray, np.ndarray]]) -> float:
     return nominal_mass(float(sum(np.prod(2 * h) for _, h in boxes)))
 
 
-__all__ = ["heightmap_boxes", "object_boxes", "box_vertices", "reconstructed_mass", "NOMINAL_DENSITY", "MIN_MASS_KG", "MAX_MASS_KG"]
+__all__ = ["heightmap_boxes", "object_boxes", "scene_object_boxes", "MIN_OBJECT_HEIGHT_M", "box_vertices", "reconstructed_mass", "NOMINAL_DENSITY", "MIN_MASS_KG", "MAX_MASS_KG"]

@@ -58,3 +58,64 @@ def test_table_at_the_planes_height():
     assert table_height(tilted) == 0.0
     (obj,) = objects_from_clusters([bowl_points() + [0, 0, 0.12]], table_z=0.12)
     assert min(float((v + obj.T_base_object[:3, 3])[:, 2].min()) for v in convex_pieces(obj)) == pytest.approx(0.12)
+
+
+def box_seen_from(lo: np.ndarray, hi: np.ndarray, camera: np.ndarray, step: float = 0.003) -> np.ndarray:
+    """Points of an axis-aligned box standing on the table (z = 0) on the faces that look towards ``camera``."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    pts = []
+    for axis in range(3):
+        for side, n_sign in ((lo, -1.0), (hi, 1.0)):
+            if axis == 2 and n_sign < 0:
+                continue  # the bottom stands on the table
+            a, b = [k for k in range(3) if k != axis]
+            ga = np.arange(lo[a], hi[a] + 1e-9, step)
+            gb = np.arange(lo[b], hi[b] + 1e-9, step)
+            A, B = np.meshgrid(ga, gb)
+            P = np.zeros((A.size, 3))
+            P[:, a], P[:, b], P[:, axis] = A.ravel(), B.ravel(), side[axis]
+            normal = np.zeros(3)
+            normal[axis] = n_sign
+            pts.append(P[(camera - P) @ normal > 0])
+    return np.concatenate(pts)
+
+
+def _overlap_m3(boxes_a, boxes_b) -> float:
+    vol = 0.0
+    for ca, ha in boxes_a:
+        for cb, hb in boxes_b:
+            d = np.minimum(ca + ha, cb + hb) - np.maximum(ca - ha, cb - hb)
+            vol += float(np.prod(d)) if np.all(d > 0) else 0.0
+    return vol
+
+
+def test_touching_objects_do_not_overlap_and_stay_still():
+    """Two boxes touching side by side, seen obliquely over the taller one: the space hidden behind the tall box
+    reaches over the low one; rebuilt on one shared grid, neither overlaps the other, so PhysX has nothing to push
+    apart and the still scene stays still."""
+    from gflab.robot.spec import robot_spec
+    from gflab.sim.reconstruct import object_boxes, scene_object_boxes
+    from gflab.sim.scene import SimRobot, build_scene
+
+    camera = np.array([-0.15, 0.02, 0.45])
+    tall = box_seen_from([0.20, -0.03, 0.0], [0.26, 0.03, 0.08], camera)
+    low = box_seen_from([0.26, -0.03, 0.0], [0.32, 0.03, 0.05], camera)
+    alone = [object_boxes(p, camera=camera) for p in (tall, low)]
+    assert _overlap_m3(*alone) > 1e-7  # each rebuilt on its own: the hidden space of the tall one enters the low one
+    shared = scene_object_boxes([tall, low], camera=camera)
+    assert _overlap_m3(*shared) == 0.0
+    for boxes, pts in zip(shared, (tall, low)):  # each still covers its own visible top
+        lo = np.min([c - h for c, h in boxes], axis=0)
+        hi = np.max([c + h for c, h in boxes], axis=0)
+        top = pts[pts[:, 2] > pts[:, 2].max() - 1e-9]
+        assert np.all(top[:, :2] >= lo[:2] - 0.011) and np.all(top[:, :2] <= hi[:2] + 0.011)
+        assert hi[2] == pytest.approx(pts[:, 2].max(), abs=1e-9)
+
+    objs = objects_from_clusters([tall, low], names=["tall", "low"], camera=camera)
+    spec = robot_spec()
+    sim = build_scene(objs, SimRobot.default(), spec.q_home, 0.0)
+    p0 = [np.asarray(b.entity_pose.p, float) for b in sim.object_bodies]
+    for _ in range(250):  # 0.5 s with the robot away at home
+        sim.scene.step()
+    moved = [float(np.linalg.norm(np.asarray(b.entity_pose.p, float) - p)) for b, p in zip(sim.object_bodies, p0)]
+    assert max(moved) < 1e-3, moved
