@@ -90,3 +90,25 @@ def test_empty_tote_has_no_object_to_grasp(shared, tmp_path):
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 1 and "no object to grasp" in r.stderr, r.stderr[-2000:]
     assert not (tmp_path / "e").exists()
+
+
+@pytest.mark.parametrize("name", CAPTURES)
+def test_reconstructed_scene_stays_still(name, predictor, shared):
+    """The objects rebuilt from a real capture for its replay do not overlap, so with nobody touching them they stay
+    where the camera saw them (overlapping reconstructions were pushed apart by PhysX and slid for centimetres)."""
+    from gflab.pipeline import run_detect
+    from gflab.robot.spec import robot_spec
+    from gflab.sim.objects import objects_for_replay
+    from gflab.sim.scene import SimRobot, build_scene
+
+    det = run_detect(shared("data", "captures", name), predictor=predictor)
+    assert det.mounting == "virtual"  # the robot stands on the detected table, which is level in its base frame
+    scene = objects_for_replay(det.geometry())
+    assert scene.source == "clusters" and len(scene.objects) >= 1
+    sim = build_scene(scene.objects, SimRobot.default(), robot_spec().q_home, 0.0, table_z=scene.table_z)
+    p0 = [np.asarray(b.entity_pose.p, float) for b in sim.object_bodies]
+    for _ in range(250):  # 0.5 s
+        sim.scene.step()
+    moved = {o.name: float(np.linalg.norm(np.asarray(b.entity_pose.p, float) - p))
+             for o, b, p in zip(scene.objects, sim.object_bodies, p0)}
+    assert max(moved.values()) < 2e-3, {k: round(v * 1000, 1) for k, v in moved.items() if v >= 2e-3}
