@@ -102,9 +102,9 @@ class PlanningScene:
         camera sees the top and one side; the object is taken to stand on the table): conservative for what the arm
         must avoid. The target — the object whose bounding box lies within ``target_radius_m`` of ``target_point``
         (3,), the grasp's tcp — is instead its height-map reconstruction
-        (:func:`gflab.sim.reconstruct.scene_object_boxes`: its visible points and the space just behind them from
-        ``geometry.camera_position``, on the grid its neighbours share — the very boxes the replay of a real capture
-        simulates), and the fingers are checked against it on the approach (``fingers_avoid_target``).
+        (:func:`gflab.sim.reconstruct.scene_object_boxes` of the visible points, on the grid its neighbours share —
+        the very boxes the replay of a real capture simulates), and the fingers are checked against it on the
+        approach (``fingers_avoid_target``).
         """
         from gflab.errors import GflabError
         from gflab.sim.reconstruct import box_vertices, scene_object_boxes
@@ -128,10 +128,8 @@ class PlanningScene:
             return cls(table_normal=n, table_offset=offset, obstacles=obstacles, target=target)
         k = geometry.object_names.index(target)
         try:
-            # the replay's own model of it: the visible surface and the space just behind it seen from the camera,
-            # on the grid its neighbours share
-            boxes = scene_object_boxes([np.asarray(p, float) for p in geometry.object_points], table_z=offset,
-                                       camera=geometry.camera_position)[k]
+            # the replay's own model of it: what the camera saw, on the grid its neighbours share
+            boxes = scene_object_boxes([np.asarray(p, float) for p in geometry.object_points], table_z=offset)[k]
         except GflabError:  # too few points above the table for a height map: keep its hull
             return cls(table_normal=n, table_offset=offset, obstacles=obstacles, target=target)
         pieces = [Obstacle(f"{target}#{j}", box_vertices(c, h), group=target) for j, (c, h) in enumerate(boxes)]

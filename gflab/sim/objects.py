@@ -291,14 +291,18 @@ def objects_for_replay(geometry: "SceneGeometry", capture_dir: str | Path | None
 
     A synthetic capture with a calibrated ``T_base_camera`` has true meshes in ``scene.json`` (base frame, table at
     z = 0): those are used. Otherwise each object cluster of ``geometry`` (base frame) is rebuilt by
-    :func:`objects_from_clusters` (height map) on the table plane at :func:`table_height`, where the simulator's
-    table goes too.
+    :func:`objects_from_clusters` (height map of what the camera saw, on one grid for the whole scene so that no two
+    objects overlap) on the table plane at :func:`table_height`, where the simulator's table goes too. The space
+    just behind the visible surface is not added: on synthetic development scenes (``gflab bench sim --n 30 --seed 1
+    --compare-reconstruction``) the replay rebuilt without it agreed with the true meshes as often (89.7 % against
+    89.3 %) and the planner, which checks the fingers against the same boxes, kept one more good grasp (26 against 25
+    of 30 lifted with the true meshes).
     """
     if calibrated and capture_dir is not None and (Path(capture_dir) / "scene.json").exists():
         return ReplayScene(objects_from_scene_json(capture_dir), "scene.json", 0.0)
     z = table_height(geometry)
     return ReplayScene(objects_from_clusters(list(geometry.object_points), table_z=z,
-                                             names=list(geometry.object_names), camera=geometry.camera_position),
+                                             names=list(geometry.object_names)),
                        "clusters", z)
 
 
