@@ -280,7 +280,8 @@ def replay_run(run_dir: str | Path, *, config: ReplayConfig = ReplayConfig(), ve
         record_run(Path(run_dir) / "run.rrd", name=Path(str(scene)).name, geometry=saved.geometry, capture=capture,
                    T_base_camera=saved.T_base_camera, candidates=saved.candidates, maps=saved.maps, plan=saved.plan,
                    chosen=saved.chosen, replay=result,
-                   summary={"scene": scene, "mounting": doc.get("mounting"), "sim": replay_line(result)})
+                   summary={"scene": scene, "mounting": doc.get("mounting"), "sim": replay_line(result)},
+                   sim_objects=sim_scene.objects)
         atomic_write_json(Path(run_dir) / "grasp.json", doc)
     if stills:
         from gflab.stills import write_stills

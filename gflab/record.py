@@ -61,7 +61,7 @@ __all__ = [
     "STAGES", "Recorder", "default_blueprint", "entity_name",
     "log_stage", "log_sim_time", "log_capture", "log_pointcloud", "log_table_plane", "log_clusters",
     "log_maps", "log_grasps_2d", "log_grasp_pose", "log_grasp_candidates", "log_trajectory",
-    "log_joint_trajectory", "log_replay", "log_replay_result", "log_summary", "record_run", "workspace_eye",
+    "log_joint_trajectory", "log_replay", "log_replay_result", "log_summary", "record_run", "workspace_eye", "sim_object_meshes",
 ]
 
 #: Pipeline stages on the ``stage`` timeline.
@@ -687,6 +687,29 @@ def default_blueprint(eye: tuple[np.ndarray, np.ndarray] | None = None) -> rrb.B
 # ------------------------------------------------------------------------------------------------------
 # the recording of a run
 # ------------------------------------------------------------------------------------------------------
+def sim_object_meshes(objects: Sequence[Any]) -> dict[str, MeshGeometry]:
+    """Name -> (vertices (V, 3), faces (F, 3)) in the object's frame: the union of the hulls of each simulated
+    object's convex collision pieces (:func:`gflab.sim.scene.convex_pieces`), i.e. the shape PhysX simulates."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    from gflab.sim.scene import convex_pieces
+
+    out: dict[str, MeshGeometry] = {}
+    for o in objects:
+        verts, faces, n = [], [], 0
+        for pv in convex_pieces(o):
+            try:
+                h = ConvexHull(np.asarray(pv, float))
+            except QhullError:
+                continue  # a flat piece draws nothing
+            verts.append(h.points)
+            faces.append(h.simplices + n)
+            n += len(h.points)
+        if verts:
+            out[o.name] = (np.concatenate(verts), np.concatenate(faces))
+    return out
+
+
 EYE_OFFSET_M = (0.55, -0.65, 0.45)
 """Where the 3-D view's eye sits relative to what it looks at (base frame, m): in front of the robot and to its right,
 above the table, so that the arm, the gripper and the objects around the grasp fill the view."""
@@ -708,7 +731,7 @@ def record_run(path: str | os.PathLike[str], *, name: str, geometry: SceneGeomet
                T_base_camera: np.ndarray | None, candidates: Sequence[GraspPose],
                maps: Mapping[str, np.ndarray] | None = None, plan: GraspPlan | None = None,
                chosen: GraspPose | None = None, replay: ReplayResult | None = None,
-               summary: Mapping[str, Any] | None = None) -> Path:
+               summary: Mapping[str, Any] | None = None, sim_objects: Sequence[Any] | None = None) -> Path:
     """Log every stage of a run into one recording and save it to ``path`` (atomically).
 
     Args:
@@ -722,6 +745,9 @@ def record_run(path: str | os.PathLike[str], *, name: str, geometry: SceneGeomet
         plan, chosen: the executed plan and the candidate it was made for.
         replay: the physics replay.
         summary: a (nested) dict shown as the recording's summary document.
+        sim_objects: the :class:`gflab.sim.objects.SimObject` bodies the replay simulated (true meshes or the
+            reconstruction of a real capture): their collision shapes are drawn at the replayed poses
+            (``world/sim_objects``), so the recording shows what the simulator grasped and lifted.
     """
     from gflab.robot.kinematics import get_robot
 
@@ -749,7 +775,8 @@ def record_run(path: str | os.PathLike[str], *, name: str, geometry: SceneGeomet
         log_joint_trajectory(rec, plan.trajectory, np.array([robot.fk(q)[:3, 3] for q in plan.trajectory.q]))
     if replay is not None and replay.frames is not None:
         log_stage(rec, "replay")
-        log_replay_result(rec, replay, link_geometry=robot.spec.link_boxes())
+        meshes = sim_object_meshes(sim_objects) if sim_objects else None
+        log_replay_result(rec, replay, link_geometry=robot.spec.link_boxes(), object_meshes=meshes)
     if summary:
         log_summary(rec, summary)
     return rec.save(path)

@@ -173,9 +173,14 @@ def write_recording(run: GraspRun, path: str | Path, geometry: SceneGeometry | N
 
     det = run.detect
     geometry = det.geometry() if geometry is None else geometry
+    sim_objects = None
+    if run.replay is not None:
+        from gflab.sim.objects import objects_for_replay
+
+        sim_objects = objects_for_replay(geometry, det.capture.path, calibrated=det.mounting == "capture").objects
     return record_run(path, name=Path(str(det.capture.path)).name, geometry=geometry, capture=det.capture,
                       T_base_camera=det.T_base_camera, candidates=det.poses, maps=det.prediction.maps, plan=run.plan,
-                      chosen=run.chosen_pose, replay=run.replay, summary=summary_dict(run))
+                      chosen=run.chosen_pose, replay=run.replay, summary=summary_dict(run), sim_objects=sim_objects)
 
 
 def write_run(run: GraspRun, out_dir: str | Path) -> Path:

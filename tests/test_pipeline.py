@@ -68,6 +68,9 @@ def test_recording_has_stages_and_sim_frames(oracle_run):
     norm = {e.lstrip("/") for e in entities}
     for e in ("world/camera/image", "world/points", "world/grasp/best", "world/plan/tcp_path", "maps/quality"):
         assert any(n == e or n.startswith(e + "/") for n in norm), (e, sorted(norm)[:40])
+    # the simulated bodies are drawn, each with its shape, at its replayed poses
+    for name in run.replay.frames.object_names:
+        assert f"world/sim_objects/{name}/mesh" in norm, (name, sorted(n for n in norm if "sim_objects" in n))
     n_frames = len(run.replay.frames)
     link_rows = [v for k, v in sim_rows.items() if k.count("/") == 3]  # /world/robot/<link>: one pose per frame
     assert link_rows and all(v == n_frames for v in link_rows), (n_frames, dict(sim_rows))

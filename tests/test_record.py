@@ -223,3 +223,22 @@ def test_workspace_eye_looks_at_the_grasp_or_the_objects() -> None:
     assert record.workspace_eye(SceneGeometry(np.zeros((0, 3)), np.zeros((0, 3)), None, None)) is None
     bp = record.default_blueprint((pos, target))  # the eye goes into the 3-D view's blueprint
     assert bp is not None
+
+
+def test_sim_object_meshes_are_the_collision_shapes() -> None:
+    import trimesh
+
+    from gflab.sim.objects import SimObject
+    from gflab.sim.reconstruct import box_vertices
+
+    pieces = (box_vertices(np.array([0.0, 0.0, 0.02]), np.array([0.02, 0.01, 0.02])),
+              box_vertices(np.array([0.03, 0.0, 0.01]), np.array([0.01, 0.01, 0.01])))
+    obj = SimObject(name="cluster_0", T_base_object=np.eye(4), vertices=np.concatenate(pieces), pieces=pieces)
+    (name, (v, f)), = record.sim_object_meshes([obj]).items()
+    assert name == "cluster_0" and f.max() < len(v)
+    vol = sum(trimesh.Trimesh(*record.sim_object_meshes([SimObject(name="p", T_base_object=np.eye(4), vertices=p, pieces=(p,))])["p"]
+                              ).convex_hull.volume for p in pieces)
+    assert vol == pytest.approx(0.04 * 0.02 * 0.04 + 0.02 * 0.02 * 0.02, rel=1e-6)
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    np.testing.assert_allclose(lo, [-0.02, -0.01, 0.0], atol=1e-12)
+    np.testing.assert_allclose(hi, [0.04, 0.01, 0.04], atol=1e-12)
