@@ -383,11 +383,16 @@ def bench_captures(
     physics: Physics = typer.Option(Physics.nominal, "--physics", help=PHYSICS_HELP),
     pictures: Optional[Path] = typer.Option(None, "--pictures", help="Write each capture beside its simulated scene "
                                             "rendered from the capture's camera (PNG) into this folder."),
+    trials: int = typer.Option(1, "--trials", min=1, help="Also replay each executed grasp this many times, "
+                               "perturbed from the second on (object poses, friction, masses, tcp offset); the "
+                               "success rate is reported next to the exact replay."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the perturbed trials (the same seed repeats them)."),
 ) -> None:
     """The whole chain on each capture: completed or the error, the executed grasp, the replay's outcome."""
     from gflab.bench.captures import run_captures_cli
 
-    run_captures_cli(list(dirs), json_out, weights, keep, physics=physics.value, pictures=pictures)
+    run_captures_cli(list(dirs), json_out, weights, keep, physics=physics.value, pictures=pictures, trials=trials,
+                     seed=seed)
 
 
 @bench_app.command(epilog=EPILOG, name="segmentation")

@@ -8,10 +8,14 @@ JSON (``--json PATH``, written atomically)::
 
     {"captures": [{"name", "path", "completed", "error", "wall_s",
                    "top": {"rank", "quality", "height_above_table_m", "width_m", "stroke_m", "collision_free"} | null,
-                   "sim": {"success", "reason", "lift_height_m"} | null}, ...],
-     "completed", "lifted", "n", "weights", "machine", "date", "command"}
+                   "sim": {"success", "reason", "lift_height_m"[, "trials", "successes", "success_rate"]} | null},
+                  ...],
+     "completed", "lifted", "n", "weights", "trials", "seed"[, "trial_success_rate"], "machine", "date", "command"}
 
-``top`` is the executed (planned) candidate; its height is that of the tcp above the detected table plane.
+``top`` is the executed (planned) candidate; its height is that of the tcp above the detected table plane. With
+``--trials N`` (N > 1) the executed grasp is also replayed perturbed (:mod:`gflab.sim.trials`, ``--seed`` picks the
+perturbations): ``success_rate`` per capture and ``trial_success_rate`` over all the trials — a finer measure than
+"lifted" once every capture lifts. ``success``/``lifted`` stay the exact, unperturbed replay.
 """
 
 from __future__ import annotations
@@ -44,7 +48,7 @@ def _top(run) -> dict[str, Any] | None:
 
 
 def run_capture(path: Path, out_dir: Path, weights: str | Path | None = None, predictor=None,
-                physics: str = "nominal") -> dict[str, Any]:
+                physics: str = "nominal", trials: int = 1, seed: int = 0) -> dict[str, Any]:
     """One capture through the chain; never raises for a failed capture (the row says what happened)."""
     from gflab.pipeline import run_grasp
 
@@ -53,7 +57,7 @@ def run_capture(path: Path, out_dir: Path, weights: str | Path | None = None, pr
                            "sim": None}
     try:
         run = run_grasp(path, out=out_dir, weights=weights, predictor=predictor, verbose=False, render=False,
-                        replay_config=physics_preset(physics))
+                        replay_config=physics_preset(physics), trials=trials, seed=seed)
     except GflabError as e:
         row.update(completed=True, error=str(e))
     except Exception as e:  # noqa: BLE001 - one broken capture must not lose the others; reported as not completed
@@ -63,6 +67,9 @@ def run_capture(path: Path, out_dir: Path, weights: str | Path | None = None, pr
         if run.replay is not None:
             row["sim"] = {"success": bool(run.replay.success), "reason": run.replay.reason,
                           "lift_height_m": round(float(run.replay.lift_height_m), 4)}
+            if trials > 1:
+                ok = run.trial_successes
+                row["sim"].update(trials=len(ok), successes=int(sum(ok)), success_rate=round(sum(ok) / len(ok), 4))
     row["wall_s"] = round(time.perf_counter() - t0, 2)
     return row
 
@@ -88,7 +95,8 @@ def reconstruction_picture(run_dir: Path, out_png: Path) -> Path:
 
 
 def run_captures_bench(dirs: list[Path], weights: str | Path | None = None, keep: Path | None = None,
-                       predictor=None, physics: str = "nominal", pictures: Path | None = None) -> dict[str, Any]:
+                       predictor=None, physics: str = "nominal", pictures: Path | None = None, trials: int = 1,
+                       seed: int = 0) -> dict[str, Any]:
     """Run every capture folder of ``dirs``; returns the JSON document (see the module docstring)."""
     from gflab.pipeline import resolve_weights
 
@@ -106,22 +114,32 @@ def run_captures_bench(dirs: list[Path], weights: str | Path | None = None, keep
     try:
         for d in dirs:
             d = Path(d)
-            row = run_capture(d, root / d.name, weights=wdesc, predictor=predictor, physics=physics)
+            row = run_capture(d, root / d.name, weights=wdesc, predictor=predictor, physics=physics, trials=trials,
+                              seed=seed)
             rows.append(row)
             if pictures is not None and row["top"] is not None:
                 row["picture"] = str(reconstruction_picture(root / d.name, Path(pictures) / f"{d.name}.png"))
             what = (f"[red]{row['error'][:90]}[/]" if row["error"] else
                     ("[green]lifted[/]" if row["sim"] and row["sim"]["success"] else
                      f"[yellow]{row['sim']['reason'] if row['sim'] else 'no replay'}[/]"))
+            if row["sim"] and "successes" in row["sim"]:
+                what += f" ({row['sim']['successes']}/{row['sim']['trials']} perturbed trials)"
             con.print(f"[dim]{len(rows)}/{len(dirs)}[/] {d.name}: {what} [dim]{row['wall_s']:.1f} s[/]")
     finally:
         if keep is None:
             shutil.rmtree(root, ignore_errors=True)
-    return {"captures": rows, "completed": sum(r["completed"] for r in rows),
-            "lifted": sum(bool(r["sim"] and r["sim"]["success"]) for r in rows), "n": len(rows),
-            "weights": wdesc, "physics": physics, "kept": None if keep is None else str(Path(keep).resolve()),
-            "machine": machine_info(), "date": utc_now(),
-            "command": f"gflab bench captures --physics {physics} " + " ".join(str(d) for d in dirs)}
+    doc = {"captures": rows, "completed": sum(r["completed"] for r in rows),
+           "lifted": sum(bool(r["sim"] and r["sim"]["success"]) for r in rows), "n": len(rows),
+           "weights": wdesc, "physics": physics, "trials": trials, "seed": seed,
+           "kept": None if keep is None else str(Path(keep).resolve()),
+           "machine": machine_info(), "date": utc_now(),
+           "command": f"gflab bench captures --physics {physics} --trials {trials} --seed {seed} "
+                      + " ".join(str(d) for d in dirs)}
+    if trials > 1:
+        done = [r["sim"] for r in rows if r["sim"] and "trials" in r["sim"]]
+        n_trials = sum(s["trials"] for s in done)
+        doc["trial_success_rate"] = round(sum(s["successes"] for s in done) / n_trials, 4) if n_trials else None
+    return doc
 
 
 def print_captures_table(doc: dict[str, Any], console=None) -> None:
@@ -130,7 +148,9 @@ def print_captures_table(doc: dict[str, Any], console=None) -> None:
 
     con = console or report_console()
     tab = Table(title=f"gflab bench captures — {doc['n']} captures")
-    for c in ("capture", "completed", "top: height cm", "width / stroke mm", "free", "replay", "lift cm", "error"):
+    perturbed = doc.get("trials", 1) > 1
+    cols = ["capture", "completed", "top: height cm", "width / stroke mm", "free", "replay", "lift cm"]
+    for c in cols + (["perturbed trials"] if perturbed else []) + ["error"]:
         tab.add_column(c)
     for r in doc["captures"]:
         t, s = r["top"], r["sim"]
@@ -139,15 +159,21 @@ def print_captures_table(doc: dict[str, Any], console=None) -> None:
                     "" if not t else f"{1000 * t['width_m']:.0f} / {1000 * t['stroke_m']:.0f}",
                     "" if not t else ("yes" if t["collision_free"] else "[red]no[/]"),
                     "" if not s else ("[green]lifted[/]" if s["success"] else s["reason"]),
-                    "" if not s else f"{100 * s['lift_height_m']:.1f}", (r["error"] or "")[:70])
+                    "" if not s else f"{100 * s['lift_height_m']:.1f}",
+                    *([f"{s['successes']}/{s['trials']}" if s and "trials" in s else ""] if perturbed else []),
+                    (r["error"] or "")[:70])
     con.print(tab)
-    con.print(f"[bold]completed {doc['completed']}/{doc['n']}, lifted {doc['lifted']}/{doc['n']}[/]")
+    line = f"completed {doc['completed']}/{doc['n']}, lifted {doc['lifted']}/{doc['n']}"
+    if perturbed and doc.get("trial_success_rate") is not None:
+        line += f", perturbed trials lifted {100 * doc['trial_success_rate']:.1f} %"
+    con.print(f"[bold]{line}[/]")
 
 
 def run_captures_cli(dirs: list[Path], json_out: Path | None, weights: Path | None, keep: Path | None,
-                     physics: str = "nominal", pictures: Path | None = None) -> dict:
+                     physics: str = "nominal", pictures: Path | None = None, trials: int = 1, seed: int = 0) -> dict:
     """`gflab bench captures`: run, print, optionally write the JSON."""
-    doc = run_captures_bench(dirs, weights=weights, keep=keep, physics=physics, pictures=pictures)
+    doc = run_captures_bench(dirs, weights=weights, keep=keep, physics=physics, pictures=pictures, trials=trials,
+                             seed=seed)
     con = report_console()
     print_captures_table(doc, con)
     if json_out is not None:
