@@ -7,6 +7,7 @@ the pictures are written next to ``overlay.png`` as ``still_<moment>.png``.
 
 from __future__ import annotations
 
+import os
 import socket
 import sys
 import time
@@ -37,11 +38,19 @@ def write_stills(rrd: str | Path, out_dir: str | Path, phases: dict[str, tuple[f
     from gflab.fileio import atomic_path
 
     exe = Path(sys.executable).parent / "rerun"
+    # the viewer process logs its start-up (telemetry, gRPC port, software rasteriser, each file it loads) to the
+    # terminal; only its errors are of interest here, unless the user asked for more with RUST_LOG
+    quiet = "RUST_LOG" not in os.environ
+    if quiet:
+        os.environ["RUST_LOG"] = "error"
     try:
         viewer = rx.ViewerClient.spawn(headless=True, port=_free_port(), hide_welcome_screen=True,
                                        executable_path=str(exe) if exe.is_file() else None)
     except Exception as e:  # noqa: BLE001 - the viewer reports start failures in several ways
         raise GflabError(f"stills: Rerun's headless viewer did not start ({e})") from e
+    finally:
+        if quiet:
+            del os.environ["RUST_LOG"]
     out = []
     try:
         viewer.open(str(Path(rrd).resolve()))

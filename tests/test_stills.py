@@ -9,7 +9,7 @@ from gflab.sim.scene import vulkan_available
 
 
 @pytest.mark.skipif(not vulkan_available(), reason="no Vulkan device for Rerun's headless viewer")
-def test_stills_show_the_grasp_moments(tmp_path):
+def test_stills_show_the_grasp_moments(tmp_path, capfd):
     import cv2
 
     from gflab.grasp.reference import ReferencePredictor
@@ -23,3 +23,5 @@ def test_stills_show_the_grasp_moments(tmp_path):
     # the arm moves between the moments: the pictures differ
     assert np.abs(imgs["closed"].astype(int) - imgs["lifted"].astype(int)).mean() > 1.0
     assert run.replay is not None
+    err = capfd.readouterr().err  # the viewer process's start-up logs stay out of the user's terminal
+    assert " INFO " not in err and "Listening for gRPC" not in err, err[-1500:]
