@@ -7,6 +7,20 @@ import numpy as np
 from gflab.types import Grasp2D
 
 
+def outlined_text(img: np.ndarray, text: str, org: tuple[int, int], scale: float,
+                  color: tuple[int, int, int]) -> None:
+    """Draw ``text`` at ``org`` (pixels, baseline left) in ``color`` with a 1-pixel black outline, in place.
+
+    The outline is the same 1-pixel-thick text drawn around the origin: OpenCV advances each character by the
+    stroke thickness, so a thick black copy under a thin coloured one drifts apart along the string."""
+    import cv2
+
+    x, y = org
+    for dx, dy in ((-1, -1), (-1, 1), (1, -1), (1, 1), (0, -1), (0, 1), (-1, 0), (1, 0)):
+        cv2.putText(img, text, (x + dx, y + dy), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, text, (x, y), cv2.FONT_HERSHEY_SIMPLEX, scale, color, 1, cv2.LINE_AA)
+
+
 def draw_rectangle(img: np.ndarray, g: Grasp2D, color: tuple[int, int, int], thickness: int = 2,
                    label: str | None = None) -> None:
     """Draw one grasp rectangle in place on an H×W×3 uint8 RGB image: jaw sides thick, opening sides thin."""
@@ -85,7 +99,4 @@ def draw_robot_base(img: np.ndarray, T_base_camera: np.ndarray, K, label: str = 
         return
     cv2.arrowedLine(img, tuple(uv[0]), tuple(uv[1]), (255, 0, 255), 2, cv2.LINE_AA, tipLength=0.2)
     cv2.circle(img, tuple(uv[0]), 7, (255, 0, 255), 2, cv2.LINE_AA)
-    cv2.putText(img, label, (int(uv[0, 0]) + 9, int(uv[0, 1]) + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 3,
-                cv2.LINE_AA)
-    cv2.putText(img, label, (int(uv[0, 0]) + 9, int(uv[0, 1]) + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 0, 255), 1,
-                cv2.LINE_AA)
+    outlined_text(img, label, (int(uv[0, 0]) + 9, int(uv[0, 1]) + 4), 0.45, (255, 0, 255))
