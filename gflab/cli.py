@@ -395,6 +395,22 @@ def bench_captures(
                      seed=seed)
 
 
+@bench_app.command(epilog=EPILOG, name="labels")
+def bench_labels(
+    n: int = typer.Option(10, "--n", min=1, help="Fresh synthetic scenes (3 objects each, the seeds of bench sim)."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the scene set and of the labels drawn."),
+    per_object: int = typer.Option(2, "--per-object", min=1, help="Random reference labels drawn per object."),
+    objects: str = typer.Option("test", "--objects", help="Object split: test (unseen) or train."),
+    physics: Physics = typer.Option(Physics.nominal, "--physics", help=PHYSICS_HELP),
+    json_out: Optional[Path] = typer.Option(None, "--json", help="Write results JSON here."),
+    keep: Optional[Path] = typer.Option(None, "--keep", help="Keep the generated scenes here (default: temp)."),
+) -> None:
+    """Geometric training labels checked by physics: random labels planned and replayed with the true meshes."""
+    from gflab.bench.labels import run_labels_cli
+
+    run_labels_cli(n, seed, per_object, objects, physics.value, json_out, keep)
+
+
 @bench_app.command(epilog=EPILOG, name="segmentation")
 def bench_segmentation(
     n: int = typer.Option(30, "--n", min=1, help="Fresh synthetic captures (unseen objects, oblique noisy view)."),
