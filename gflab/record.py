@@ -61,7 +61,8 @@ __all__ = [
     "STAGES", "Recorder", "default_blueprint", "entity_name",
     "log_stage", "log_sim_time", "log_capture", "log_pointcloud", "log_table_plane", "log_clusters",
     "log_maps", "log_grasps_2d", "log_grasp_pose", "log_grasp_candidates", "log_trajectory",
-    "log_joint_trajectory", "log_replay", "log_replay_result", "log_summary", "record_run", "workspace_eye", "sim_object_meshes",
+    "log_joint_trajectory", "log_replay", "log_replay_result", "log_summary", "record_run", "workspace_eye",
+    "sim_object_meshes",
 ]
 
 #: Pipeline stages on the ``stage`` timeline.

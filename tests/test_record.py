@@ -221,8 +221,23 @@ def test_workspace_eye_looks_at_the_grasp_or_the_objects() -> None:
     np.testing.assert_allclose(target, [0.3, 0.0, 0.12])
     assert pos[2] > target[2]  # from above the table
     assert record.workspace_eye(SceneGeometry(np.zeros((0, 3)), np.zeros((0, 3)), None, None)) is None
-    bp = record.default_blueprint((pos, target))  # the eye goes into the 3-D view's blueprint
-    assert bp is not None
+
+
+
+def test_the_eye_travels_in_the_saved_blueprint(tmp_path: Path) -> None:
+    rec = record.Recorder(recording_name="eye", eye=(np.array([1.0, 2.0, 3.0]), np.array([0.3, 0.0, 0.1])))
+    rec.log("world/p", rr.Points3D([[0.0, 0.0, 0.0]]))
+    path = rec.save(tmp_path / "eye.rrd")
+    reader = RrdReader(path)
+    (bp,) = reader.blueprints()
+    eye = {}
+    for c in reader.stream(store=bp).to_chunks():
+        if c.entity_path.endswith("/EyeControls3D"):
+            batch = c.to_record_batch()
+            eye.update({n.split(":")[-1]: batch.column(n).to_pylist()[0][0] for n in batch.schema.names
+                        if n.endswith((":position", ":look_target"))})
+    np.testing.assert_allclose(eye["position"], [1.0, 2.0, 3.0], atol=1e-6)
+    np.testing.assert_allclose(eye["look_target"], [0.3, 0.0, 0.1], atol=1e-6)
 
 
 def test_sim_object_meshes_are_the_collision_shapes() -> None:

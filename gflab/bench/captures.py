@@ -8,7 +8,8 @@ JSON (``--json PATH``, written atomically)::
 
     {"captures": [{"name", "path", "completed", "error", "wall_s",
                    "top": {"rank", "quality", "height_above_table_m", "width_m", "stroke_m", "collision_free"} | null,
-                   "sim": {"success", "reason", "lift_height_m"[, "trials", "successes", "success_rate"]} | null},
+                   "sim": {"success", "reason", "lift_height_m", "object_id"[, "trials", "successes", "success_rate",
+                           "seed"]} | null},
                   ...],
      "completed", "lifted", "n", "weights", "trials", "seed"[, "trial_success_rate"], "machine", "date", "command"}
 
@@ -51,6 +52,7 @@ def run_capture(path: Path, out_dir: Path, weights: str | Path | None = None, pr
                 physics: str = "nominal", trials: int = 1, seed: int = 0) -> dict[str, Any]:
     """One capture through the chain; never raises for a failed capture (the row says what happened)."""
     from gflab.pipeline import run_grasp
+    from gflab.runs import replay_json
 
     t0 = time.perf_counter()
     row: dict[str, Any] = {"name": path.name, "path": str(path), "completed": False, "error": None, "top": None,
@@ -64,12 +66,9 @@ def run_capture(path: Path, out_dir: Path, weights: str | Path | None = None, pr
         row.update(error=f"{type(e).__name__}: {e}")
     else:
         row.update(completed=True, top=_top(run))
-        if run.replay is not None:
-            row["sim"] = {"success": bool(run.replay.success), "reason": run.replay.reason,
-                          "lift_height_m": round(float(run.replay.lift_height_m), 4)}
-            if trials > 1:
-                ok = run.trial_successes
-                row["sim"].update(trials=len(ok), successes=int(sum(ok)), success_rate=round(sum(ok) / len(ok), 4))
+        if run.replay is not None:  # grasp.json's sim block (with the trials' counts when there were several)
+            row["sim"] = replay_json(run.replay, run.trial_successes, run.trial_seed)
+            row["sim"]["lift_height_m"] = round(row["sim"]["lift_height_m"], 4)
     row["wall_s"] = round(time.perf_counter() - t0, 2)
     return row
 

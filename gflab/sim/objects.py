@@ -220,7 +220,7 @@ def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float 
     """
     from scipy.spatial import ConvexHull, QhullError
 
-    from gflab.sim.reconstruct import box_vertices, heightmap_boxes, reconstructed_mass, scene_object_boxes
+    from gflab.sim.reconstruct import box_vertices, reconstructed_mass, scene_object_boxes
 
     clean: list[np.ndarray] = []
     all_names = [names[i] if names is not None else f"cluster_{i}" for i in range(len(cluster_points_base))]
@@ -229,11 +229,9 @@ def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float 
         p = p[np.all(np.isfinite(p), axis=1)]
         if len(p) < 3:
             raise GflabError(f"cluster {name!r}: needs at least 3 finite points, got {len(p)}")
-        if method == "heightmap":
-            try:  # the cluster alone must make a height map (the error names it)
-                heightmap_boxes(p, table_z, min_height_m=min_height)
-            except GflabError as e:
-                raise GflabError(f"cluster {name!r}: {e}") from e
+        n_above = int(np.sum(p[:, 2] - table_z > min_height))
+        if method == "heightmap" and n_above < 3:  # what a height map needs (the error names the cluster)
+            raise GflabError(f"cluster {name!r}: a cluster needs at least 3 points above the table, got {n_above}")
         clean.append(p)
     scene_boxes = scene_object_boxes(clean, table_z, camera=camera, min_height_m=min_height) if (
         method == "heightmap") else None

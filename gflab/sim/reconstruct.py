@@ -165,9 +165,12 @@ def scene_object_boxes(clusters: list[np.ndarray], table_z: float = 0.0, camera:
 
     parts = [_with_hidden(c, table_z, camera) for c in clusters]
     above = [[X[np.asarray(X[:, 2] - table_z > min_height_m)] for X in vh] for vh in parts]
-    allxy = np.concatenate([X[:, :2] for vh in above for X in vh] + [np.zeros((0, 2))])
-    if not len(allxy):
-        return [heightmap_boxes(np.asarray(c, float), table_z, min_height_m=min_height_m) for c in clusters]
+    for k, (v, _) in enumerate(above):
+        if len(v) < 3:
+            raise GflabError(f"object {k}: a cluster needs at least 3 points above the table, got {len(v)}")
+    if not above:
+        return []
+    allxy = np.concatenate([X[:, :2] for vh in above for X in vh])
     origin = allxy.min(axis=0) - cell_m
     shape = tuple(np.floor((allxy.max(axis=0) - origin) / cell_m).astype(int) + 2)
 
@@ -211,4 +214,5 @@ def reconstructed_mass(boxes: list[tuple[np.ndarray, np.ndarray]]) -> float:
     return nominal_mass(float(sum(np.prod(2 * h) for _, h in boxes)))
 
 
-__all__ = ["heightmap_boxes", "object_boxes", "scene_object_boxes", "MIN_OBJECT_HEIGHT_M", "box_vertices", "reconstructed_mass", "NOMINAL_DENSITY", "MIN_MASS_KG", "MAX_MASS_KG"]
+__all__ = ["heightmap_boxes", "object_boxes", "scene_object_boxes", "MIN_OBJECT_HEIGHT_M", "box_vertices",
+           "reconstructed_mass", "NOMINAL_DENSITY", "MIN_MASS_KG", "MAX_MASS_KG"]

@@ -45,8 +45,8 @@ def test_bench_labels_json_adds_up(tmp_path):
     planned = [t for t in doc["trials"] if t["planned"]]
     assert doc["planned"] == len(planned) and doc["lifted"] == sum(t["outcome"] == "success" for t in planned)
     assert all(t["outcome"].startswith("planning: ") for t in doc["trials"] if not t["planned"])
-    if planned:
-        assert doc["agreement"] == round(doc["lifted"] / doc["planned"], 4)
+    assert planned, doc["trials"]  # seed 7's labels can be planned (measured: 2 of 3)
+    assert doc["agreement"] == round(doc["lifted"] / doc["planned"], 4)
     assert "agreement" in r.stdout
 
 
