@@ -15,7 +15,8 @@ is right when the simulated grasp lifts).
 JSON (``--json PATH``)::
 
     {"n_scenes", "per_object", "labels", "planned", "lifted", "agreement", "classes": {outcome: count},
-     "trials": [{"scene", "seed", "object", "label", "width_m", "planned", "outcome", "lift_height_m"}, ...],
+     "trials": [{"scene", "seed", "object", "label", "width_m", "planned", "outcome", "lift_height_m"[, "error"]},
+                ...],
      "physics", "objects", "seed", "machine", "date", "command"}
 """
 
@@ -39,7 +40,9 @@ def label_pose(center: np.ndarray, axis: np.ndarray, width: float) -> "GraspPose
     """The 6-DoF grasp of a top-down reference label (base frame, z up): closing along the horizontal part of
     ``axis`` (3,) through the contact midpoint ``center`` (3,) m, approach straight down, the pad tips where the
     labels put them (:class:`gflab.data.synth.labels.LabelGripper` ``tip_below_contact`` under the contacts), so the
-    tcp — the pads' middle — is half a pad length above the tips; ``width`` m is the contact distance."""
+    tcp — the pads' middle — is half a pad length above the tips; ``width`` m is the contact distance. Only
+    ``T_base_tcp`` and ``width_m`` are meaningful (what the planner reads): a label has no image rectangle, so
+    ``grasp2d`` is an empty placeholder and ``T_camera_tcp`` repeats the base-frame pose."""
     from gflab.data.synth.labels import LabelGripper
     from gflab.geometry import make_T
     from gflab.robot.spec import robot_spec
