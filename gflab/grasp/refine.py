@@ -24,9 +24,14 @@ For an image grasp lifted by :func:`gflab.grasp.lift.try_lift_grasp` (top-down a
    opens: ``width + open_margin``) must hold at most ``max_points`` cloud points, each point standing for the column
    below it down to the table — the same check as
    :func:`~gflab.grasp.gripper_model.check_collision`, which gives the final flag.
-7. **Choice**: the fitting line of least ``0.1·width + 0.5·|offset| + 0.002·|Δyaw| + 0.02·slope`` (metres, rad): near
-   the detected line, with contact faces square to the closing line (a narrow part is not preferred for being
-   narrow: a thin arm of a cross is a worse grasp than its middle), collision-free lines first.
+7. **Choice**: two lines per image grasp, each the fitting line of least
+   ``0.1·width + 0.5·|b − b₀| + 0.002·|Δyaw| + 0.02·slope`` (metres, rad; ``b`` the line's offset across the
+   closing axis; collision-free lines first), with contact
+   faces square to the closing line (a narrow part is not preferred for being narrow: a thin arm of a cross is a
+   worse grasp than its middle). For the **first**, ``b₀`` is the middle of the object's extent across the line (the
+   line through the middle of the object, where pads close on faces square to them rather than on the flank of a
+   round object, and the lift pulls through the centre); for the **second**, the detected line (``b₀ = 0``). The
+   second is kept when it is another line: the planner tries it when the first collides.
 
 Duplicates (tcp within ``dedupe_m`` and closing axes within ``dedupe_deg``) are dropped after the first.
 """
@@ -105,29 +110,38 @@ def refine_grasp(grasp: Grasp2D, capture: Capture, cloud: "SceneCloud", gripper:
                  settings: RefineSettings = RefineSettings(), behind: np.ndarray | None = None
                  ) -> tuple[GraspPose | None, str]:
     """One image grasp → a refined 6-DoF pose (camera frame; ``T_base_tcp`` from the capture's mounting when it
-    has one, else equal to ``T_camera_tcp``), or (None, reason). See the module docstring. ``behind``: the
-    :func:`occupied_behind` points of ``cloud`` when already computed (one call per capture)."""
+    has one, else equal to ``T_camera_tcp``), or (None, reason): the first of :func:`refine_grasp_lines`."""
+    poses, why = refine_grasp_lines(grasp, capture, cloud, gripper, settings, behind)
+    return (poses[0] if poses else None), why
+
+
+def refine_grasp_lines(grasp: Grasp2D, capture: Capture, cloud: "SceneCloud", gripper: "GripperModel | None" = None,
+                       settings: RefineSettings = RefineSettings(), behind: np.ndarray | None = None
+                       ) -> tuple[list[GraspPose], str]:
+    """One image grasp → its refined 6-DoF poses, best first, or ([], reason). See the module docstring: the line
+    centred on the object's extent, then (when it is another line) the line nearest the detected one. ``behind``:
+    the :func:`occupied_behind` points of ``cloud`` when already computed (one call per capture)."""
     from gflab.grasp.gripper_model import GripperModel, points_in_boxes
     from gflab.grasp.lift import _object_pixels, try_lift_grasp
 
     g = gripper or GripperModel.default()
     s = settings
     if cloud.plane is None:
-        return None, "no table plane: grasps cannot be checked in 3-D"
+        return [], "no table plane: grasps cannot be checked in 3-D"
     pose0, why = try_lift_grasp(grasp, capture, cloud, stroke=float("inf"))
     if pose0 is None:
-        return None, why
+        return [], why
     u, v = grasp.center
     _, _, label = _object_pixels(capture, cloud, int(round(u)), int(round(v)), 5)
     if label < 0 or label >= len(cloud.clusters):
-        return None, f"grasp at ({u:.0f}, {v:.0f}) is not on an object above the table"
+        return [], f"grasp at ({u:.0f}, {v:.0f}) is not on an object above the table"
     plane = cloud.plane
     n = np.asarray(plane.normal, float)
     d0 = float(plane.offset)
     p0 = pose0.T_camera_tcp[:3, 3]
     foot0 = p0 - (float(p0 @ n) + d0) * n
     if not bool(plane.contains(foot0[None])[0]):
-        return None, f"grasp at ({u:.0f}, {v:.0f}) lies outside the detected table region"
+        return [], f"grasp at ({u:.0f}, {v:.0f}) lies outside the detected table region"
 
     P = np.asarray(cloud.points, float)
     H = P @ n + d0
@@ -141,14 +155,15 @@ def refine_grasp(grasp: Grasp2D, capture: Capture, cloud: "SceneCloud", gripper:
         g.stroke / 2 + s.neighbourhood_m)
     Pobst = np.concatenate([Pn, Hid[hid_near]])
     if On.sum() < s.min_points:
-        return None, f"grasp at ({u:.0f}, {v:.0f}): too few object points under it"
+        return [], f"grasp at ({u:.0f}, {v:.0f}): too few object points under it"
     Dn = Pn - foot0[None]
     z = -n
     x0 = pose0.T_camera_tcp[:3, 0]
     pad_y, pad_len = g.pad_size[1], g.pad_size[2]
     limit = g.stroke - 2 * s.min_clearance_m
     max_slope = math.tan(math.radians(s.max_contact_angle_deg))
-    best: tuple[float, np.ndarray, float, np.ndarray] | None = None
+    # the best line by each rule: [centred on the object's extent across the line, nearest the detected line]
+    best: list[tuple[float, np.ndarray, float, np.ndarray] | None] = [None, None]
     narrowest = math.inf
     yaws = np.radians(np.arange(-s.search_deg, s.search_deg + 1e-9, s.step_deg))
     offsets = np.arange(-s.search_m, s.search_m + 1e-9, s.step_m)
@@ -156,6 +171,7 @@ def refine_grasp(grasp: Grasp2D, capture: Capture, cloud: "SceneCloud", gripper:
         x = _rotate_about(x0, n, float(yaw))
         y = np.cross(z, x)
         A, B = Dn @ x, Dn @ y
+        b_mid = 0.5 * (float(B[On].min()) + float(B[On].max()))  # the middle of the object's extent across the line
         for off in offsets:
             slab = On & (np.abs(B - off) < pad_y / 2)
             if slab.sum() < s.min_points or float(np.ptp(B[slab])) < pad_y / 2:
@@ -174,20 +190,28 @@ def refine_grasp(grasp: Grasp2D, capture: Capture, cloud: "SceneCloud", gripper:
             R = np.stack([x, y, z], axis=1)
             P_tcp = (Pobst - p_tcp[None]) @ R
             hits = sum(points_in_boxes(P_tcp, g.boxes(g.opening(width)), columns=True).values())
-            cost = (0.1 * width + 0.5 * abs(off) + 0.002 * abs(yaw) + 0.02 * slope
-                    + (1.0 if hits > s.max_points else 0.0))
-            if best is None or cost < best[0]:
-                top_pt = foot0 + x * (a_lo + a_hi) / 2 + y * off + n * top
-                best = (cost, make_T(R, p_tcp), width, top_pt)
-    if best is None:
+            common = 0.1 * width + 0.002 * abs(yaw) + 0.02 * slope + (1.0 if hits > s.max_points else 0.0)
+            line = None
+            for k, cost in enumerate((common + 0.5 * abs(off - b_mid), common + 0.5 * abs(off))):
+                cur = best[k]
+                if cur is None or cost < cur[0]:
+                    line = line or (make_T(R, p_tcp), width, foot0 + x * (a_lo + a_hi) / 2 + y * off + n * top)
+                    best[k] = (cost, *line)
+    if best[0] is None:
         if math.isfinite(narrowest):
-            return None, (f"object wider than the stroke: the narrowest closing line near ({u:.0f}, {v:.0f}) needs "
-                          f"{narrowest * 1000:.0f} mm, the gripper opens {g.stroke * 1000:.0f} mm")
-        return None, f"grasp at ({u:.0f}, {v:.0f}): no antipodal closing line on the object"
-    _, T_ct, width, top_pt = best
-    g2 = _image_grasp(capture.intrinsics, T_ct, width, top_pt, grasp)
-    T_bt = (np.asarray(capture.T_base_camera, float) @ T_ct if capture.T_base_camera is not None else T_ct.copy())
-    return GraspPose(T_bt, float(width), float(grasp.quality), g2, T_ct, float(top_pt[2])), "ok"
+            return [], (f"object wider than the stroke: the narrowest closing line near ({u:.0f}, {v:.0f}) needs "
+                        f"{narrowest * 1000:.0f} mm, the gripper opens {g.stroke * 1000:.0f} mm")
+        return [], f"grasp at ({u:.0f}, {v:.0f}): no antipodal closing line on the object"
+    poses = []
+    for k, b in enumerate(best):
+        if b is None or (k > 0 and b[1] is best[0][1]):
+            continue  # the same line won both rules
+        _, T_ct, width, top_pt = b
+        g2 = _image_grasp(capture.intrinsics, T_ct, width, top_pt, grasp)
+        T_bt = (np.asarray(capture.T_base_camera, float) @ T_ct if capture.T_base_camera is not None
+                else T_ct.copy())
+        poses.append(GraspPose(T_bt, float(width), float(grasp.quality), g2, T_ct, float(top_pt[2])))
+    return poses, "ok"
 
 
 def occupied_behind(cloud: "SceneCloud") -> np.ndarray:
@@ -213,8 +237,8 @@ def refine_candidates(grasps: Sequence[Grasp2D], capture: Capture, cloud: "Scene
                       gripper: "GripperModel | None" = None, settings: RefineSettings = RefineSettings()
                       ) -> tuple[list[tuple[GraspPose, bool]], list[RejectedGrasp]]:
     """Refine every image grasp (in order); returns ([(pose, collision_free)], rejected) with the collision-free ones
-    first (each group in the detector's order), duplicates dropped. The flag is
-    :func:`~gflab.grasp.gripper_model.check_collision` on the whole cloud."""
+    first (each group in the detector's order, the lines of one image grasp after one another), duplicates dropped.
+    The flag is :func:`~gflab.grasp.gripper_model.check_collision` on the whole cloud."""
     from gflab.grasp.gripper_model import GripperModel, check_collision
 
     g = gripper or GripperModel.default()
@@ -222,13 +246,17 @@ def refine_candidates(grasps: Sequence[Grasp2D], capture: Capture, cloud: "Scene
     rejected: list[RejectedGrasp] = []
     behind = occupied_behind(cloud)
     for gr in grasps:
-        pose, why = refine_grasp(gr, capture, cloud, g, settings, behind)
-        if pose is None:
+        poses, why = refine_grasp_lines(gr, capture, cloud, g, settings, behind)
+        if not poses:
             rejected.append(RejectedGrasp(gr, why))
-        elif _duplicate(pose, kept, settings):
+            continue
+        fresh = []
+        for pose in poses:
+            if not _duplicate(pose, kept + fresh, settings):
+                fresh.append(pose)
+        if not fresh:
             rejected.append(RejectedGrasp(gr, "duplicate of a better-ranked candidate"))
-        else:
-            kept.append(pose)
+        kept.extend(fresh)
     scene_points = np.concatenate([np.asarray(cloud.points, float), behind])
     flags = [check_collision(p, scene_points, cloud.plane, g, settings.max_points).free for p in kept]
     order = sorted(range(len(kept)), key=lambda i: (not flags[i], i))

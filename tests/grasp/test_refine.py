@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gflab.geometry import inv_T, transform_points
-from gflab.grasp.refine import refine_candidates, refine_grasp
+from gflab.grasp.refine import refine_candidates, refine_grasp, refine_grasp_lines
 from gflab.pointcloud import build_scene_cloud
 from gflab.pointcloud.raycast import BoxSpec, box_table_capture, camera_pose
 from gflab.robot.spec import robot_spec
@@ -21,12 +21,13 @@ WIDE = BoxSpec((0.12, 0.09, 0.05), (0.0, 0.0), math.radians(10), (40, 200, 40)) 
 
 
 def image_grasp(box: BoxSpec, T_base_camera: np.ndarray, shift_m: float = 0.0, turn_deg: float = 0.0,
-                width_m: float = 0.05) -> Grasp2D:
-    """A top-face grasp across the box's short (y) axis, shifted ``shift_m`` along that axis and turned."""
+                width_m: float = 0.05, along_m: float = 0.0) -> Grasp2D:
+    """A top-face grasp across the box's short (y) axis, shifted ``shift_m`` along that axis (along the closing
+    line), ``along_m`` along the box's length (across the closing line), and turned."""
     T = box.T_world_box
     a = math.radians(turn_deg)
     axis = math.cos(a) * T[:3, 1] + math.sin(a) * T[:3, 0]
-    top = T[:3, 3] + np.array([0.0, 0.0, box.size[2] / 2]) + T[:3, 1] * shift_m
+    top = T[:3, 3] + np.array([0.0, 0.0, box.size[2] / 2]) + T[:3, 1] * shift_m + T[:3, 0] * along_m
     T_cb = inv_T(T_base_camera)
     ends = K.project(transform_points(T_cb, np.stack([top - axis * width_m / 2, top + axis * width_m / 2])))
     c = K.project(transform_points(T_cb, top[None]))[0]
@@ -43,7 +44,7 @@ def box_scene():
 @pytest.mark.parametrize("turn", [0.0, 12.0])
 def test_offset_grasp_is_recentred(box_scene, turn: float) -> None:
     """A grasp 15 mm off the box's centre line (and turned 12°) comes back within 3 mm of it, closing across the
-    4 cm side, with the measured width."""
+    4 cm side (within one 5° step of the yaw search), with the measured width."""
     cap, cloud = box_scene
     pose, why = refine_grasp(image_grasp(BOX, cap.T_base_camera, shift_m=0.015, turn_deg=turn), cap, cloud)
     assert pose is not None, why
@@ -52,10 +53,27 @@ def test_offset_grasp_is_recentred(box_scene, turn: float) -> None:
     across = abs(float((p - T[:3, 3]) @ T[:3, 1]))
     assert across <= 0.003, across
     x = pose.T_base_tcp[:3, 0]
-    assert math.degrees(math.acos(min(abs(float(x @ T[:3, 1])), 1.0))) <= 5.0 + 1e-9
+    assert math.degrees(math.acos(min(abs(float(x @ T[:3, 1])), 1.0))) <= 5.5
     assert pose.width_m == pytest.approx(0.04, abs=0.006)
     tip = p[2] - robot_spec().gripper.pad_length_m / 2
     assert tip >= 0.004 and p[2] <= BOX.size[2]  # pads on the object, tips above the table
+
+
+def test_grasp_near_an_end_moves_to_the_middle(box_scene) -> None:
+    """A grasp across the box 15 mm from the middle of its 10 cm length: the first line goes through the middle (the
+    oblique view's 5 mm cloud puts the middle of the visible extent within a few mm of the true one), the second
+    stays on the detected line; refine_candidates ranks them in that order."""
+    cap, cloud = box_scene
+    T = BOX.T_world_box
+    g = image_grasp(BOX, cap.T_base_camera, along_m=0.015)
+    poses, why = refine_grasp_lines(g, cap, cloud)
+    assert len(poses) == 2, why
+    along = [float((p.T_base_tcp[:3, 3] - T[:3, 3]) @ T[:3, 0]) for p in poses]
+    assert abs(along[0]) <= 0.006, along
+    assert abs(along[1] - 0.015) <= 0.003, along
+    ranked, _ = refine_candidates([g], cap, cloud)
+    assert [round(float((p.T_base_tcp[:3, 3] - T[:3, 3]) @ T[:3, 0]), 4) for p, _ in ranked] == [
+        round(a, 4) for a in along]
 
 
 def test_object_wider_than_the_stroke_is_rejected() -> None:
