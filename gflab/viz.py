@@ -22,8 +22,9 @@ def outlined_text(img: np.ndarray, text: str, org: tuple[int, int], scale: float
 
 
 def draw_rectangle(img: np.ndarray, g: Grasp2D, color: tuple[int, int, int], thickness: int = 2,
-                   label: str | None = None) -> None:
-    """Draw one grasp rectangle in place on an H×W×3 uint8 RGB image: jaw sides thick, opening sides thin."""
+                   label: str | None = None, taken: list[tuple[int, int, int, int]] | None = None) -> None:
+    """Draw one grasp rectangle in place on an H×W×3 uint8 RGB image: jaw sides thick, opening sides thin; ``label``
+    and ``taken`` as :func:`draw_label`."""
     import cv2
 
     k = np.round(g.corners()).astype(np.int32)
@@ -34,12 +35,36 @@ def draw_rectangle(img: np.ndarray, g: Grasp2D, color: tuple[int, int, int], thi
     cv2.line(img, tuple(map(int, k[3])), tuple(map(int, k[0])), color, thickness + 1, cv2.LINE_AA)
     c = tuple(int(round(v)) for v in g.center)
     cv2.circle(img, c, max(thickness, 2), color, -1, cv2.LINE_AA)
-    if label:  # beside the rectangle (not over it), on a dark plate so any colour reads on any background
-        (tw, th), base = cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, 0.42, 1)
-        x = int(min(k[:, 0].max() + 4, img.shape[1] - tw - 3))
-        y = int(max(k[:, 1].min() + th, th + 3))
-        cv2.rectangle(img, (x - 2, y - th - 2), (x + tw + 2, y + base), (20, 20, 20), -1)
-        cv2.putText(img, label, (x, y), cv2.FONT_HERSHEY_SIMPLEX, 0.42, color, 1, cv2.LINE_AA)
+    if label:
+        draw_label(img, g, label, color, taken)
+
+
+def _overlap(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> bool:
+    """Whether pixel boxes (x0, y0, x1, y1) ``a`` and ``b`` overlap."""
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+
+def draw_label(img: np.ndarray, g: Grasp2D, label: str, color: tuple[int, int, int],
+               taken: list[tuple[int, int, int, int]] | None = None) -> None:
+    """Draw ``label`` in place beside grasp ``g``'s rectangle (not over it), on a dark plate so any colour reads on any
+    background. ``taken`` (x0, y0, x1, y1 pixel boxes of labels already drawn) moves it down until it covers none of
+    them, and receives its own box."""
+    import cv2
+
+    k = np.round(g.corners()).astype(np.int32)
+    (tw, th), base = cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, 0.42, 1)
+    x = int(min(k[:, 0].max() + 4, img.shape[1] - tw - 3))
+    y = int(max(k[:, 1].min() + th, th + 3))
+
+    def box(yy: int) -> tuple[int, int, int, int]:
+        return (x - 2, yy - th - 2, x + tw + 2, yy + base)
+
+    if taken is not None:
+        while any(_overlap(box(y), t) for t in taken) and y + base + 1 < img.shape[0]:
+            y += 1
+        taken.append(box(y))
+    cv2.rectangle(img, (x - 2, y - th - 2), (x + tw + 2, y + base), (20, 20, 20), -1)
+    cv2.putText(img, label, (x, y), cv2.FONT_HERSHEY_SIMPLEX, 0.42, color, 1, cv2.LINE_AA)
 
 
 def draw_grasps(rgb: np.ndarray, pred: list[Grasp2D] | None = None, gt: list[Grasp2D] | None = None,
@@ -61,14 +86,20 @@ def draw_grasps(rgb: np.ndarray, pred: list[Grasp2D] | None = None, gt: list[Gra
         img = cv2.addWeighted(faint, 0.55, img, 0.45, 0.0)
     for g in (gt or [])[:max_gt]:
         draw_rectangle(img, g, (80, 200, 80), thickness=scale)
-    for i, g in enumerate(reversed(pred or [])):
-        rank = len(pred) - i
+    pred = list(pred or [])
+
+    def colour(rank: int) -> tuple[int, int, int]:
         if rank == 1:
-            col = (40, 120, 255) if correct is None else ((0, 200, 0) if correct else (230, 30, 30))
-        else:
-            col = (255, 160, 0)
-        draw_rectangle(img, g, col, thickness=scale + (1 if rank == 1 else 0),
-                       label=f"#{rank} {g.quality:.2f}" if labels else None)
+            return (40, 120, 255) if correct is None else ((0, 200, 0) if correct else (230, 30, 30))
+        return (255, 160, 0)
+
+    for i, g in enumerate(reversed(pred)):  # the best drawn last, on top
+        rank = len(pred) - i
+        draw_rectangle(img, g, colour(rank), thickness=scale + (1 if rank == 1 else 0))
+    if labels:  # then the labels, best first, each moved off the ones before it
+        taken: list[tuple[int, int, int, int]] = []
+        for rank, g in enumerate(pred, start=1):
+            draw_label(img, g, f"#{rank} {g.quality:.2f}", colour(rank), taken)
     return img
 
 
