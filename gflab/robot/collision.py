@@ -143,10 +143,12 @@ def _convex_from_points(points: np.ndarray):
     import coal
 
     p = np.asarray(points, float).reshape(-1, 3)
-    c = p.mean(axis=0)
-    _, s, vt = np.linalg.svd(p - c, full_matrices=True) if len(p) > 1 else (None, np.zeros(3), np.eye(3))
-    s = np.concatenate([s, np.zeros(3 - len(s))])
-    extent = 2.0 * np.abs((p - c) @ vt.T).max(axis=0) if len(p) > 1 else np.zeros(3)
+    q = p - p.mean(axis=0)
+    # principal axes from the 3×3 scatter matrix (an SVD of the N×3 points with full matrices builds an N×N factor:
+    # seconds per planning call for clusters of thousands of points)
+    _, axes = np.linalg.eigh(q.T @ q)
+    vt = axes.T
+    extent = 2.0 * np.abs(q @ axes).max(axis=0) if len(p) > 1 else np.zeros(3)
     pad = [vt[k] * 5e-4 for k in range(3) if extent[k] < 1e-3]
     for d in pad:  # thicken degenerate directions so qhull gets a full-dimensional set
         p = np.vstack([p + d, p - d])

@@ -81,3 +81,34 @@ def test_scene_validation():
         PlanningScene(table_normal=np.zeros(3))
     s = PlanningScene(table_normal=np.array([0, 0, 2.0]), obstacles=[("tuple", np.eye(3))])
     assert np.allclose(s.table_normal, [0, 0, 1]) and s.obstacles[0].name == "tuple"
+
+
+def _inside(hull, x: np.ndarray) -> bool:
+    import coal
+
+    res = coal.CollisionResult()
+    return coal.collide(hull, coal.Transform3s(), coal.Sphere(1e-6), coal.Transform3s(np.eye(3), x),
+                        coal.CollisionRequest(), res) > 0
+
+
+def test_cluster_hull_matches_scipy():
+    """The obstacle hull of a 3000-point cluster holds exactly the probes that scipy's ConvexHull says are inside
+    (probes within 1 mm of a face left out); a tilted flat sheet becomes a slab about 1 mm thick."""
+    from scipy.spatial import ConvexHull
+
+    from gflab.robot.collision import _convex_from_points
+
+    rng = np.random.default_rng(1)
+    pts = rng.normal(size=(3000, 3)) * [0.03, 0.02, 0.01] + [0.3, 0.0, 0.1]
+    hull = _convex_from_points(pts)
+    ref = ConvexHull(pts)
+    probes = rng.normal(size=(400, 3)) * [0.05, 0.035, 0.018] + [0.3, 0.0, 0.1]
+    signed = (probes @ ref.equations[:, :3].T + ref.equations[:, 3]).max(axis=1)
+    clear = np.abs(signed) > 1e-3
+    assert clear.sum() > 300 and 50 < (signed[clear] < 0).sum() < clear.sum() - 50
+    assert [_inside(hull, x) for x in probes[clear]] == list(signed[clear] < 0)
+    R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    sheet = np.c_[rng.uniform(0, 0.1, 500), rng.uniform(0, 0.05, 500), np.zeros(500)] @ R.T
+    slab = _convex_from_points(sheet)
+    mid = np.array([0.05, 0.025, 0.0]) @ R.T
+    assert _inside(slab, mid + 0.0004 * R[:, 2]) and not _inside(slab, mid + 0.0007 * R[:, 2])
