@@ -309,7 +309,7 @@ def overlay_image(det: DetectResult, candidates: Sequence[int], selected: int | 
     """
     import cv2
 
-    from gflab.viz import draw_rectangle
+    from gflab.viz import draw_label, draw_rectangle
 
     img = det.capture.color
     H, W = img.shape[:2]
@@ -335,15 +335,19 @@ def overlay_image(det: DetectResult, candidates: Sequence[int], selected: int | 
         for r in det.rejected[:15]:
             draw_rectangle(faint, view(r.grasp2d), (160, 160, 160), thickness=1)
         img = cv2.addWeighted(faint, 0.5, img, 0.5, 0.0)
-    for i in reversed(list(candidates)):
+    def colour(i: int) -> tuple[int, int, int]:
         if i == selected:
-            continue
-        col = (255, 160, 0) if det.collision_free[i] else (230, 60, 60)
-        draw_rectangle(img, view(det.poses[i].grasp2d), col, thickness=th,
-                       label=f"#{i + 1} {det.poses[i].quality:.2f}")
-    if selected is not None:
-        g = det.poses[selected].grasp2d
-        draw_rectangle(img, view(g), (40, 120, 255), thickness=th + 1, label=f"#{selected + 1} {g.quality:.2f}")
+            return (40, 120, 255)
+        return (255, 160, 0) if det.collision_free[i] else (230, 60, 60)
+
+    others = [i for i in candidates if i != selected]
+    for i in reversed(others):
+        draw_rectangle(img, view(det.poses[i].grasp2d), colour(i), thickness=th)
+    if selected is not None:  # drawn last, on top
+        draw_rectangle(img, view(det.poses[selected].grasp2d), colour(selected), thickness=th + 1)
+    taken: list[tuple[int, int, int, int]] = []  # labels: the selected one first, then by rank, none over another
+    for i in ([selected] if selected is not None else []) + others:
+        draw_label(img, view(det.poses[i].grasp2d), f"#{i + 1} {det.poses[i].quality:.2f}", colour(i), taken)
     return img
 
 
