@@ -21,10 +21,9 @@ def outlined_text(img: np.ndarray, text: str, org: tuple[int, int], scale: float
     cv2.putText(img, text, (x, y), cv2.FONT_HERSHEY_SIMPLEX, scale, color, 1, cv2.LINE_AA)
 
 
-def draw_rectangle(img: np.ndarray, g: Grasp2D, color: tuple[int, int, int], thickness: int = 2,
-                   label: str | None = None, taken: list[tuple[int, int, int, int]] | None = None) -> None:
-    """Draw one grasp rectangle in place on an H×W×3 uint8 RGB image: jaw sides thick, opening sides thin; ``label``
-    and ``taken`` as :func:`draw_label`."""
+def draw_rectangle(img: np.ndarray, g: Grasp2D, color: tuple[int, int, int], thickness: int = 2) -> None:
+    """Draw one grasp rectangle in place on an H×W×3 uint8 RGB image: jaw sides thick, opening sides thin (its label:
+    :func:`draw_label`)."""
     import cv2
 
     k = np.round(g.corners()).astype(np.int32)
@@ -35,8 +34,6 @@ def draw_rectangle(img: np.ndarray, g: Grasp2D, color: tuple[int, int, int], thi
     cv2.line(img, tuple(map(int, k[3])), tuple(map(int, k[0])), color, thickness + 1, cv2.LINE_AA)
     c = tuple(int(round(v)) for v in g.center)
     cv2.circle(img, c, max(thickness, 2), color, -1, cv2.LINE_AA)
-    if label:
-        draw_label(img, g, label, color, taken)
 
 
 def _overlap(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> bool:

@@ -147,9 +147,8 @@ def _convex_from_points(points: np.ndarray):
     # principal axes from the 3×3 scatter matrix (an SVD of the N×3 points with full matrices builds an N×N factor:
     # seconds per planning call for clusters of thousands of points)
     _, axes = np.linalg.eigh(q.T @ q)
-    vt = axes.T
-    extent = 2.0 * np.abs(q @ axes).max(axis=0) if len(p) > 1 else np.zeros(3)
-    pad = [vt[k] * 5e-4 for k in range(3) if extent[k] < 1e-3]
+    extent = 2.0 * np.abs(q @ axes).max(axis=0)
+    pad = [axes[:, k] * 5e-4 for k in range(3) if extent[k] < 1e-3]
     for d in pad:  # thicken degenerate directions so qhull gets a full-dimensional set
         p = np.vstack([p + d, p - d])
     v = coal.StdVec_Vec3s()

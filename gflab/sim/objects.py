@@ -229,11 +229,8 @@ def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float 
         p = p[np.all(np.isfinite(p), axis=1)]
         if len(p) < 3:
             raise GflabError(f"cluster {name!r}: needs at least 3 finite points, got {len(p)}")
-        n_above = int(np.sum(p[:, 2] - table_z > min_height))
-        if method == "heightmap" and n_above < 3:  # what a height map needs (the error names the cluster)
-            raise GflabError(f"cluster {name!r}: a cluster needs at least 3 points above the table, got {n_above}")
         clean.append(p)
-    scene_boxes = scene_object_boxes(clean, table_z, camera=camera, min_height_m=min_height) if (
+    scene_boxes = scene_object_boxes(clean, table_z, camera=camera, min_height_m=min_height, names=all_names) if (
         method == "heightmap") else None
     out: list[SimObject] = []
     for i, (name, p) in enumerate(zip(all_names, clean)):

@@ -145,8 +145,8 @@ def object_boxes(points: np.ndarray, table_z: float = 0.0, camera: np.ndarray | 
 
 
 def scene_object_boxes(clusters: list[np.ndarray], table_z: float = 0.0, camera: np.ndarray | None = None,
-                       min_height_m: float = MIN_OBJECT_HEIGHT_M, cell_m: float = 0.01
-                       ) -> list[list[tuple[np.ndarray, np.ndarray]]]:
+                       min_height_m: float = MIN_OBJECT_HEIGHT_M, cell_m: float = 0.01,
+                       names: list[str] | None = None) -> list[list[tuple[np.ndarray, np.ndarray]]]:
     """The reconstructions of all the objects of a scene, one list of boxes per cluster (same order) — the one model
     the replay of a real capture simulates and the planner checks the fingers against.
 
@@ -159,7 +159,7 @@ def scene_object_boxes(clusters: list[np.ndarray], table_z: float = 0.0, camera:
     its visible points (logged).
 
     Raises:
-        GflabError: a cluster without 3 finite points above the table.
+        GflabError: a cluster without 3 finite points above the table (named by ``names`` when given).
     """
     import logging
 
@@ -167,7 +167,8 @@ def scene_object_boxes(clusters: list[np.ndarray], table_z: float = 0.0, camera:
     above = [[X[np.asarray(X[:, 2] - table_z > min_height_m)] for X in vh] for vh in parts]
     for k, (v, _) in enumerate(above):
         if len(v) < 3:
-            raise GflabError(f"object {k}: a cluster needs at least 3 points above the table, got {len(v)}")
+            who = f"cluster {names[k]!r}" if names is not None else f"object {k}"
+            raise GflabError(f"{who}: a cluster needs at least 3 points above the table, got {len(v)}")
     if not above:
         return []
     allxy = np.concatenate([X[:, :2] for vh in above for X in vh])
