@@ -139,9 +139,9 @@ def lab(tmp_path):
               "(server start to shutdown)")
 
 
-def _viewer_events(payload: str | bytes) -> list[dict]:
-    """The Rerun viewer's events in one websocket frame that the page sent to the kernel: rerun-notebook's widget
-    forwards each viewer event (JSON text) as a custom comm message, ``{"method": "custom", "content": "{...}"}``."""
+def _custom_comm_content(payload: str | bytes):
+    """The ``content`` of an ipywidgets custom message (``{"method": "custom", "content": ...}``) carried by one
+    kernel websocket frame, or None for any other frame."""
     if isinstance(payload, bytes):  # the v1 kernel websocket protocol (JupyterLab's default)
         from jupyter_server.services.kernels.connection.base import deserialize_msg_from_ws_v1
 
@@ -151,15 +151,66 @@ def _viewer_events(payload: str | bytes) -> list[dict]:
         msg = json.loads(payload)
         header, content = msg.get("header", {}), msg.get("content", {})
     if header.get("msg_type") != "comm_msg":
-        return []
+        return None
     data = content.get("data") or {}
-    if data.get("method") != "custom" or not isinstance(data.get("content"), str) or data["content"] == "ready":
+    return data.get("content") if data.get("method") == "custom" else None
+
+
+def _viewer_events(payload: str | bytes) -> list[dict]:
+    """The Rerun viewer's events in one websocket frame that the page sent to the kernel: rerun-notebook's widget
+    forwards each viewer event (JSON text) as a custom comm message, ``{"method": "custom", "content": "{...}"}``;
+    its start-up message ``"ready"`` (the viewer is running, the kernel may send recordings) becomes
+    ``{"type": "ready"}``."""
+    content = _custom_comm_content(payload)
+    if content == "ready":
+        return [{"type": "ready"}]
+    if not isinstance(content, str):
         return []
     try:
-        event = json.loads(data["content"])
+        event = json.loads(content)
     except ValueError:
         return []
     return [event] if isinstance(event, dict) and "type" in event else []
+
+
+def _kernel_messages(payload: str | bytes) -> list[dict]:
+    """The custom messages the kernel sent to a widget in one websocket frame (e.g. ``{"type": "rrd"}``: a
+    recording for the Rerun viewer), as dicts."""
+    content = _custom_comm_content(payload)
+    return [content] if isinstance(content, dict) and "type" in content else []
+
+
+def _wait_looking_at(page, canvas, done, timeout_s: float) -> None:
+    """Wait up to ``timeout_s`` for ``done()`` with the viewer's ``canvas`` scrolled into view and the mouse moving
+    over it now and then, as a user looking at the viewer does. The viewer (egui) paints, and so takes in the
+    recordings it was sent, when something asks for a frame; in headless chromium under load it was seen to stay
+    on its welcome screen at its first, narrow width for 180 s with the recording received (the kernel had sent it
+    0.2 s after the viewer's ``ready``), i.e. not painting. An input event asks for a frame."""
+    deadline = time.monotonic() + timeout_s
+    step = 0
+    while not done() and time.monotonic() < deadline:
+        if step % 10 == 0:
+            canvas.scroll_into_view_if_needed()
+            box = canvas.bounding_box()
+            if box:
+                page.mouse.move(box["x"] + box["width"] * 0.5 + step % 20, box["y"] + box["height"] * 0.5)
+        step += 1
+        page.wait_for_timeout(500)
+
+
+def _viewer_failure(what: str, page, tmp_path: Path, events: list[dict], received: list[dict], errors) -> str:
+    """The message of a failed viewer check: what the viewer sent (``ready`` means its WebAssembly started), what
+    the kernel sent it, the viewer's own failure text and the page's console errors; a screenshot of the page is
+    kept as an artefact."""
+    shot = artifact_path("gflab_notebook_lab_failure.png", tmp_path)
+    try:
+        page.screenshot(path=str(shot))
+        fail = page.locator(".rerun-fail-message").all_inner_texts()
+    except Exception as e:  # noqa: BLE001 - the message must still be written
+        fail = [f"(page not readable: {e})"]
+    return (f"{what} (viewer events, _t in s since the server started: {events}; "
+            f"kernel to widgets: {received}; viewer failure text: {fail}; console errors: {errors}; "
+            f"screenshot: {shot})")
 
 
 _PROMPTS = "() => [...document.querySelectorAll('.jp-Notebook .jp-CodeCell .jp-InputPrompt')].map(e => e.textContent.trim())"
@@ -193,7 +244,16 @@ def test_notebook_runs_in_jupyterlab(lab, tmp_path):
             page = browser.new_page(viewport={"width": 1280, "height": 900})
             blocked = block_external(page, (base + "/",))
             errors = collect_errors(page)
-            page.on("websocket", lambda ws: ws.on("framesent", lambda p: events.extend(_viewer_events(p))))
+            received: list[dict] = []  # what the kernel sent to the widgets (for the failure messages)
+
+            def on_websocket(ws):
+                def stamp(items):  # seconds since the server started, for the failure messages
+                    return [{**e, "_t": round(time.perf_counter() - t0, 1)} for e in items]
+
+                ws.on("framesent", lambda p: events.extend(stamp(_viewer_events(p))))
+                ws.on("framereceived", lambda p: received.extend(stamp(_kernel_messages(p))))
+
+            page.on("websocket", on_websocket)
             page.goto(f"{base}/lab/tree/{NOTEBOOK.name}?token={token}")
             page.wait_for_function(f"() => [...document.querySelectorAll('.jp-StatusBar-Widget')]"
                                    f".some(e => e.innerText.includes('{KERNEL_NAME} | Idle'))", timeout=120_000)
@@ -235,11 +295,11 @@ def test_notebook_runs_in_jupyterlab(lab, tmp_path):
             (entry,) = RrdReader(rrd).recordings()
             page.wait_for_function("() => document.querySelector('.jp-OutputArea-output canvas') !== null",
                                    timeout=120_000)
-            deadline = time.monotonic() + 180
-            while not any(e.get("type") == "recording_open" for e in events) and time.monotonic() < deadline:
-                page.wait_for_timeout(500)
+            viewer = page.locator(".jp-OutputArea-output canvas").first
+            _wait_looking_at(page, viewer, lambda: any(e.get("type") == "recording_open" for e in events), 180)
             opened = [e for e in events if e.get("type") == "recording_open"]
-            assert opened, f"the Rerun viewer never reported an open recording (events: {events})"
+            assert opened, _viewer_failure("the Rerun viewer never reported an open recording", page, tmp_path,
+                                           events, received, errors)
             assert opened[0]["recording_id"] == entry.recording_id, (opened, entry.recording_id)
             page.wait_for_timeout(3000)  # a few frames painted on SwiftShader
             assert page.locator(".rerun-fail-message").count() == 0
@@ -268,10 +328,9 @@ def test_notebook_runs_in_jupyterlab(lab, tmp_path):
                     return [e for e in events if e.get("type") == "recording_open"
                             and e.get("recording_id") != entry.recording_id]
 
-                deadline = time.monotonic() + 120
-                while not pressed_run_opened() and time.monotonic() < deadline:
-                    page.wait_for_timeout(500)
-                assert pressed_run_opened(), f"the pressed run's recording never opened (events: {events})"
+                _wait_looking_at(page, viewer, pressed_run_opened, 120)
+                assert pressed_run_opened(), _viewer_failure("the pressed run's recording never opened", page,
+                                                             tmp_path, events, received, errors)
             t_press = time.perf_counter() - t0
             page.wait_for_timeout(2000)
 
