@@ -67,8 +67,9 @@ def draw_label(img: np.ndarray, g: Grasp2D, label: str, color: tuple[int, int, i
 def draw_grasps(rgb: np.ndarray, pred: list[Grasp2D] | None = None, gt: list[Grasp2D] | None = None,
                 correct: bool | None = None, max_gt: int = 30, labels: bool = True,
                 rejected: list[Grasp2D] | None = None) -> np.ndarray:
-    """A copy of ``rgb`` with ground truth (thin green, up to ``max_gt``), rejected detections (thin grey, no label)
-    and predictions (ranked, coloured).
+    """A copy of ``rgb`` with ground truth (thin green; of more than ``max_gt``, an evenly spaced ``max_gt`` of the
+    list, so that a scene whose labels are listed object by object shows every object's), rejected detections
+    (thin grey, no label) and predictions (ranked, coloured).
 
     The best prediction is drawn in blue, or green/red when ``correct`` is given; others in orange with rank labels.
     """
@@ -81,7 +82,10 @@ def draw_grasps(rgb: np.ndarray, pred: list[Grasp2D] | None = None, gt: list[Gra
         for g in rejected:
             draw_rectangle(faint, g, (160, 160, 160), thickness=1)
         img = cv2.addWeighted(faint, 0.55, img, 0.45, 0.0)
-    for g in (gt or [])[:max_gt]:
+    gt = list(gt or [])
+    if len(gt) > max_gt > 0:
+        gt = [gt[i] for i in np.unique(np.linspace(0, len(gt) - 1, max_gt).round().astype(int))]
+    for g in gt[:max(max_gt, 0)]:
         draw_rectangle(img, g, (80, 200, 80), thickness=scale)
     pred = list(pred or [])
 

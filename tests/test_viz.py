@@ -1,4 +1,4 @@
-"""Overlay pictures (gflab.viz): rank labels of nearby grasps stay readable."""
+"""Overlay pictures (gflab.viz): rank labels of nearby grasps stay readable; ground truth of every object shows."""
 
 from __future__ import annotations
 
@@ -35,3 +35,19 @@ def test_draw_grasps_draws_every_label() -> None:
     plate = np.all(out == 20, axis=-1)
     rows = np.nonzero(plate.any(axis=1))[0]
     assert len(rows) and np.ptp(rows) >= 2 * 12, "two plates stacked, not one"
+
+
+def test_ground_truth_of_every_object_is_drawn() -> None:
+    """Labels listed object by object (as the synthetic scenes write them): 40 on a left object, then 40 on a right
+    one. With ``max_gt=30`` both objects get green rectangles (the first 30 alone would all be on the left one), and
+    exactly ``max_gt`` of them are drawn."""
+    rgb = np.full((200, 400, 3), 200, np.uint8)
+    left = [Grasp2D((60.0 + i % 5, 100.0), 0.1 * i, 30.0, 10.0) for i in range(40)]
+    right = [Grasp2D((340.0 - i % 5, 100.0), 0.1 * i, 30.0, 10.0) for i in range(40)]
+    out = draw_grasps(rgb, gt=left + right, max_gt=30)
+    green = np.all(out == (80, 200, 80), axis=-1)
+    assert green[:, :200].any() and green[:, 200:].any()
+    one_each = draw_grasps(rgb, gt=left[:1] + right[:1], max_gt=30)
+    assert np.all(one_each == (80, 200, 80), axis=-1)[:, 200:].any()
+    few = np.all(draw_grasps(rgb, gt=left + right, max_gt=1) == (80, 200, 80), axis=-1)
+    assert few[:, :200].any() and not few[:, 200:].any()  # one rectangle: the first
