@@ -43,14 +43,16 @@ def _overlap(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> bool
 
 def draw_label(img: np.ndarray, g: Grasp2D, label: str, color: tuple[int, int, int],
                taken: list[tuple[int, int, int, int]] | None = None) -> None:
-    """Draw ``label`` in place beside grasp ``g``'s rectangle (not over it), on a dark plate so any colour reads on any
-    background. ``taken`` (x0, y0, x1, y1 pixel boxes of labels already drawn) moves it down until it covers none of
-    them, and receives its own box."""
+    """Draw ``label`` in place beside grasp ``g``'s rectangle (not over it: right of it, or left where the image ends),
+    on a dark plate so any colour reads on any background. ``taken`` (x0, y0, x1, y1 pixel boxes of labels already
+    drawn) moves it down until it covers none of them, and receives its own box."""
     import cv2
 
     k = np.round(g.corners()).astype(np.int32)
     (tw, th), base = cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, 0.42, 1)
-    x = int(min(k[:, 0].max() + 4, img.shape[1] - tw - 3))
+    x = int(k[:, 0].max() + 4)
+    if x + tw + 3 > img.shape[1]:  # no room on the right: left of the rectangle, not over it
+        x = int(max(k[:, 0].min() - 4 - tw, 3))
     y = int(max(k[:, 1].min() + th, th + 3))
 
     def box(yy: int) -> tuple[int, int, int, int]:
@@ -71,7 +73,8 @@ def draw_grasps(rgb: np.ndarray, pred: list[Grasp2D] | None = None, gt: list[Gra
     list, so that a scene whose labels are listed object by object shows every object's), rejected detections
     (thin grey, no label) and predictions (ranked, coloured).
 
-    The best prediction is drawn in blue, or green/red when ``correct`` is given; others in orange with rank labels.
+    The best prediction is drawn in blue, or green/red when ``correct`` is given, over a white halo; others in orange
+    with rank labels.
     """
     import cv2
 
@@ -96,6 +99,8 @@ def draw_grasps(rgb: np.ndarray, pred: list[Grasp2D] | None = None, gt: list[Gra
 
     for i, g in enumerate(reversed(pred)):  # the best drawn last, on top
         rank = len(pred) - i
+        if rank == 1:  # a white halo under it: the best grasp reads on any object (a blue one on a blue bottle)
+            draw_rectangle(img, g, (255, 255, 255), thickness=scale + 3)
         draw_rectangle(img, g, colour(rank), thickness=scale + (1 if rank == 1 else 0))
     if labels:  # then the labels, best first, each moved off the ones before it
         taken: list[tuple[int, int, int, int]] = []
@@ -116,7 +121,8 @@ def heatmap(m: np.ndarray, vmin: float | None = None, vmax: float | None = None)
 
 
 def draw_robot_base(img: np.ndarray, T_base_camera: np.ndarray, K, label: str = "robot base") -> None:
-    """Mark the robot base (its origin and x axis, 10 cm) in place on an image of the camera ``K`` (when in view)."""
+    """Mark the robot base (its origin and x axis, 10 cm) in place on an image of the camera ``K`` (when in view);
+    the label goes right of the mark, or left of it where it would leave the image."""
     import cv2
 
     T_cb = np.linalg.inv(np.asarray(T_base_camera, float))
@@ -131,4 +137,8 @@ def draw_robot_base(img: np.ndarray, T_base_camera: np.ndarray, K, label: str = 
         return
     cv2.arrowedLine(img, tuple(uv[0]), tuple(uv[1]), (255, 0, 255), 2, cv2.LINE_AA, tipLength=0.2)
     cv2.circle(img, tuple(uv[0]), 7, (255, 0, 255), 2, cv2.LINE_AA)
-    outlined_text(img, label, (int(uv[0, 0]) + 9, int(uv[0, 1]) + 4), 0.45, (255, 0, 255))
+    (tw, _), _ = cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, 0.45, 1)
+    tx = int(uv[0, 0]) + 9
+    if tx + tw + 2 > w:
+        tx = max(int(uv[0, 0]) - 9 - tw, 2)
+    outlined_text(img, label, (tx, int(np.clip(uv[0, 1] + 4, 12, h - 4))), 0.45, (255, 0, 255))
