@@ -7,7 +7,8 @@ kernelspec in a temp ``JUPYTER_PATH``, as in ``test_notebook``) to finish. Then:
 - the Inspector's sliders rendered, and every picture it shows is a loaded image (no broken-image icon);
 - the embedded Rerun viewer (rerun-notebook) loaded and opened the recording the notebook exported: the viewer's
   ``recording_open`` event, which the widget sends to the kernel over the kernel websocket, names the recording id
-  of the ``.rrd`` file; its canvas is not blank, and it shows no failure message;
+  of the ``.rrd`` file; its canvas is not blank, and it shows no failure message (the test first waits with the
+  page untouched, then moves the mouse over the viewer as a user would; a pass that needed the input is a warning);
 - pressing *plan + replay selected* plans and replays in the kernel, shows the result and the height plot, and
   opens that run's recording in the viewer (a second ``recording_open`` with a new recording id);
 - the page logged no console error and threw no exception (the one expected kind is filtered, see below).
@@ -30,6 +31,7 @@ import subprocess
 import sys
 import time
 import urllib.request
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -180,22 +182,30 @@ def _kernel_messages(payload: str | bytes) -> list[dict]:
     return [content] if isinstance(content, dict) and "type" in content else []
 
 
-def _wait_looking_at(page, canvas, done, timeout_s: float) -> None:
-    """Wait up to ``timeout_s`` for ``done()`` with the viewer's ``canvas`` scrolled into view and the mouse moving
-    over it now and then, as a user looking at the viewer does. The viewer (egui) paints, and so takes in the
-    recordings it was sent, when something asks for a frame; in headless chromium under load it was seen to stay
-    on its welcome screen at its first, narrow width for 180 s with the recording received (the kernel had sent it
-    0.2 s after the viewer's ``ready``), i.e. not painting. An input event asks for a frame."""
-    deadline = time.monotonic() + timeout_s
+def _wait_looking_at(page, canvas, done, timeout_s: float, untouched_s: float = 60.0) -> str:
+    """Wait up to ``timeout_s`` for ``done()``: first ``untouched_s`` as the page is, then with the viewer's
+    ``canvas`` scrolled into view and the mouse moving over it every 5 s, as a user looking at the viewer does.
+    Returns how it ended ("by itself", "after input" or "never"), for the test's report.
+
+    The viewer (egui) paints, and so takes in the recordings it was sent, when something asks for a frame; in
+    headless chromium under load it was seen to stay on its welcome screen at its first, narrow width for 180 s
+    with the recording received (the kernel had sent it 0.2 s after the viewer's ``ready``): not painting. An
+    input event asks for a frame."""
+    start = time.monotonic()
     step = 0
-    while not done() and time.monotonic() < deadline:
-        if step % 10 == 0:
-            canvas.scroll_into_view_if_needed()
-            box = canvas.bounding_box()
-            if box:
-                page.mouse.move(box["x"] + box["width"] * 0.5 + step % 20, box["y"] + box["height"] * 0.5)
-        step += 1
+    while not done():
+        waited = time.monotonic() - start
+        if waited > timeout_s:
+            return "never"
+        if waited > untouched_s:
+            if step % 10 == 0:
+                canvas.scroll_into_view_if_needed()
+                box = canvas.bounding_box()
+                if box:
+                    page.mouse.move(box["x"] + box["width"] * 0.5 + step % 20, box["y"] + box["height"] * 0.5)
+            step += 1
         page.wait_for_timeout(500)
+    return "by itself" if step == 0 else "after input"
 
 
 def _viewer_failure(what: str, page, tmp_path: Path, events: list[dict], received: list[dict], errors) -> str:
@@ -296,7 +306,8 @@ def test_notebook_runs_in_jupyterlab(lab, tmp_path):
             page.wait_for_function("() => document.querySelector('.jp-OutputArea-output canvas') !== null",
                                    timeout=120_000)
             viewer = page.locator(".jp-OutputArea-output canvas").first
-            _wait_looking_at(page, viewer, lambda: any(e.get("type") == "recording_open" for e in events), 180)
+            how_opened = _wait_looking_at(page, viewer,
+                                          lambda: any(e.get("type") == "recording_open" for e in events), 240)
             opened = [e for e in events if e.get("type") == "recording_open"]
             assert opened, _viewer_failure("the Rerun viewer never reported an open recording", page, tmp_path,
                                            events, received, errors)
@@ -328,7 +339,7 @@ def test_notebook_runs_in_jupyterlab(lab, tmp_path):
                     return [e for e in events if e.get("type") == "recording_open"
                             and e.get("recording_id") != entry.recording_id]
 
-                _wait_looking_at(page, viewer, pressed_run_opened, 120)
+                how_opened += ", pressed run: " + _wait_looking_at(page, viewer, pressed_run_opened, 180)
                 assert pressed_run_opened(), _viewer_failure("the pressed run's recording never opened", page,
                                                              tmp_path, events, received, errors)
             t_press = time.perf_counter() - t0
@@ -355,7 +366,10 @@ def test_notebook_runs_in_jupyterlab(lab, tmp_path):
     filtered = [e for e in errors if e.text.startswith("Failed to load resource") and e.url in blocked]
     real = [e for e in errors if e not in filtered]
     assert not real, (real, blocked, lab.log.read_text()[-3000:])
+    if "after input" in how_opened:  # passed, but only once looked at: shown in pytest's warnings summary
+        warnings.warn(f"the embedded Rerun viewer opened a recording only after input events ({how_opened})")
     print(f"\n[test_notebook_browser] server {t_server:.1f} s, lab open {t_open - t_server:.1f} s, "
           f"run all {t_run - t_open:.1f} s, viewer {t_viewer - t_run:.1f} s, button {t_press - t_viewer:.1f} s; "
+          f"the viewer opened the recordings: {how_opened}; "
           f"screenshots {shot} and {viewer_shot}; answered 404: {blocked}; filtered console errors: "
           f"{[(e.text, e.url) for e in filtered]}")
