@@ -86,9 +86,10 @@ def draw_grasps(rgb: np.ndarray, pred: list[Grasp2D] | None = None, gt: list[Gra
             draw_rectangle(faint, g, (160, 160, 160), thickness=1)
         img = cv2.addWeighted(faint, 0.55, img, 0.45, 0.0)
     gt = list(gt or [])
-    if len(gt) > max_gt > 0:
-        gt = [gt[i] for i in np.unique(np.linspace(0, len(gt) - 1, max_gt).round().astype(int))]
-    for g in gt[:max(max_gt, 0)]:
+    if len(gt) > max_gt:
+        keep = np.unique(np.linspace(0, len(gt) - 1, max_gt).round().astype(int)) if max_gt > 0 else []
+        gt = [gt[i] for i in keep]
+    for g in gt:
         draw_rectangle(img, g, (80, 200, 80), thickness=scale)
     pred = list(pred or [])
 
