@@ -36,6 +36,13 @@ def draw_rectangle(img: np.ndarray, g: Grasp2D, color: tuple[int, int, int], thi
     cv2.circle(img, c, max(thickness, 2), color, -1, cv2.LINE_AA)
 
 
+def _beside(left: int, right: int, text_w: int, img_w: int, gap: int, margin: int) -> int:
+    """The x (pixels) of a text ``text_w`` wide beside something spanning columns ``left``..``right``: ``gap`` right
+    of it, or, where that would leave an image ``img_w`` wide (within ``margin``), ``gap`` left of it."""
+    x = right + gap
+    return x if x + text_w + margin <= img_w else max(left - gap - text_w, margin)
+
+
 def _overlap(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> bool:
     """Whether pixel boxes (x0, y0, x1, y1) ``a`` and ``b`` overlap."""
     return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
@@ -50,9 +57,7 @@ def draw_label(img: np.ndarray, g: Grasp2D, label: str, color: tuple[int, int, i
 
     k = np.round(g.corners()).astype(np.int32)
     (tw, th), base = cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, 0.42, 1)
-    x = int(k[:, 0].max() + 4)
-    if x + tw + 3 > img.shape[1]:  # no room on the right: left of the rectangle, not over it
-        x = int(max(k[:, 0].min() - 4 - tw, 3))
+    x = _beside(int(k[:, 0].min()), int(k[:, 0].max()), tw, img.shape[1], gap=4, margin=3)
     y = int(max(k[:, 1].min() + th, th + 3))
 
     def box(yy: int) -> tuple[int, int, int, int]:
@@ -139,7 +144,5 @@ def draw_robot_base(img: np.ndarray, T_base_camera: np.ndarray, K, label: str = 
     cv2.arrowedLine(img, tuple(uv[0]), tuple(uv[1]), (255, 0, 255), 2, cv2.LINE_AA, tipLength=0.2)
     cv2.circle(img, tuple(uv[0]), 7, (255, 0, 255), 2, cv2.LINE_AA)
     (tw, _), _ = cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, 0.45, 1)
-    tx = int(uv[0, 0]) + 9
-    if tx + tw + 2 > w:
-        tx = max(int(uv[0, 0]) - 9 - tw, 2)
+    tx = _beside(int(uv[0, 0]), int(uv[0, 0]), tw, w, gap=9, margin=2)
     outlined_text(img, label, (tx, int(np.clip(uv[0, 1] + 4, 12, h - 4))), 0.45, (255, 0, 255))

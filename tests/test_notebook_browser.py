@@ -256,10 +256,10 @@ def test_notebook_runs_in_jupyterlab(lab, tmp_path):
             errors = collect_errors(page)
             received: list[dict] = []  # what the kernel sent to the widgets (for the failure messages)
 
-            def on_websocket(ws):
-                def stamp(items):  # seconds since the server started, for the failure messages
-                    return [{**e, "_t": round(time.perf_counter() - t0, 1)} for e in items]
+            def stamp(items):  # seconds since the server started, for the failure messages
+                return [{**e, "_t": round(time.perf_counter() - t0, 1)} for e in items]
 
+            def on_websocket(ws):
                 ws.on("framesent", lambda p: events.extend(stamp(_viewer_events(p))))
                 ws.on("framereceived", lambda p: received.extend(stamp(_kernel_messages(p))))
 
@@ -315,11 +315,10 @@ def test_notebook_runs_in_jupyterlab(lab, tmp_path):
             page.wait_for_timeout(3000)  # a few frames painted on SwiftShader
             assert page.locator(".rerun-fail-message").count() == 0
             assert not page.get_by_text("Loading Rerun…").is_visible()
-            canvas = page.locator(".jp-OutputArea-output canvas").first
-            box = canvas.bounding_box()
+            box = viewer.bounding_box()
             assert box and box["width"] > 400 and box["height"] > 400, box
             viewer_shot = artifact_path("gflab_notebook_lab_viewer.png", tmp_path)
-            canvas.screenshot(path=str(viewer_shot))
+            viewer.screenshot(path=str(viewer_shot))
             img = cv2.imread(str(viewer_shot))
             assert img is not None and float(np.std(img)) > 10.0  # the viewer's panels, not a blank canvas
             t_viewer = time.perf_counter() - t0

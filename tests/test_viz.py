@@ -39,8 +39,8 @@ def test_draw_grasps_draws_every_label() -> None:
 
 def test_ground_truth_of_every_object_is_drawn() -> None:
     """Labels listed object by object (as the synthetic scenes write them): 40 on a left object, then 40 on a right
-    one. With ``max_gt=30`` both objects get green rectangles (the first 30 alone would all be on the left one), and
-    exactly ``max_gt`` of them are drawn."""
+    one. With ``max_gt=30`` both objects get green rectangles (the first 30 alone would all be on the left one); with
+    ``max_gt=1`` only the first is drawn."""
     rgb = np.full((200, 400, 3), 200, np.uint8)
     left = [Grasp2D((60.0 + i % 5, 100.0), 0.1 * i, 30.0, 10.0) for i in range(40)]
     right = [Grasp2D((340.0 - i % 5, 100.0), 0.1 * i, 30.0, 10.0) for i in range(40)]
