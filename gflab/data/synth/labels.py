@@ -117,14 +117,7 @@ class Grasps3D:
 
 
 def _cast(rs, origins: np.ndarray, dirs: np.ndarray, nthreads: int) -> dict[str, np.ndarray]:
-    import open3d as o3d
-
-    rays = np.concatenate([origins, dirs], axis=-1).reshape(-1, 6).astype(np.float32)
-    out = rs.cast_rays(o3d.core.Tensor(rays), nthreads=nthreads)
-    shape = origins.shape[:-1]
-    return {"t": out["t_hit"].numpy().reshape(shape).astype(np.float64),
-            "gid": out["geometry_ids"].numpy().reshape(shape).astype(np.int64),
-            "n": out["primitive_normals"].numpy().reshape(shape + (3,)).astype(np.float64)}
+    return rs.cast(origins, dirs, nthreads=nthreads)
 
 
 def _top_z(rs, xy: np.ndarray, nthreads: int, z0: float = 2.0) -> np.ndarray:
@@ -141,25 +134,25 @@ def antipodal_grasps(scene: TableScene, k: int, rng: np.random.Generator, spec: 
     """Antipodal top-down grasps on ``scene.objects[k]`` (see the module docstring for the tests).
 
     Args:
-        rs_world: the scene's Open3D raycasting scene *with* the table (built if None).
+        rs_world: the scene's ray scene *with* the table (:func:`~gflab.data.synth.render.build_raycasting_scene`;
+            built if None).
         n_seeds: surface points sampled as seeds (each gives up to two candidates).
         max_grasps: keep at most this many (random, seeded subset) after de-duplication.
         dedupe_xy / dedupe_deg: grasps whose centres fall in the same ``dedupe_xy`` cell and whose
             angles fall in the same ``dedupe_deg`` bin count once (they give the same image rectangle).
     """
     spec = spec or LabelGripper.for_robot()
-    import open3d as o3d
     import trimesh
 
+    from .rays import RayScene
     from .render import build_raycasting_scene
 
     obj = scene.objects[k]
     mesh_w = obj.world_mesh()
     if rs_world is None:
         rs_world = build_raycasting_scene(scene)
-    rs_obj = o3d.t.geometry.RaycastingScene()
-    rs_obj.add_triangles(o3d.core.Tensor(np.asarray(mesh_w.vertices, np.float32)),
-                         o3d.core.Tensor(np.asarray(mesh_w.faces, np.uint32)))
+    rs_obj = RayScene(getattr(rs_world, "engine", None))
+    rs_obj.add_triangles(np.asarray(mesh_w.vertices), np.asarray(mesh_w.faces))
     cos_a = math.cos(spec.cone_half_angle)
     sin_a = math.sin(spec.cone_half_angle)
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -38,10 +39,31 @@ HOME_KINDS = ("can", "bottle", "bowl", "plate", "mug", "cup", "package", "tool")
 CATALOGUE = {"rnd": N_RANDOM_URDFS, "proc": N_PROCEDURAL, "home": N_HOUSEHOLD}
 
 
-def pybullet_data_dir() -> Path:
-    """Folder of ``pybullet_data`` (ships with the ``pybullet`` wheel)."""
-    import pybullet_data
+#: Environment variable naming a folder laid out as ``pybullet_data`` (``random_urdfs/``, the table textures)
+#: to read instead of the installed package (machines without the ``pybullet`` wheel; see
+#: ``scripts/pack_gpu_kit.py``).
+DATA_DIR_ENV = "GFLAB_PYBULLET_DATA"
+#: Environment variable naming a table of resting poses (:func:`write_pose_table`) used instead of
+#: computing them, so that machines without SAPIEN (the drop test) make the same scenes.
+POSE_TABLE_ENV = "GFLAB_POSE_TABLE"
 
+
+def pybullet_data_dir() -> Path:
+    """Folder of ``pybullet_data`` (ships with the ``pybullet`` wheel), or the one ``GFLAB_PYBULLET_DATA`` names.
+
+    Raises:
+        DatasetError: the variable names no folder, or it is unset and ``pybullet`` is not installed.
+    """
+    override = os.environ.get(DATA_DIR_ENV)
+    if override:
+        if not Path(override).is_dir():
+            raise DatasetError(f"{override}: {DATA_DIR_ENV} names no folder")
+        return Path(override)
+    try:
+        import pybullet_data
+    except ImportError:
+        raise DatasetError(f"pybullet_data missing: install pybullet, or set {DATA_DIR_ENV} to a copy of its "
+                           "random_urdfs/ and textures") from None
     return Path(pybullet_data.getDataPath())
 
 
@@ -259,6 +281,12 @@ def stable_poses(obj_id: str, min_prob: float = 0.02, max_poses: int = 8,
     """
     import trimesh
 
+    if (min_prob, max_poses, physics) == (0.02, 8, True) and os.environ.get(POSE_TABLE_ENV):
+        table = _pose_table(os.environ[POSE_TABLE_ENV])
+        if obj_id in table:
+            return table[obj_id]
+        if not is_user_object(obj_id):
+            raise DatasetError(f"{os.environ[POSE_TABLE_ENV]}: no resting poses of {obj_id} in the pose table")
     mesh = _load_normalised(obj_id)
     try:
         Ts, probs = trimesh.poses.compute_stable_poses(mesh, n_samples=1)
@@ -288,6 +316,34 @@ def stable_poses(obj_id: str, min_prob: float = 0.02, max_poses: int = 8,
         else:
             Ts, probs = Ts[:1], probs[:1]
     return Ts, probs / probs.sum()
+
+
+def write_pose_table(path: str | Path, ids: list[str] | None = None) -> int:
+    """Save :func:`stable_poses` (defaults, drop test included) of ``ids`` (all catalogue ids when None) to an
+    ``.npz`` (keys ``<id>:T`` (K, 4, 4) and ``<id>:p`` (K,)); ``GFLAB_POSE_TABLE`` reads it back.
+
+    Written to a temporary file and renamed. Returns the number of objects.
+    """
+    ids = list_objects("all", kinds=tuple(CATALOGUE)) if ids is None else ids
+    arrays: dict[str, np.ndarray] = {}
+    for obj_id in ids:
+        T, p = stable_poses(obj_id)
+        arrays[f"{obj_id}:T"], arrays[f"{obj_id}:p"] = T, p
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez_compressed(tmp, **arrays)
+    tmp.replace(path)
+    return len(ids)
+
+
+@functools.lru_cache(maxsize=4)
+def _pose_table(path: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    try:
+        with np.load(path) as z:
+            keys = [k[:-2] for k in z.files if k.endswith(":T")]
+            return {k: (z[k + ":T"], z[k + ":p"]) for k in keys}
+    except (OSError, ValueError) as e:
+        raise DatasetError(f"{path}: not a pose table ({e})") from None
 
 
 # --- procedural shapes --------------------------------------------------------------------------------

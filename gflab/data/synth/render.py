@@ -1,6 +1,7 @@
 """Renderers for :class:`~gflab.data.synth.scene.TableScene` and stereo-like depth noise.
 
-- :func:`render_open3d` — Open3D ``RaycastingScene`` (Embree on CPU): one primary ray per pixel centre,
+- :func:`render_open3d` — ray casting (:mod:`~gflab.data.synth.rays`: Open3D's ``RaycastingScene``, or Embree
+  directly where Open3D is missing): one primary ray per pixel centre,
   z-depth, instance ids from the geometry ids, Lambertian + Blinn-Phong shading of the hit triangles'
   normals with solid textures, hard shadows from a second ray batch towards the light.
 - :func:`render_sapien` — SAPIEN 3 camera (Vulkan; lavapipe on CPU) with a chosen shader
@@ -29,20 +30,18 @@ class RenderResult:
     ids: np.ndarray
 
 
-def build_raycasting_scene(scene: TableScene, with_plane: bool = True):
-    """Open3D ``RaycastingScene`` of the world-frame object meshes (geometry id k = object k) and the
-    table quad (geometry id len(objects)) when ``with_plane``."""
-    import open3d as o3d
+def build_raycasting_scene(scene: TableScene, with_plane: bool = True, engine: str | None = None):
+    """:class:`~gflab.data.synth.rays.RayScene` of the world-frame object meshes (geometry id k = object k)
+    and the table quad (geometry id len(objects)) when ``with_plane``; ``engine`` as the ray scene's."""
+    from .rays import RayScene
 
-    rs = o3d.t.geometry.RaycastingScene()
+    rs = RayScene(engine)
     for o in scene.objects:
-        v = o.world_vertices().astype(np.float32)
-        rs.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(np.asarray(o.mesh.faces, dtype=np.uint32)))
+        rs.add_triangles(o.world_vertices(), np.asarray(o.mesh.faces))
     if with_plane:
         h = scene.plane_half
         v = np.array([[-h, -h, 0], [h, -h, 0], [h, h, 0], [-h, h, 0]], np.float32)
-        f = np.array([[0, 1, 2], [0, 2, 3]], np.uint32)
-        rs.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(f))
+        rs.add_triangles(v, np.array([[0, 1, 2], [0, 2, 3]]))
     return rs
 
 
@@ -75,14 +74,12 @@ def _object_albedo(app, p_obj: np.ndarray) -> np.ndarray:
     return app.color[None] * (1 - w[:, None]) + app.color2[None] * w[:, None]
 
 
-def shade(scene: TableScene, camera: Camera, o3d_hits: dict, origin: np.ndarray, dirs: np.ndarray,
+def shade(scene: TableScene, camera: Camera, hits: dict, origin: np.ndarray, dirs: np.ndarray,
           rs, rng: np.random.Generator, shadows: bool = True, nthreads: int = 1) -> np.ndarray:
-    """Colour (N, 3) float in [0, 1] of the primary-ray hits (Open3D ``cast_rays`` outputs as numpy)."""
-    import open3d as o3d
-
-    t = o3d_hits["t_hit"]
-    gid = o3d_hits["geometry_ids"]
-    n = o3d_hits["primitive_normals"].astype(np.float64)
+    """Colour (N, 3) float in [0, 1] of the primary-ray hits (``RayScene.cast`` of ``rs``)."""
+    t = hits["t"]
+    gid = hits["gid"]
+    n = hits["n"].copy()
     hit = np.isfinite(t)
     N = len(t)
     p = origin[None] + dirs * np.where(hit, t, 0)[:, None]
@@ -108,9 +105,8 @@ def shade(scene: TableScene, camera: Camera, o3d_hits: dict, origin: np.ndarray,
     lit = np.ones(N)
     if shadows and hit.any():
         idx = np.flatnonzero(hit)
-        rays = np.concatenate([p[idx] + n[idx] * 1e-4, np.broadcast_to(L.direction, (len(idx), 3))], 1)
-        occ = rs.test_occlusions(o3d.core.Tensor(rays.astype(np.float32)), tnear=1e-4, nthreads=nthreads).numpy()
-        lit[idx[occ.astype(bool)]] = L.shadow
+        occ = rs.occluded(p[idx] + n[idx] * 1e-4, L.direction, tnear=1e-4, nthreads=nthreads)
+        lit[idx[occ]] = L.shadow
     spec = np.zeros(N)
     hvec = L.direction[None] - dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
     hvec /= np.linalg.norm(hvec, axis=1, keepdims=True)
@@ -146,16 +142,12 @@ def render_open3d(scene: TableScene, camera: Camera, rng: np.random.Generator, s
         rs: a prebuilt :func:`build_raycasting_scene` (with plane) to reuse across views.
         noise: add sensor noise to the colour image (depth stays perfect; see :func:`stereo_noise`).
     """
-    import open3d as o3d
-
     rs = build_raycasting_scene(scene) if rs is None else rs
     k = camera.intrinsics
     origin, dirs = camera_rays(camera)
-    rays = np.concatenate([np.broadcast_to(origin, dirs.shape), dirs], 1).astype(np.float32)
-    out = rs.cast_rays(o3d.core.Tensor(rays), nthreads=nthreads)
-    hits = {key: out[key].numpy() for key in ("t_hit", "geometry_ids", "primitive_normals")}
-    t = hits["t_hit"]
-    gid = hits["geometry_ids"].astype(np.int64)
+    hits = rs.cast(origin, dirs, nthreads=nthreads)
+    t = hits["t"]
+    gid = hits["gid"]
     depth = np.where(np.isfinite(t), t, 0).astype(np.float32).reshape(k.height, k.width)
     n_obj = len(scene.objects)
     ids = np.where(np.isfinite(t) & (gid < n_obj), gid + 1, 0).astype(np.int32).reshape(k.height, k.width)
