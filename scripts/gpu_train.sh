@@ -12,7 +12,8 @@
 #     scripts/gpu_train.sh                             # timeout_s 600
 # With no kit it runs from .venv/ (a machine where `make install` worked).
 #
-# Knobs (environment): MODEL (graspformer_s), MINUTES of training (5), N_TRAIN scenes (5000, two views each),
+# Knobs (environment): MODEL (graspformer_s), MINUTES of training (5), N_TRAIN scenes (5000, two views each;
+# generation stops after GEN_SECONDS=200 and training takes the scenes finished by then),
 # JOBS generator processes (all cores), INIT weights to fine-tune ('' = from scratch), OUT (./out), WORK (scratch
 # folder for the dataset and the run), KIT (.gpu_kit), PY (python3).
 set -euo pipefail
@@ -21,6 +22,7 @@ OUT=${OUT:-out}
 MODEL=${MODEL:-graspformer_s}
 MINUTES=${MINUTES:-5}
 N_TRAIN=${N_TRAIN:-5000}
+GEN_SECONDS=${GEN_SECONDS:-200}
 JOBS=${JOBS:-$(nproc)}
 INIT=${INIT-gflab/weights/graspformer_synth.pt}
 WORK=${WORK:-/tmp/gflab_gpu}
@@ -52,16 +54,24 @@ stamp "generating $N_TRAIN scenes in $JOBS shards"
 export GFLAB_NO_PROGRESS=1 OMP_NUM_THREADS=1
 pids=()
 for k in $(seq 1 "$JOBS"); do  # the shards together are the same dataset as one unsharded run
-  "${G[@]}" synth "$WORK/synth_ws" --n-scenes "$N_TRAIN" --split train --seed 1 --views 2 --shard "$k/$JOBS" \
-    > "$WORK/synth_$k.log" 2>&1 &
+  # stopped (SIGINT, a clean stop) after GEN_SECONDS: training then uses the scenes finished by then
+  timeout -s INT "$GEN_SECONDS" "${G[@]}" synth "$WORK/synth_ws" --n-scenes "$N_TRAIN" --split train --seed 1 \
+    --views 2 --shard "$k/$JOBS" > "$WORK/synth_$k.log" 2>&1 &
   pids+=($!)
 done
 failed=0
 for k in "${!pids[@]}"; do
-  wait "${pids[$k]}" || { failed=1; echo "shard $((k + 1))/$JOBS failed:"; tail -5 "$WORK/synth_$((k + 1)).log"; }
+  rc=0
+  wait "${pids[$k]}" || rc=$?
+  if [ "$rc" = 124 ]; then
+    echo "shard $((k + 1))/$JOBS stopped at GEN_SECONDS=$GEN_SECONDS"
+  elif [ "$rc" != 0 ]; then
+    failed=1; echo "shard $((k + 1))/$JOBS failed (exit $rc):"; tail -5 "$WORK/synth_$((k + 1)).log"
+  fi
 done
 [ "$failed" = 0 ] || exit 1
-stamp "data ready: $(find "$WORK/synth_ws" -name '*_grasps.txt' | wc -l) images"
+stamp "data ready: $(find "$WORK/synth_ws" -name scene.json | wc -l) scenes, $(find "$WORK/synth_ws" \
+  -name '*_grasps.txt' -not -path '*/.*' | wc -l) images"
 unset OMP_NUM_THREADS
 
 "${G[@]}" train --model "$MODEL" --dataset synth --root "$WORK/synth_ws" --out "$WORK/run" --depth mixed \

@@ -84,8 +84,8 @@ class JacquardDataset:
         found: list[tuple[str, int, Path]] = []
         for p in self.root.rglob("*_grasps.txt"):
             m = _GRASPS_RE.match(p.name)
-            if m is None:
-                continue
+            if m is None or any(part.startswith(".") for part in p.relative_to(self.root).parts):
+                continue  # hidden folders: a generator's unfinished scenes (``.tmp-*``), never data
             found.append((p.parent.name, int(m.group(1)), p))
         if not found:
             raise DatasetError(f"{self.root}: no Jacquard images found (expected <obj>/<N>_<obj>_grasps.txt files)")

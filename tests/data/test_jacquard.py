@@ -162,6 +162,20 @@ def test_lzw_tiff_and_nested_root(tmp_path):
     assert s.path == str(d)
 
 
+def test_unfinished_scene_folders_are_not_read(tmp_path):
+    """A generator stopped mid-scene leaves a hidden ``.tmp-*`` folder with part of its files: not data."""
+    import shutil
+
+    d = tmp_path / "abc"
+    d.mkdir()
+    (d / "0_abc_RGB.png").write_bytes(b"")
+    (d / "0_abc_grasps.txt").write_text("5.0;4.0;-30.0;6.0;2.0\n")
+    shutil.copytree(d, tmp_path / ".tmp-abc-123")  # the same files, unfinished: no depth yet
+    (tmp_path / ".tmp-abc-123" / "0_abc_grasps.txt").rename(tmp_path / ".tmp-abc-123" / "1_abc_grasps.txt")
+    ds = JacquardDataset(tmp_path)
+    assert ds.items == [("abc", "0_abc")]
+
+
 def test_errors_name_the_path(tmp_path):
     with pytest.raises(DatasetError, match="does not exist"):
         JacquardDataset(tmp_path / "nope")
