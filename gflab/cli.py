@@ -215,13 +215,15 @@ def synth(
                                        "centred (the older data)."),
     shard: Optional[str] = typer.Option(None, "--shard", metavar="K/N", help="Make only the K-th of N disjoint "
                                         "parts (scenes i with i % N == K-1), e.g. one per Slurm array task."),
+    more_shapes: bool = typer.Option(False, "--more-shapes", help="Draw from the larger catalogue: 1500 more "
+                                     "procedural and 900 more household shapes (same object-wise split)."),
 ) -> None:
     """Generate labelled synthetic grasp data in the Jacquard format (resumable)."""
     from gflab.data.synth.generate import generate_dataset
 
     generate_dataset(out, n_scenes=n_scenes, split=split.value, seed=seed, jobs=jobs, kind=kind.value, size=size,
                      renderer=renderer.value, noise=noise, views=views, max_open=max_open, camera=camera.value,
-                     shard=_parse_shard(shard))
+                     shard=_parse_shard(shard), more_shapes=more_shapes)
 
 
 def _parse_shard(text: Optional[str]) -> Optional[tuple[int, int]]:

@@ -46,6 +46,28 @@ def test_object_split_is_disjoint_and_fixed():
         O.object_split("banana-1")
 
 
+def test_larger_catalogue_keeps_the_standard_ids_and_the_split(tmp_path):
+    kinds = ("rnd", "proc", "home")
+    for split in ("train", "test"):
+        std, more = O.list_objects(split, kinds), O.list_objects(split, kinds, more_shapes=True)
+        assert set(std) < set(more)
+        assert all((int(i.split("-")[1]) % 10 == 0) == (split == "test") for i in more)
+    new = sorted(set(O.list_objects("all", kinds, more_shapes=True)) - set(O.list_objects("all", kinds)))
+    assert len(new) == 1500 + 900
+    assert {O.household_kind(int(i[5:])) for i in new if i.startswith("home")} == set(O.HOME_KINDS)
+    for oid in new[::97]:  # a sample of the new shapes: real meshes, normalised, not copies of standard ones
+        m = O.load_object_mesh(oid)
+        assert len(m.faces) > 0 and abs(m.extents.max() - 1) < 1e-9, oid
+    a, b = O.load_object_mesh("proc-003"), O.load_object_mesh("proc-503")  # other seeds: other shapes
+    assert not np.allclose(sorted(a.extents), sorted(b.extents))
+    with pytest.raises(DatasetError, match="proc-2000"):
+        O.load_object_mesh("proc-2000")
+    generate_dataset(tmp_path / "ds", n_scenes=3, split="train", seed=5, progress=False, more_shapes=True)
+    man = json.loads((tmp_path / "ds" / "manifest.json").read_text())
+    assert man["options"]["more_shapes"] is True
+    assert man["counts"]["objects_in_split"] == len(O.list_objects("train", kinds, more_shapes=True))
+
+
 def test_every_catalogue_mesh_loads():
     for oid in O.list_objects("all"):
         m = O.load_object_mesh(oid)

@@ -58,6 +58,7 @@ class SynthConfig:
     camera: str = "workspace"  # "workspace": oblique 35–90°, any azimuth, aimed at the table; "topdown": ≤ 6° tilt
     p_empty: float = 0.05  # workspace cameras: share of scenes with an empty table (negatives)
     workspace_objects: tuple[int, int] = (1, 8)
+    more_shapes: bool = False  # draw from objects.CATALOGUE_MORE (more procedural and household shapes)
 
 
 def _object_kinds(cfg: SynthConfig) -> tuple[str, ...]:
@@ -77,7 +78,7 @@ def _scene_rng(cfg: SynthConfig, index: int) -> np.random.Generator:
 def _object_order(cfg: SynthConfig) -> list[str]:
     from .objects import list_objects
 
-    pool = list_objects(cfg.split, kinds=_object_kinds(cfg))
+    pool = list_objects(cfg.split, kinds=_object_kinds(cfg), more_shapes=cfg.more_shapes)
     perm = np.random.default_rng(np.random.SeedSequence([int(cfg.seed), SPLIT_CODE[cfg.split], 0x0B1EC7])).permutation(len(pool))
     return [pool[i] for i in perm]
 
@@ -302,7 +303,7 @@ def _init_worker() -> None:
 def generate_dataset(out: Path, n_scenes: int, split: str, seed: int, jobs: int = 1, kind: str = "mixed",
                      size: int = 224, renderer: str = "auto", noise: bool = True, views: int = 1,
                      progress: bool | None = None, max_open: float | None = None, camera: str = "workspace",
-                     shard: tuple[int, int] | None = None) -> None:
+                     shard: tuple[int, int] | None = None, more_shapes: bool = False) -> None:
     """Generate (or complete) a labelled synthetic dataset in the Jacquard layout (see module docstring).
 
     Args:
@@ -326,6 +327,8 @@ def generate_dataset(out: Path, n_scenes: int, split: str, seed: int, jobs: int 
             byte-identical to those scenes of the unsharded dataset; the part's manifest is
             ``manifest-shard-K-of-N.json``. Shards may share ``out`` or live in sub-folders of one root: the
             loaders read every scene folder under the root.
+        more_shapes: draw objects from the larger catalogue (``objects.CATALOGUE_MORE``: 1500 more procedural and
+            900 more household shapes beside the standard ids, under the same fixed object-wise split).
         progress: show a rich progress bar (default: when stderr is a terminal and ``GFLAB_NO_PROGRESS``
             is unset).
 
@@ -358,7 +361,8 @@ def generate_dataset(out: Path, n_scenes: int, split: str, seed: int, jobs: int 
     if max_open is not None and not 0.01 <= max_open <= 0.3:
         raise DatasetError(f"max_open={max_open} m: use a gripper stroke between 0.01 and 0.3 m")
     cfg = SynthConfig(split=split, seed=int(seed), kind=kind, size=int(size), renderer=renderer, noise=bool(noise),
-                      views=int(views), max_open=None if max_open is None else float(max_open), camera=camera)
+                      views=int(views), max_open=None if max_open is None else float(max_open), camera=camera,
+                      more_shapes=bool(more_shapes))
     out.mkdir(parents=True, exist_ok=True)
     options = {"split": cfg.split, "seed": cfg.seed, "kind": cfg.kind, "size": cfg.size, "renderer": cfg.renderer,
                "noise": cfg.noise, "views": cfg.views}
@@ -366,6 +370,8 @@ def generate_dataset(out: Path, n_scenes: int, split: str, seed: int, jobs: int 
         options["max_open"] = cfg.max_open
     if cfg.camera != "topdown":  # older (top-down) manifests lack it
         options["camera"] = cfg.camera
+    if cfg.more_shapes:  # recorded only when set (older manifests lack it)
+        options["more_shapes"] = True
     from .rays import default_engine
 
     if default_engine() != "open3d":  # recorded only for the other engine (its renders differ in a few pixels)
@@ -447,7 +453,7 @@ def _write_manifest(path: Path, options: dict[str, Any], summaries: dict[str, di
     n_obj_grasp = sum(sum(s["objects_with_grasps"]) for s in summaries.values())
     manifest = {
         "generator": "gflab.data.synth.generate", "format": "jacquard", "options": options,
-        "split_rule": "object ids rnd-NNN / proc-NNN whose number ends in 0 are test, the others train",
+        "split_rule": "object ids (rnd-NNN, proc-NNN, home-NNN) whose number ends in 0 are test, the others train",
         "counts": {"scenes": len(ids), "requested": n_scenes, "images": len(rows), "rows": int(sum(rows)),
                    "rows_per_image_mean": float(np.mean(rows)) if rows else 0.0,
                    "images_without_rows": int(sum(1 for r in rows if r == 0)),
@@ -456,7 +462,8 @@ def _write_manifest(path: Path, options: dict[str, Any], summaries: dict[str, di
                    "objects_used": len(objs_used),
                    "empty": sum(1 for s in summaries.values() if s["kind"] == "empty"),
                    "objects_in_split": len(list_objects(options["split"], kinds=_object_kinds(
-                       SynthConfig(camera=options.get("camera", "topdown"))))),
+                       SynthConfig(camera=options.get("camera", "topdown"))),
+                       more_shapes=bool(options.get("more_shapes")))),
                    "fraction_objects_with_grasps": (n_obj_grasp / n_obj_views) if n_obj_views else 0.0},
         "objects_used": objs_used,
         "scenes": {k: summaries[k] for k in ids},

@@ -4,10 +4,12 @@ Object ids:
 
 - ``rnd-NNN`` (NNN = 000..999): pybullet_data's ``random_urdfs/NNN/NNN.obj`` meshes (procedurally
   generated blobs shipped inside the ``pybullet`` wheel).
-- ``proc-NNN`` (NNN = 000..499): procedural shapes made with trimesh from a seed derived from NNN alone
-  (boxes, cylinders, capsules, ellipsoids, spheres, L/T/U/cross extrusions, rings, prisms, tori).
-- ``home-NNN`` (NNN = 000..299): procedural members of the families real tabletops hold (cans, bottles, bowls,
-  plates, mugs with handles, cups, packages, tools with a handle and a head), revolved or assembled with trimesh.
+- ``proc-NNN`` (NNN = 000..499; up to 1999 in the larger catalogue of ``gflab synth --more-shapes``): procedural
+  shapes made with trimesh from a seed derived from NNN alone (boxes, cylinders, capsules, ellipsoids, spheres,
+  L/T/U/cross extrusions, rings, prisms, tori).
+- ``home-NNN`` (NNN = 000..299; up to 1199 in the larger catalogue): procedural members of the families real
+  tabletops hold (cans, bottles, bowls, plates, mugs with handles, cups, packages, tools with a handle and a
+  head), revolved or assembled with trimesh.
 
 Split (fixed, independent of any dataset seed): an id whose number ends in 0 is ``test``, every other id
 is ``train``. So no object appears in both splits.
@@ -37,6 +39,9 @@ PROC_KINDS = ("box", "cylinder", "capsule", "ellipsoid", "sphere", "L", "T", "U"
 HOME_KINDS = ("can", "bottle", "bowl", "plate", "mug", "cup", "package", "tool")
 #: id prefixes of the catalogue, and how many ids each has
 CATALOGUE = {"rnd": N_RANDOM_URDFS, "proc": N_PROCEDURAL, "home": N_HOUSEHOLD}
+#: the catalogue with more procedural and household shapes (``gflab synth --more-shapes``): the same ids and
+#: more, each seeded by its number alone, so the standard ids keep their shapes and split
+CATALOGUE_MORE = {"rnd": N_RANDOM_URDFS, "proc": 2000, "home": 1200}
 
 
 #: Environment variable naming a folder laid out as ``pybullet_data`` (``random_urdfs/``, the table textures)
@@ -106,12 +111,13 @@ def object_split(obj_id: str) -> str:
     return "test" if num % 10 == 0 else "train"
 
 
-def list_objects(split: str, kinds: tuple[str, ...] = ("rnd", "proc")) -> list[str]:
-    """All object ids of a split (``train`` | ``test`` | ``all``), sorted."""
+def list_objects(split: str, kinds: tuple[str, ...] = ("rnd", "proc"), more_shapes: bool = False) -> list[str]:
+    """All object ids of a split (``train`` | ``test`` | ``all``), sorted; ``more_shapes``: of
+    :data:`CATALOGUE_MORE` (a superset: the standard ids and more) instead of :data:`CATALOGUE`."""
     if split not in ("train", "test", "all"):
         raise DatasetError(f"unknown object split {split!r}: use train, test or all")
     ids: list[str] = []
-    for prefix, n in CATALOGUE.items():
+    for prefix, n in (CATALOGUE_MORE if more_shapes else CATALOGUE).items():
         if prefix in kinds:
             ids += [f"{prefix}-{i:03d}" for i in range(n)]
     return sorted(i for i in ids if (split == "all" or object_split(i) == split) and i not in BROKEN)
@@ -135,10 +141,10 @@ def _parse_id(obj_id: str) -> tuple[str, int]:
         num = int(num_s)
     except ValueError:
         raise DatasetError(f"bad synthetic object id {obj_id!r}: expected rnd-NNN or proc-NNN") from None
-    if kind in CATALOGUE and 0 <= num < CATALOGUE[kind]:
+    if kind in CATALOGUE_MORE and 0 <= num < CATALOGUE_MORE[kind]:
         return kind, num
-    raise DatasetError(f"bad synthetic object id {obj_id!r}: expected rnd-000..999, proc-000..{N_PROCEDURAL - 1} "
-                       f"or home-000..{N_HOUSEHOLD - 1}")
+    raise DatasetError(f"bad synthetic object id {obj_id!r}: expected rnd-000..999, "
+                       f"proc-000..{CATALOGUE_MORE['proc'] - 1} or home-000..{CATALOGUE_MORE['home'] - 1}")
 
 
 def procedural_kind(num: int) -> str:
@@ -319,12 +325,13 @@ def stable_poses(obj_id: str, min_prob: float = 0.02, max_poses: int = 8,
 
 
 def write_pose_table(path: str | Path, ids: list[str] | None = None) -> int:
-    """Save :func:`stable_poses` (defaults, drop test included) of ``ids`` (all catalogue ids when None) to an
+    """Save :func:`stable_poses` (defaults, drop test included) of ``ids`` (all ids of the larger catalogue
+    when None) to an
     ``.npz`` (keys ``<id>:T`` (K, 4, 4) and ``<id>:p`` (K,)); ``GFLAB_POSE_TABLE`` reads it back.
 
     Written to a temporary file and renamed. Returns the number of objects.
     """
-    ids = list_objects("all", kinds=tuple(CATALOGUE)) if ids is None else ids
+    ids = list_objects("all", kinds=tuple(CATALOGUE), more_shapes=True) if ids is None else ids
     arrays: dict[str, np.ndarray] = {}
     for obj_id in ids:
         T, p = stable_poses(obj_id)
