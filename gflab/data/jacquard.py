@@ -93,8 +93,14 @@ class JacquardDataset:
         self._grasp_files: list[Path] = [p for _, _, p in found]
         self.items: list[tuple[str, str]] = [(obj, p.name[: -len("_grasps.txt")]) for obj, _, p in found]
         self.object_ids: list[str] = [obj for obj, _ in self.items]
-        if len(set(i for _, i in self.items)) != len(self.items):
-            raise DatasetError(f"{self.root}: duplicate Jacquard image prefixes under the root")
+        seen: dict[str, Path] = {}
+        for (_, stem), path in zip(self.items, self._grasp_files):
+            if stem in seen:
+                raise DatasetError(
+                    f"{self.root}: image {stem} is there twice ({seen[stem].parent} and {path.parent}); two datasets "
+                    "under one root must not share scene names (`gflab synth` names scenes by split and index, so "
+                    "two datasets made with different --seed do: train on one root each, or rename one's scenes)")
+            seen[stem] = path
 
     def __len__(self) -> int:
         return len(self.items)

@@ -176,6 +176,16 @@ def test_unfinished_scene_folders_are_not_read(tmp_path):
     assert ds.items == [("abc", "0_abc")]
 
 
+def test_the_same_scene_under_two_sub_folders_is_an_error_naming_both(tmp_path):
+    for part in ("a", "b"):  # e.g. two synthetic datasets of other seeds: both name their first scene alike
+        d = tmp_path / part / "synth-train-000000"
+        d.mkdir(parents=True)
+        (d / "0_synth-train-000000_grasps.txt").write_text("5.0;4.0;-30.0;6.0;2.0\n")
+    with pytest.raises(DatasetError, match=r"0_synth-train-000000 is there twice .*a/synth-train-000000 and .*"
+                                           r"b/synth-train-000000"):
+        JacquardDataset(tmp_path)
+
+
 def test_errors_name_the_path(tmp_path):
     with pytest.raises(DatasetError, match="does not exist"):
         JacquardDataset(tmp_path / "nope")
