@@ -116,15 +116,11 @@ class Grasps3D:
                 for o, c, a, w, d in zip(self.obj, self.center, self.axis, self.width, self.depth)]
 
 
-def _cast(rs, origins: np.ndarray, dirs: np.ndarray, nthreads: int) -> dict[str, np.ndarray]:
-    return rs.cast(origins, dirs, nthreads=nthreads)
-
-
 def _top_z(rs, xy: np.ndarray, nthreads: int, z0: float = 2.0) -> np.ndarray:
     """Height of the first surface below (x, y) for points xy (..., 2); -inf where nothing is hit."""
     o = np.concatenate([xy, np.full(xy.shape[:-1] + (1,), z0)], -1)
     d = np.broadcast_to(np.array([0.0, 0.0, -1.0]), o.shape)
-    h = _cast(rs, o, d, nthreads)
+    h = rs.cast(o, d, nthreads=nthreads)
     return np.where(np.isfinite(h["t"]), z0 - h["t"], -np.inf)
 
 
@@ -169,9 +165,9 @@ def antipodal_grasps(scene: TableScene, k: int, rng: np.random.Generator, spec: 
 
     R = 0.5
     # (a) outermost contacts along the line; (b) the slab that holds the seed point
-    hA1 = _cast(rs_obj, pts - d * R, d, nthreads)
-    hA2 = _cast(rs_obj, pts + d * R, -d, nthreads)
-    hB2 = _cast(rs_obj, pts + d * 1e-5, d, nthreads)
+    hA1 = rs_obj.cast(pts - d * R, d, nthreads=nthreads)
+    hA2 = rs_obj.cast(pts + d * R, -d, nthreads=nthreads)
+    hB2 = rs_obj.cast(pts + d * 1e-5, d, nthreads=nthreads)
     s1 = np.concatenate([hA1["t"] - R, np.zeros(len(pts))])
     s2 = np.concatenate([R - hA2["t"], hB2["t"] + 1e-5])
     n1 = np.concatenate([hA1["n"], nrm])
@@ -227,7 +223,7 @@ def antipodal_grasps(scene: TableScene, k: int, rng: np.random.Generator, spec: 
         orig = orig + E[:, None, None, :] * b[None, None, :, None]
         orig[..., 2] = heights[:, :, None]
         dirs = np.broadcast_to((sign * D)[:, None, None, :], orig.shape)
-        h = _cast(rs_world, orig, dirs, nthreads)
+        h = rs_world.cast(orig, dirs, nthreads=nthreads)
         t = np.where(np.isfinite(h["t"]), h["t"], np.inf).reshape(len(M), -1)
         keep &= t.min(axis=1) >= gap - spec.pad_tol
         # the contact-height centre ray must hit the target object
