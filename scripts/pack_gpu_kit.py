@@ -72,7 +72,7 @@ def main() -> None:
     tmp.mkdir(parents=True)
     fetch_wheels(tmp / "wheels", a.python_version)
     n_files = copy_pybullet_data(tmp / "pybullet_data")
-    print(f"copied {n_files} pybullet_data files; computing the resting poses (about 2 minutes)...", flush=True)
+    print(f"copied {n_files} pybullet_data files; computing the resting poses of every catalogue object (about 5 minutes)...", flush=True)
     n_obj = write_pose_table(tmp / "stable_poses.npz")
     shutil.rmtree(a.out, ignore_errors=True)
     tmp.replace(a.out)
