@@ -147,7 +147,7 @@ def antipodal_grasps(scene: TableScene, k: int, rng: np.random.Generator, spec: 
     mesh_w = obj.world_mesh()
     if rs_world is None:
         rs_world = build_raycasting_scene(scene)
-    rs_obj = RayScene(getattr(rs_world, "engine", None))
+    rs_obj = RayScene(rs_world.engine)
     rs_obj.add_triangles(np.asarray(mesh_w.vertices), np.asarray(mesh_w.faces))
     cos_a = math.cos(spec.cone_half_angle)
     sin_a = math.sin(spec.cone_half_angle)

@@ -325,21 +325,20 @@ def stable_poses(obj_id: str, min_prob: float = 0.02, max_poses: int = 8,
 
 
 def write_pose_table(path: str | Path, ids: list[str] | None = None) -> int:
-    """Save :func:`stable_poses` (defaults, drop test included) of ``ids`` (all ids of the larger catalogue
-    when None) to an
-    ``.npz`` (keys ``<id>:T`` (K, 4, 4) and ``<id>:p`` (K,)); ``GFLAB_POSE_TABLE`` reads it back.
+    """Save :func:`stable_poses` (defaults, drop test included) of ``ids`` (all ids of the larger catalogue when
+    None) to an ``.npz`` (keys ``<id>:T`` (K, 4, 4) and ``<id>:p`` (K,)); ``GFLAB_POSE_TABLE`` reads it back.
 
-    Written to a temporary file and renamed. Returns the number of objects.
+    Written atomically (:func:`gflab.fileio.atomic_path`). Returns the number of objects.
     """
+    from gflab.fileio import atomic_path
+
     ids = list_objects("all", kinds=tuple(CATALOGUE), more_shapes=True) if ids is None else ids
     arrays: dict[str, np.ndarray] = {}
     for obj_id in ids:
         T, p = stable_poses(obj_id)
         arrays[f"{obj_id}:T"], arrays[f"{obj_id}:p"] = T, p
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez_compressed(tmp, **arrays)
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        np.savez_compressed(tmp, **arrays)
     return len(ids)
 
 

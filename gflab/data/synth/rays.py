@@ -14,6 +14,7 @@ units of its direction vector: with unit camera-z directions it is the z-depth.
 
 from __future__ import annotations
 
+import functools
 import os
 
 import numpy as np
@@ -37,6 +38,12 @@ def default_engine() -> str:
         if name not in ENGINES:
             raise DatasetError(f"{ENV_VAR}={name!r}: unknown ray caster; use one of {', '.join(ENGINES)}")
         return name
+    return _installed_engine()
+
+
+@functools.lru_cache(maxsize=1)
+def _installed_engine() -> str:
+    """The first engine whose package imports (probed once per process: a scene builds several ray scenes)."""
     for engine, module in (("open3d", "open3d"), ("embree", "embreex")):
         try:
             __import__(module)
@@ -44,6 +51,14 @@ def default_engine() -> str:
         except ImportError:
             continue
     raise DatasetError("no ray caster for the synthetic generator: install open3d-cpu or embreex")
+
+
+def _flat_rays(origins: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple[int, ...]]:
+    """Broadcast (..., 3) origins and directions; return them as contiguous (N, 3) float32 and the shape (...)."""
+    o, d = np.broadcast_arrays(np.asarray(origins, np.float64), np.asarray(dirs, np.float64))
+    shape = o.shape[:-1]
+    return (np.ascontiguousarray(o.reshape(-1, 3), np.float32), np.ascontiguousarray(d.reshape(-1, 3), np.float32),
+            shape)
 
 
 class RayScene:
@@ -57,7 +72,7 @@ class RayScene:
         self.engine = engine or default_engine()
         if self.engine not in ENGINES:
             raise DatasetError(f"unknown ray caster {self.engine!r}; use one of {', '.join(ENGINES)}")
-        self._normals: list[np.ndarray] = []  # per geometry: (F, 3) unit face normals (Embree's hits)
+        self._count = 0
         if self.engine == "open3d":
             import open3d as o3d
 
@@ -68,18 +83,19 @@ class RayScene:
 
             self._rs = rtcs.EmbreeScene()
             self._meshes: list[object] = []  # keeps the embreex geometries alive
+            self._normals: list[np.ndarray] = []  # per geometry: (F, 3) unit face normals (Embree gives none)
 
     def __len__(self) -> int:
-        return len(self._normals)
+        return self._count
 
     def add_triangles(self, vertices: np.ndarray, faces: np.ndarray) -> int:
         """Add one mesh: ``vertices`` (V, 3), ``faces`` (F, 3) vertex indices. Returns its geometry id."""
         v = np.ascontiguousarray(vertices, np.float32)
         f = np.asarray(faces, np.int64)
-        gid = len(self._normals)
+        gid = self._count
+        self._count += 1
         if self.engine == "open3d":
             o3d = self._o3d
-            self._normals.append(np.empty((0, 3)))  # Open3D returns its own normals
             return int(self._rs.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(f.astype(np.uint32))))
         from embreex.mesh_construction import TriangleMesh
 
@@ -100,47 +116,38 @@ class RayScene:
             ``t`` (...) float64 ray parameter (inf = no hit), ``gid`` (...) int64 geometry id
             (:data:`INVALID_ID` = no hit), ``n`` (..., 3) float64 unit face normal (0 = no hit).
         """
-        o, d = np.broadcast_arrays(np.asarray(origins, np.float64), np.asarray(dirs, np.float64))
-        shape = o.shape[:-1]
-        o = np.ascontiguousarray(o.reshape(-1, 3), np.float32)
-        d = np.ascontiguousarray(d.reshape(-1, 3), np.float32)
+        o, d, shape = _flat_rays(origins, dirs)
         if self.engine == "open3d":
             o3d = self._o3d
             out = self._rs.cast_rays(o3d.core.Tensor(np.concatenate([o, d], 1)), nthreads=nthreads)
             t = out["t_hit"].numpy().astype(np.float64)
             gid = out["geometry_ids"].numpy().astype(np.int64)
-            prim = None
-            n_o3d = out["primitive_normals"].numpy().astype(np.float64)
+            hit = gid < self._count
+            # Open3D's own normals: the same as Embree's computed ones to float32 rounding (tested)
+            n = np.where(hit[:, None], out["primitive_normals"].numpy().astype(np.float64), 0.0)
         else:
             out = self._rs.run(o, d, output=1)
             gid = out["geomID"].astype(np.int64)
             prim = out["primID"].astype(np.int64)
             t = out["tfar"].astype(np.float64)
-        hit = (gid >= 0) & (gid < len(self._normals))
-        t = np.where(hit, t, np.inf)
-        if prim is None:  # Open3D's own normals: the same as ours to float32 rounding (tested)
-            n = np.where(hit[:, None], n_o3d, 0.0)
-        else:
+            hit = gid >= 0
             n = np.zeros((len(t), 3))
             for g in np.unique(gid[hit]):
                 sel = gid == g
                 n[sel] = self._normals[int(g)][prim[sel]]
+        t = np.where(hit, t, np.inf)
         gid = np.where(hit, gid, INVALID_ID)
         return {"t": t.reshape(shape), "gid": gid.reshape(shape), "n": n.reshape(shape + (3,))}
 
     def occluded(self, origins: np.ndarray, dirs: np.ndarray, tnear: float = 0.0,
                  nthreads: int = 1) -> np.ndarray:
         """Whether anything lies along each ray beyond ``tnear`` (same units as ``t``): (...) bool."""
-        o, d = np.broadcast_arrays(np.asarray(origins, np.float64), np.asarray(dirs, np.float64))
-        shape = o.shape[:-1]
-        o = np.ascontiguousarray(o.reshape(-1, 3), np.float32)
-        d = np.ascontiguousarray(d.reshape(-1, 3), np.float32)
+        o, d, shape = _flat_rays(origins, dirs)
         if self.engine == "open3d":
             o3d = self._o3d
             occ = self._rs.test_occlusions(o3d.core.Tensor(np.concatenate([o, d], 1)), tnear=tnear,
                                            nthreads=nthreads).numpy().astype(bool)
         else:
             # Embree's binding has no tnear: start the rays that far along instead (the same segment)
-            o = np.ascontiguousarray(o + d * np.float32(tnear), np.float32)
-            occ = self._rs.run(o, d, query="OCCLUDED") >= 0
+            occ = self._rs.run(np.ascontiguousarray(o + d * np.float32(tnear), np.float32), d, query="OCCLUDED") >= 0
         return occ.reshape(shape)
