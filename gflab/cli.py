@@ -263,6 +263,8 @@ def train(
     workers: int = typer.Option(0, "--workers", help="DataLoader worker processes."),
     threads: int = typer.Option(0, "--threads", help="torch CPU threads (0 = default)."),
     max_minutes: float = typer.Option(0.0, "--max-minutes", help="Stop cleanly after this wall time (0 = no limit)."),
+    angle_bins: int = typer.Option(0, "--angle-bins", min=0, help="GraspFormer only: add a head of this many "
+                                   "opening-angle bins (one quality map per bin; ours, not the paper's); 0 = none."),
 ) -> None:
     """Train a grasp detector (paper recipe by default)."""
     from gflab.train import TrainConfig, default_augment, train as run_train
@@ -271,7 +273,8 @@ def train(
                       batches_per_epoch=batches_per_epoch, batch_size=batch_size, lr=lr, lr_step=lr_step,
                       split=split.value, size=size, depth=depth.value, seed=seed, workers=workers, threads=threads,
                       max_minutes=max_minutes, init=str(init) if init else "",
-                      augment=default_augment(dataset.value) if augment is None else augment)
+                      augment=default_augment(dataset.value) if augment is None else augment,
+                      model_kwargs={"angle_bins": angle_bins} if angle_bins else {})
     run_train(cfg, resume=resume)
 
 

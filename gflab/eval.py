@@ -26,15 +26,16 @@ def predict_top1(model, config: dict[str, Any], x) -> "list":
     """Decode the top-1 grasp of a batch of model inputs (B×4×S×S tensor); returns one Grasp2D per image."""
     import torch
 
-    from gflab.grasp.maps import decode_maps
+    from gflab.grasp.maps import BINS_KEY, decode_maps
 
     with torch.inference_mode():
         out = model(x)
     res = []
     for b in range(x.shape[0]):
         m = {k: out[k][b, 0].float().cpu().numpy() for k in ("quality", "cos", "sin", "width")}
+        bins = out[BINS_KEY][b].float().cpu().numpy() if BINS_KEY in out else None
         g = decode_maps(m["quality"], m["cos"], m["sin"], m["width"], width_norm=float(config["width_norm"]),
-                        top_k=1, threshold=0.0)
+                        top_k=1, threshold=0.0, bins=bins)
         res.append((g[0], m))
     return res
 

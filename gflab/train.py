@@ -37,8 +37,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gflab.errors import DatasetError
-from gflab.grasp.maps import DEFAULT_WIDTH_NORM, MAP_KEYS
+from gflab.errors import DatasetError, GflabError
+from gflab.grasp.maps import BINS_KEY, DEFAULT_WIDTH_NORM, MAP_KEYS
 
 if TYPE_CHECKING:  # pragma: no cover
     from gflab.data.factory import DatasetConfig
@@ -102,12 +102,39 @@ def _dist_info() -> tuple[int, int, int]:
 
 
 def map_loss(pred: dict, target: dict):
-    """Sum over the four maps of the mean smooth-L1 loss; returns (total, per-map dict of floats)."""
+    """Sum over the maps of the mean smooth-L1 loss; returns (total, per-map dict of floats).
+
+    The four maps always; the angle bins ("bins", B×K×H×W) when the model predicts them, their loss summed over
+    the K bins and averaged over pixels (so a pixel weighs as much as in the quality map).
+    """
     import torch.nn.functional as F
 
     parts = {k: F.smooth_l1_loss(pred[k], target[k]) for k in MAP_KEYS}
+    if BINS_KEY in pred:
+        if BINS_KEY not in target:
+            raise ValueError("the model predicts angle bins but the targets have none (dataset angle_bins = 0)")
+        parts[BINS_KEY] = F.smooth_l1_loss(pred[BINS_KEY], target[BINS_KEY]) * pred[BINS_KEY].shape[1]
     total = sum(parts.values())
     return total, {k: float(v.detach()) for k, v in parts.items()}
+
+
+def angle_bins_of(model) -> int:
+    """K of a model's angle-bin head ("bins" in its ``heads``), 0 when it has none."""
+    heads = getattr(model, "heads", None)
+    if heads is None or BINS_KEY not in heads:
+        return 0
+    return int(heads[BINS_KEY].out_channels)
+
+
+def init_new_head(model, state: dict) -> list[str]:
+    """Let a checkpoint without an angle-bin head start a model with one: the head's parameters missing from
+    ``state`` are taken from the model's fresh initialisation (in place). Returns the names so filled; any other
+    mismatch is left for the strict load to report."""
+    own = model.state_dict()
+    filled = [k for k in own if k.startswith(f"heads.{BINS_KEY}.") and k not in state]
+    for k in filled:
+        state[k] = own[k]
+    return filled
 
 
 def model_config(cfg: TrainConfig, base_desc: str) -> dict[str, Any]:
@@ -194,7 +221,10 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
     desc = f"{cfg.dataset}:{cfg.root} ({len(tr_idx)} train / {len(va_idx)} val images)"
     mcfg = model_config(cfg, desc)
 
-    model = create_model(cfg.model, in_chans=4, **cfg.model_kwargs).to(device)
+    try:
+        model = create_model(cfg.model, in_chans=4, **cfg.model_kwargs).to(device)
+    except TypeError as exc:  # e.g. --angle-bins for a CNN baseline
+        raise GflabError(f"model {cfg.model!r} does not take the options {sorted(cfg.model_kwargs)}: {exc}") from exc
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=max(cfg.lr_step, 1), gamma=0.5)
     start_epoch, best_acc, history = 0, -1.0, []
@@ -211,14 +241,17 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
         ck = read_checkpoint(cfg.init, map_location="cpu")
         if (ck.get("config") or {}).get("model") not in (None, cfg.model):
             raise DatasetError(f"{cfg.init}: a {ck['config']['model']} checkpoint cannot start a {cfg.model} run")
-        load_state_into(model, {k: v.float() for k, v in ck["state_dict"].items()}, cfg.init)
+        state = {k: v.float() for k, v in ck["state_dict"].items()}
+        new_head = init_new_head(model, state)
+        load_state_into(model, state, cfg.init)
         if rank == 0:
-            print(f"[gflab] starting from the weights of {cfg.init}")
+            print(f"[gflab] starting from the weights of {cfg.init}"
+                  + (f" (the angle-bin head is new: {', '.join(new_head)} initialised fresh)" if new_head else ""))
     if rank == 0:
         (out / "config.json").write_text(json.dumps(mcfg, indent=2))
 
     train_ds = GraspMapDataset(base, tr_idx, size=cfg.size, train=True, width_norm=cfg.width_norm,
-                               seed=seed, augment=cfg.augment)
+                               seed=seed, augment=cfg.augment, angle_bins=angle_bins_of(model))
     net = model
     if distributed:
         net = torch.nn.parallel.DistributedDataParallel(model, device_ids=[local_rank] if device.type == "cuda" else None)
@@ -238,7 +271,8 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
         loader = DataLoader(train_ds, batch_size=cfg.batch_size, sampler=sampler, num_workers=cfg.workers,
                             drop_last=True, persistent_workers=False)
         net.train()
-        sums, n_b, t_ep = {k: 0.0 for k in ("loss", *MAP_KEYS)}, 0, time.time()
+        keys = ("loss", *MAP_KEYS, *((BINS_KEY,) if angle_bins_of(model) else ()))
+        sums, n_b, t_ep = {k: 0.0 for k in keys}, 0, time.time()
         with Progress(TextColumn("[bold]epoch {task.fields[ep]}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
                       TextColumn("loss {task.fields[loss]:.4f}"), TextColumn("{task.fields[speed]:.1f} img/s"),
                       TimeRemainingColumn(), disable=rank != 0 or not _tty_progress()) as prog:

@@ -230,3 +230,30 @@ def test_mixed_depth_validates_on_stereo(tiny_jacquard, tmp_path):
     assert vb.items == splits.val.base.items  # the validation indices mean the same images
     plain = _cfg(tiny_jacquard, tmp_path / "p")
     assert validation_base(plain, make_dataset(dataset_config(plain))).depth_kind == "perfect"
+
+
+def test_angle_bin_head_starts_from_a_checkpoint_without_one(tiny_jacquard, tmp_path):
+    """``--angle-bins`` with ``--init`` of a plain checkpoint: with a zero learning rate every shared weight stays the
+    checkpoint's and only the new head is fresh; the saved checkpoint rebuilds with a K-channel "bins" output, its
+    training learns the bins (their loss falls), and a model without the option refuses it clearly."""
+    from gflab.errors import GflabError
+    from gflab.grasp.checkpoint import load_checkpoint
+
+    first = train(_cfg(tiny_jacquard, tmp_path / "a", epochs=1, batches_per_epoch=3))
+    plain, _ = load_checkpoint(first["last"])
+    res = train(_cfg(tiny_jacquard, tmp_path / "b", epochs=1, batches_per_epoch=2, lr=0.0, init=str(first["last"]),
+                     model_kwargs={"angle_bins": 6}))
+    binned, cfg = load_checkpoint(res["last"])
+    assert cfg["model_kwargs"] == {"angle_bins": 6}
+    shared = plain.state_dict()
+    own = binned.state_dict()
+    assert sorted(set(own) - set(shared)) == ["heads.bins.bias", "heads.bins.weight"]
+    assert all(torch.equal(own[k], shared[k]) for k in shared)
+    with torch.no_grad():
+        assert binned(torch.zeros(1, 4, 64, 64))["bins"].shape == (1, 6, 64, 64)
+
+    learnt = train(_cfg(tiny_jacquard, tmp_path / "c", epochs=3, model_kwargs={"angle_bins": 6}))
+    rows = list(csv.DictReader(open(Path(learnt["last"]).parent / "metrics.csv")))
+    assert float(rows[-1]["train_bins"]) < float(rows[0]["train_bins"])
+    with pytest.raises(GflabError, match="does not take"):
+        train(_cfg(tiny_jacquard, tmp_path / "d", model="ggcnn_test", model_kwargs={"angle_bins": 6}))

@@ -132,17 +132,20 @@ class GraspMapDataset(torch.utils.data.Dataset):
         augment: augment in training mode (default True); ignored when ``train`` is False.
         view: "crop" or "pad" (see :func:`view_box`).
         rotate, zoom, crop, flip: augmentation settings (see :func:`gflab.data.augment.sample_params`).
+        angle_bins: K > 0 adds the angle-bin target "bins" (K×size×size) for models with an angle-bin head.
 
     Items:
         x: float32 tensor 4×size×size (depth, r, g, b) from ``normalize_rgbd``;
-        y: dict "quality", "cos", "sin", "width" of float32 tensors 1×size×size from ``encode_grasps``;
+        y: dict "quality", "cos", "sin", "width" of float32 tensors 1×size×size from ``encode_grasps`` (and
+            "bins", K×size×size, with ``angle_bins``);
         idx: the BASE dataset index of the item (int).
     """
 
     def __init__(self, base: GraspDatasetLike, indices: Sequence[int] | np.ndarray | None = None, *,
                  size: int = 224, train: bool = False, width_norm: float, seed: int = 0,
                  augment: bool = True, view: ViewMode = "crop", rotate: bool = True,
-                 zoom: tuple[float, float] | None = (0.8, 1.2), crop: float = 0.1, flip: bool = True) -> None:
+                 zoom: tuple[float, float] | None = (0.8, 1.2), crop: float = 0.1, flip: bool = True,
+                 angle_bins: int = 0) -> None:
         if width_norm <= 0:
             raise ValueError(f"width_norm must be positive, got {width_norm}")
         self.base = base
@@ -152,6 +155,7 @@ class GraspMapDataset(torch.utils.data.Dataset):
         self.size = int(size)
         self.train = bool(train)
         self.width_norm = float(width_norm)
+        self.angle_bins = int(angle_bins)
         self.seed = int(seed)
         self.augment = bool(augment) and self.train
         self.view: ViewMode = view
@@ -190,6 +194,7 @@ class GraspMapDataset(torch.utils.data.Dataset):
 
         v = self.sample(k)
         x = normalize_rgbd(v.rgb, v.depth)
-        maps = encode_grasps(v.grasps, (self.size, self.size), self.width_norm)
-        y = {key: torch.from_numpy(np.ascontiguousarray(m, dtype=np.float32))[None] for key, m in maps.items()}
+        maps = encode_grasps(v.grasps, (self.size, self.size), self.width_norm, angle_bins=self.angle_bins)
+        y = {key: torch.from_numpy(np.ascontiguousarray(m, dtype=np.float32)) for key, m in maps.items()}
+        y = {key: t if t.ndim == 3 else t[None] for key, t in y.items()}
         return torch.from_numpy(x), y, int(self.indices[k])

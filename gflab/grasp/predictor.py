@@ -192,7 +192,13 @@ def model_input(rgb: np.ndarray, depth: np.ndarray, transform: ImageTransform) -
 
 
 def _outputs_to_maps(out: Any) -> dict[str, np.ndarray]:
-    """Model output (dict of B×1×h×w, or a B×4×h×w tensor / 4-sequence in MAP_KEYS order) → 4 h×w numpy maps."""
+    """Model output (dict of B×1×h×w, or a B×4×h×w tensor / 4-sequence in MAP_KEYS order) → 4 h×w numpy maps,
+    plus "bins" (K×h×w) when the output dict has an angle-bin map (B×K×h×w)."""
+    bins = None
+    if isinstance(out, dict) and "bins" in out:
+        b = out["bins"]
+        b = b.detach().float().cpu().numpy() if hasattr(b, "detach") else np.asarray(b, np.float32)
+        bins = np.asarray(b, np.float32).reshape(b.shape[-3:])
     if isinstance(out, dict):
         missing = [k for k in MAP_KEYS if k not in out]
         if missing:
@@ -208,6 +214,8 @@ def _outputs_to_maps(out: Any) -> dict[str, np.ndarray]:
     for k, m in zip(MAP_KEYS, maps):
         a = m.detach().float().cpu().numpy() if hasattr(m, "detach") else np.asarray(m, np.float32)
         res[k] = np.asarray(a, np.float32).reshape(a.shape[-2:])
+    if bins is not None:
+        res["bins"] = bins
     return res
 
 
@@ -440,18 +448,20 @@ class GraspPredictor:
     def _predict_single(self, top_k: int = 5, threshold: float = 0.1, min_distance: int = 5, sigma: float = 2.0
                         ) -> PredictionResult:
         """:meth:`predict` on the current single crop (its maps and transform)."""
-        from gflab.grasp.maps import decode_maps, maps_to_angle
+        from gflab.grasp.maps import angle_from_bins, decode_maps, maps_to_angle
 
         if self._maps is None or self._transform is None:
             raise RuntimeError("call set_image or set_capture before predict")
         m, tf = self._maps, self._transform
         # decode a few extra peaks so that dropping those in the padding still leaves top_k
+        bins = m.get("bins")
         model_grasps = decode_maps(m["quality"], m["cos"], m["sin"], m["width"], width_norm=self.width_norm,
                                    top_k=int(top_k) * 2 + 2, threshold=float(threshold),
-                                   min_distance=int(min_distance), sigma=float(sigma))
+                                   min_distance=int(min_distance), sigma=float(sigma), bins=bins)
         keep = [g for g in model_grasps if bool(tf.contains_original(tf.to_original_points(g.center)))]
         keep = keep[:int(top_k)]
-        maps = dict(m)
-        maps["angle"] = maps_to_angle(m["cos"], m["sin"]).astype(np.float32)
+        maps = {k: v for k, v in m.items() if k != "bins"}  # every returned map is h×w
+        maps["angle"] = (angle_from_bins(bins) if bins is not None
+                         else maps_to_angle(m["cos"], m["sin"])).astype(np.float32)
         maps["width_px"] = (np.clip(m["width"], 0.0, None) * self.width_norm / tf.scale).astype(np.float32)
         return PredictionResult([tf.to_original(g) for g in keep], maps, tf, keep)

@@ -75,3 +75,72 @@ def test_inpaint_and_normalize():
     assert np.all(np.abs(x[0]) <= 1.0)
     with pytest.raises(ValueError):
         inpaint_depth(np.zeros((4, 4), np.float32))
+
+
+def test_angle_bin_of_known_angles():
+    """Nearest bin centre k·π/K, angles taken mod π (θ and θ+π are the same grasp)."""
+    from gflab.grasp.maps import angle_bin, bin_centres
+
+    assert [angle_bin(math.radians(a), 12) for a in (0, 7, 8, 90, 172, 173, 180, -10, 185)] == \
+        [0, 0, 1, 6, 11, 0, 0, 11, 0]
+    assert np.allclose(np.degrees(bin_centres(6)), [0, 30, 60, 90, 120, 150])
+    with pytest.raises(ValueError):
+        angle_bin(0.0, 0)
+
+
+def test_angle_from_bins_centre_neighbours_and_wrap():
+    """The best bin alone gives its centre; a heavier neighbour pulls the angle towards it; bins 0 and K−1 are
+    neighbours (0° and 165° average to about −7.5°, i.e. 172.5°)."""
+    from gflab.grasp.maps import angle_from_bins
+
+    v = np.zeros(12)
+    v[4] = 1.0
+    assert math.degrees(float(angle_from_bins(v))) == pytest.approx(60.0)
+    v[3], v[5] = 0.2, 0.2
+    assert math.degrees(float(angle_from_bins(v))) == pytest.approx(60.0)
+    v[5] = 0.8
+    assert 60.0 < math.degrees(float(angle_from_bins(v))) < 67.5
+    w = np.zeros(12)
+    w[0], w[11] = 1.0, 1.0
+    assert math.degrees(float(angle_from_bins(w))) == pytest.approx(-7.5, abs=1e-6)
+    maps = np.zeros((12, 2, 3))
+    maps[6] = 1.0
+    assert np.allclose(np.abs(angle_from_bins(maps)), math.pi / 2)
+
+
+def test_angle_bins_keep_both_directions_where_rectangles_cross():
+    """Two perpendicular grasps at one place: cos/sin keep only the last drawn, the bins keep both; decoding with
+    the bins returns a direction that is one of the two (the better bin), never the average."""
+    gts = [Grasp2D((100.0, 100.0), 0.0, 45.0, 20.0), Grasp2D((100.0, 100.0), math.pi / 2, 45.0, 20.0)]
+    maps = encode_grasps(gts, (224, 224), width_norm=100.0, angle_bins=12)
+    assert maps["bins"].shape == (12, 224, 224)
+    assert maps["bins"][0, 100, 100] == 1.0 and maps["bins"][6, 100, 100] == 1.0
+    assert maps["bins"][[1, 2, 3, 4, 5, 7, 8, 9, 10, 11], 100, 100].sum() == 0.0
+    assert maps["cos"][100, 100] == pytest.approx(-1.0)  # the last drawn (90°) only
+    assert np.array_equal(maps["bins"].max(axis=0), maps["quality"])  # the bins' union is the quality map
+    plain = encode_grasps(gts, (224, 224), width_norm=100.0)
+    assert all(np.array_equal(plain[k], maps[k]) for k in plain)  # the four maps do not change
+    bins = maps["bins"].copy()
+    bins[0] *= 0.9  # the predicted bins prefer 90° a little
+    out = decode_maps(maps["quality"], maps["cos"], maps["sin"], maps["width"], 100.0, top_k=1, threshold=0.0,
+                      bins=bins)
+    assert abs(math.degrees(out[0].angle)) == pytest.approx(90.0, abs=0.5)
+    bins = maps["bins"].copy()
+    bins[6] *= 0.9
+    out = decode_maps(maps["quality"], maps["cos"], maps["sin"], maps["width"], 100.0, top_k=1, threshold=0.0,
+                      bins=bins)
+    assert math.degrees(out[0].angle) == pytest.approx(0.0, abs=0.5)
+    with pytest.raises(ValueError, match="K×224×224"):
+        decode_maps(maps["quality"], maps["cos"], maps["sin"], maps["width"], 100.0, bins=bins[:, :10])
+
+
+@pytest.mark.parametrize("angle_deg", [-80.0, -31.0, 0.0, 22.0, 52.5, 88.0])
+def test_decode_from_encoded_bins_within_half_a_bin(angle_deg):
+    """Decoding an encoded target through its bins gives the angle within half a bin (7.5° for 12 bins)."""
+    gt = Grasp2D((90.0, 120.0), math.radians(angle_deg), 40.0, 20.0)
+    maps = encode_grasps([gt], (224, 224), width_norm=100.0, angle_bins=12)
+    out = decode_maps(maps["quality"], maps["cos"], maps["sin"], maps["width"], 100.0, top_k=1, threshold=0.0,
+                      bins=maps["bins"])
+    d = (out[0].angle - gt.angle + math.pi / 2) % math.pi - math.pi / 2
+    assert abs(math.degrees(d)) <= 7.5 + 1e-6
+    assert math.dist(out[0].center, gt.center) <= 2.5  # a flat 20-px region: the plateau within 5 px of the peak

@@ -266,3 +266,36 @@ def test_tiles_input_equals_dataset_input() -> None:
         x0, y0, x1, y1 = tf.crop_box
         view, _ = crop_resize_sample(sample, (x0, y0, x1 - x0, y1 - y0), tf.model_size)
         np.testing.assert_array_equal(batch[b], normalize_rgbd(view.rgb, view.depth))
+
+
+class BinsPeakModel(PeakModel):
+    """A :class:`PeakModel` whose cos/sin say one angle and whose angle bins (K = 12) say another."""
+
+    def __init__(self, x: float, y: float, angle: float, width: float, bin_angle: float) -> None:
+        super().__init__(x, y, angle, width)
+        self.bin_angle = bin_angle
+
+    def forward(self, inp: torch.Tensor) -> dict[str, torch.Tensor]:
+        out = super().forward(inp)
+        from gflab.grasp.maps import angle_bin
+
+        bins = torch.zeros(inp.shape[0], 12, *inp.shape[-2:])
+        bins[:, angle_bin(self.bin_angle, 12)] = out["quality"][:, 0]
+        out["bins"] = bins
+        return out
+
+
+def test_angle_comes_from_the_bins_when_the_model_has_them() -> None:
+    """With an angle-bin output the predictor's grasp and its angle map follow the bins (90°), not cos/sin (0°);
+    every returned map stays h×w."""
+    model = BinsPeakModel(112.0, 112.0, 0.0, 0.3, bin_angle=math.pi / 2)
+    pred = GraspPredictor(model, CONFIG)
+    rgb, depth = marker_image(224, 224, 112.0, 112.0)
+    pred.set_image(rgb, depth, policy="center")
+    res = pred.predict(top_k=1, threshold=0.1)
+    assert abs(abs(res.grasps[0].angle) - math.pi / 2) < 1e-3
+    assert "bins" not in res.maps and all(m.shape == (224, 224) for m in res.maps.values())
+    assert abs(abs(float(res.maps["angle"][112, 112])) - math.pi / 2) < 1e-3
+    plain = GraspPredictor(PeakModel(112.0, 112.0, 0.0, 0.3), CONFIG)
+    plain.set_image(rgb, depth, policy="center")
+    assert abs(plain.predict(top_k=1).grasps[0].angle) < 1e-3
