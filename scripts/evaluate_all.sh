@@ -3,6 +3,9 @@
 #   workspace test: data/synth_ws/test (oblique to top-down views, 0-8 objects, objects never trained on; stereo
 #                   depth, the deployed sensor)
 #   top-down test:  data/synth/test (the older near-top-down views, perfect depth)
+#   seen-object test (when present): data/synth_ws_seen/test, fresh scenes of the TRAINING objects (`gflab synth
+#                   data/synth_ws_seen/test --n-scenes 400 --split train --seed 2`), stereo depth: tells an object gap
+#                   from a scene gap
 #   Jacquard samples (never trained or tuned on), perfect and stereo depth.
 # CONTENDERS: checkpoints (files) and baseline names; results go to $OUTDIR/<name>/eval_*.json.
 set -euo pipefail
@@ -10,6 +13,7 @@ cd "$(dirname "$0")/.."
 G=.venv/bin/gflab
 WS=${WS:-data/synth_ws/test}
 TD=${TD:-data/synth/test}
+SEEN=${SEEN:-data/synth_ws_seen/test}
 JAC=${JAC:-../shared/data/jacquard_samples}
 OUTDIR=${OUTDIR:-runs/eval}
 export GFLAB_NO_PROGRESS=1
@@ -18,6 +22,7 @@ for c in ${CONTENDERS:-center_guess geometric gflab/weights/graspformer_synth.pt
   d="$OUTDIR/$name"
   mkdir -p "$d"
   [ -d "$WS" ] && $G eval "${sel[@]}" --dataset synth --root "$WS" --split all --depth stereo --json "$d/eval_workspace.json"
+  [ -d "$SEEN" ] && $G eval "${sel[@]}" --dataset synth --root "$SEEN" --split all --depth stereo --json "$d/eval_seen.json"
   [ -d "$TD" ] && $G eval "${sel[@]}" --dataset synth --root "$TD" --split all --json "$d/eval_topdown.json"
   if [ -d "$JAC" ]; then
     for depth in perfect stereo; do
