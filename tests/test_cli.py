@@ -31,3 +31,16 @@ def test_help_lists_choices_and_exit_codes():
     grasp_help = _run("grasp", "--help").stdout
     assert "--seed" in grasp_help and "--trials" in grasp_help  # the seed picks the perturbed trials
     assert "planning" in grasp_help  # --top-k says what it controls
+
+
+def test_angle_bins_for_a_model_without_them_is_a_clear_error(tiny_jacquard, tmp_path):
+    """``gflab train --angle-bins`` on a CNN baseline: exit code 1, the model and the option named, no traceback,
+    no run folder contents written."""
+    out = tmp_path / "run"
+    res = _run("train", "--model", "ggcnn_test", "--dataset", "jacquard", "--root", str(tiny_jacquard), "--out",
+               str(out), "--epochs", "1", "--batches-per-epoch", "1", "--batch-size", "2", "--size", "64",
+               "--split", "image", "--angle-bins", "6")
+    assert res.returncode == 1, res.stderr
+    assert "ggcnn_test" in res.stderr and "angle_bins" in res.stderr and "Traceback" not in res.stderr
+    assert not any(out.glob("*.pt"))
+    assert "--angle-bins" in _run("train", "--help").stdout

@@ -23,8 +23,9 @@ rectangle whose angle lies nearest bin centre k·π/K marks its grasp region —
 pixel where two directions are feasible (a cylinder's end, a box's perpendicular faces) keeps both instead of the
 last drawn. A model with such a head is decoded with the same peaks (from ``quality``) but its angle comes from
 the bins at the peak: the best bin, refined by the doubled-angle mean of it and its two neighbours weighted by
-their (positive) values. The cos/sin regression is one value per pixel and averages the directions where several
-are feasible; the bins keep them apart.
+their (positive) values. The cos/sin targets hold one direction per pixel (the last rectangle drawn); the bins hold
+every direction. Measured (``docs/RESULTS.md``, 2026-12-16): on the shipped network's features a 12-bin head picks
+the angle as well as cos/sin, not better.
 
 Pure numpy/scipy/OpenCV; no torch.
 """
@@ -152,13 +153,8 @@ def smooth_maps(quality: np.ndarray, cos2: np.ndarray, sin2: np.ndarray, width: 
     from scipy.ndimage import gaussian_filter
 
     quality = np.asarray(quality, np.float32)
-    if sigma > 0:
-        q = gaussian_filter(quality, sigma)
-        c = gaussian_filter(np.asarray(cos2, np.float32), sigma)
-        s = gaussian_filter(np.asarray(sin2, np.float32), sigma)
-        w = gaussian_filter(np.asarray(width, np.float32), 1.0)
-    else:
-        q, c, s, w = quality, np.asarray(cos2), np.asarray(sin2), np.asarray(width)
+    q = gaussian_filter(quality, sigma) if sigma > 0 else quality
+    w = gaussian_filter(np.asarray(width, np.float32), 1.0) if sigma > 0 else np.asarray(width)
     if bins is not None:
         bins = np.asarray(bins, np.float32)
         if bins.ndim != 3 or bins.shape[1:] != quality.shape:
@@ -166,6 +162,11 @@ def smooth_maps(quality: np.ndarray, cos2: np.ndarray, sin2: np.ndarray, width: 
         if sigma > 0:
             bins = gaussian_filter(bins, (0.0, sigma, sigma))
         return q, angle_from_bins(bins).astype(np.float32), w
+    if sigma > 0:
+        c = gaussian_filter(np.asarray(cos2, np.float32), sigma)
+        s = gaussian_filter(np.asarray(sin2, np.float32), sigma)
+    else:
+        c, s = np.asarray(cos2), np.asarray(sin2)
     return q, maps_to_angle(c, s).astype(np.float32), w
 
 

@@ -43,6 +43,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
+from gflab.grasp.maps import BINS_KEY
 from gflab.types import Capture, Grasp2D
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -195,8 +196,8 @@ def _outputs_to_maps(out: Any) -> dict[str, np.ndarray]:
     """Model output (dict of B×1×h×w, or a B×4×h×w tensor / 4-sequence in MAP_KEYS order) → 4 h×w numpy maps,
     plus "bins" (K×h×w) when the output dict has an angle-bin map (B×K×h×w)."""
     bins = None
-    if isinstance(out, dict) and "bins" in out:
-        b = out["bins"]
+    if isinstance(out, dict) and BINS_KEY in out:
+        b = out[BINS_KEY]
         b = b.detach().float().cpu().numpy() if hasattr(b, "detach") else np.asarray(b, np.float32)
         bins = np.asarray(b, np.float32).reshape(b.shape[-3:])
     if isinstance(out, dict):
@@ -215,7 +216,7 @@ def _outputs_to_maps(out: Any) -> dict[str, np.ndarray]:
         a = m.detach().float().cpu().numpy() if hasattr(m, "detach") else np.asarray(m, np.float32)
         res[k] = np.asarray(a, np.float32).reshape(a.shape[-2:])
     if bins is not None:
-        res["bins"] = bins
+        res[BINS_KEY] = bins
     return res
 
 
@@ -454,13 +455,13 @@ class GraspPredictor:
             raise RuntimeError("call set_image or set_capture before predict")
         m, tf = self._maps, self._transform
         # decode a few extra peaks so that dropping those in the padding still leaves top_k
-        bins = m.get("bins")
+        bins = m.get(BINS_KEY)
         model_grasps = decode_maps(m["quality"], m["cos"], m["sin"], m["width"], width_norm=self.width_norm,
                                    top_k=int(top_k) * 2 + 2, threshold=float(threshold),
                                    min_distance=int(min_distance), sigma=float(sigma), bins=bins)
         keep = [g for g in model_grasps if bool(tf.contains_original(tf.to_original_points(g.center)))]
         keep = keep[:int(top_k)]
-        maps = {k: v for k, v in m.items() if k != "bins"}  # every returned map is h×w
+        maps = {k: v for k, v in m.items() if k != BINS_KEY}  # every returned map is h×w
         maps["angle"] = (angle_from_bins(bins) if bins is not None
                          else maps_to_angle(m["cos"], m["sin"])).astype(np.float32)
         maps["width_px"] = (np.clip(m["width"], 0.0, None) * self.width_norm / tf.scale).astype(np.float32)
