@@ -217,13 +217,17 @@ def synth(
                                         "parts (scenes i with i % N == K-1), e.g. one per Slurm array task."),
     more_shapes: bool = typer.Option(False, "--more-shapes", help="Draw from the larger catalogue: 1500 more "
                                      "procedural and 900 more household shapes (same object-wise split)."),
+    elevation: Optional[tuple[float, float]] = typer.Option(None, "--elevation", metavar="LOW HIGH",
+                                                            help="Workspace cameras' elevation range, degrees "
+                                                            "(90 = straight down; default 35 90), e.g. 35 60 for "
+                                                            "oblique views only."),
 ) -> None:
     """Generate labelled synthetic grasp data in the Jacquard format (resumable)."""
     from gflab.data.synth.generate import generate_dataset
 
     generate_dataset(out, n_scenes=n_scenes, split=split.value, seed=seed, jobs=jobs, kind=kind.value, size=size,
                      renderer=renderer.value, noise=noise, views=views, max_open=max_open, camera=camera.value,
-                     shard=_parse_shard(shard), more_shapes=more_shapes)
+                     shard=_parse_shard(shard), more_shapes=more_shapes, elevation=elevation)
 
 
 def _parse_shard(text: Optional[str]) -> Optional[tuple[int, int]]:

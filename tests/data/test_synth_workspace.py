@@ -96,3 +96,36 @@ def test_empty_tables_have_no_labels_and_scenes_can_be_crowded(tmp_path):
     s = build_scene_folder(tmp_path / "c", "synth-train-000001", 1, crowded)
     assert len(s["objects"]) >= 6  # a few may not fit; touching is allowed
     assert s["views"][0]["rows"] > 0
+
+
+def test_elevation_range_restricts_the_cameras_and_is_recorded(tmp_path):
+    """``elevation=(35, 50)``: every camera's optical axis is 35–50° above the table, the same objects as with the
+    default range, the manifest records the range (and refuses to extend the dataset with another), bad ranges and
+    the top-down camera are refused."""
+    import json
+
+    from gflab.errors import DatasetError
+
+    low, default = tmp_path / "low", tmp_path / "default"
+    generate_dataset(low, n_scenes=4, split="train", seed=6, views=2, progress=False, elevation=(35.0, 50.0))
+    generate_dataset(default, n_scenes=4, split="train", seed=6, views=2, progress=False)
+    elevations = []
+    for sj in sorted(low.glob("synth-*/scene.json")):
+        scene = json.loads(sj.read_text())
+        ref = json.loads((default / sj.parent.name / "scene.json").read_text())
+        assert [o["id"] for o in scene["objects"]] == [o["id"] for o in ref["objects"]]
+        for v in scene["views"]:
+            z_axis = np.asarray(v["camera"]["T_world_camera"])[:3, 2]  # the optical axis in the world
+            elevations.append(math.degrees(math.asin(-z_axis[2])))
+    assert len(elevations) == 8 and 35.0 - 1e-3 <= min(elevations) and max(elevations) <= 50.0 + 1e-3
+    man = json.loads((low / "manifest.json").read_text())
+    assert man["options"]["elevation"] == [35.0, 50.0]
+    assert "elevation" not in json.loads((default / "manifest.json").read_text())["options"]
+    with pytest.raises(DatasetError):  # the same folder with other options
+        generate_dataset(low, n_scenes=5, split="train", seed=6, views=2, progress=False, elevation=(35.0, 60.0))
+    for bad in ((50.0, 40.0), (5.0, 30.0), (40.0, 95.0)):
+        with pytest.raises(DatasetError, match="elevation"):
+            generate_dataset(tmp_path / "bad", n_scenes=1, split="train", seed=6, progress=False, elevation=bad)
+    with pytest.raises(DatasetError, match="workspace"):
+        generate_dataset(tmp_path / "bad", n_scenes=1, split="train", seed=6, progress=False, camera="topdown",
+                         elevation=(35.0, 50.0))

@@ -36,6 +36,8 @@ from gflab.errors import DatasetError
 
 KINDS = ("single", "clutter", "mixed")
 CAMERAS = ("workspace", "topdown")
+DEFAULT_ELEVATION = (35.0, 90.0)
+"""Elevation range of the workspace cameras over the table, degrees (90 = straight down)."""
 RENDERERS = ("auto", "open3d", "sapien")
 SPLIT_CODE = {"train": 1, "test": 2, "all": 3}
 
@@ -59,6 +61,7 @@ class SynthConfig:
     p_empty: float = 0.05  # workspace cameras: share of scenes with an empty table (negatives)
     workspace_objects: tuple[int, int] = (1, 8)
     more_shapes: bool = False  # draw from objects.CATALOGUE_MORE (more procedural and household shapes)
+    elevation: tuple[float, float] = DEFAULT_ELEVATION  # workspace cameras: elevation range, degrees (90 = down)
 
 
 def _object_kinds(cfg: SynthConfig) -> tuple[str, ...]:
@@ -260,7 +263,7 @@ def _build_workspace_scene(folder: Path, sid: str, index: int, cfg: SynthConfig,
     for n in range(cfg.views):
         sc = base if n == 0 else S.make_table_scene(rng, placed)  # new table texture and light per view
         aim = rng.uniform(-0.6, 0.6, 2) * half
-        cam = S.workspace_camera(rng, aim, size=cfg.size)
+        cam = S.workspace_camera(rng, aim, size=cfg.size, elevation_deg=tuple(cfg.elevation))
         views.append(_labelled_view(folder, n, sid, sc, cam, rs, g3, spec, cfg, rng))
     return _write_summary(folder, sid, index, kind, cfg, spec, obj_meta, views, camera="workspace")
 
@@ -303,7 +306,8 @@ def _init_worker() -> None:
 def generate_dataset(out: Path, n_scenes: int, split: str, seed: int, jobs: int = 1, kind: str = "mixed",
                      size: int = 224, renderer: str = "auto", noise: bool = True, views: int = 1,
                      progress: bool | None = None, max_open: float | None = None, camera: str = "workspace",
-                     shard: tuple[int, int] | None = None, more_shapes: bool = False) -> None:
+                     shard: tuple[int, int] | None = None, more_shapes: bool = False,
+                     elevation: tuple[float, float] | None = None) -> None:
     """Generate (or complete) a labelled synthetic dataset in the Jacquard layout (see module docstring).
 
     Args:
@@ -329,6 +333,8 @@ def generate_dataset(out: Path, n_scenes: int, split: str, seed: int, jobs: int 
             loaders read every scene folder under the root.
         more_shapes: draw objects from the larger catalogue (``objects.CATALOGUE_MORE``: 1500 more procedural and
             900 more household shapes beside the standard ids, under the same fixed object-wise split).
+        elevation: ``(low, high)`` degrees: the workspace cameras' elevation range over the table (90 = straight
+            down; default 35–90°), e.g. ``(35, 60)`` for oblique views only; the same scenes and objects otherwise.
         progress: show a rich progress bar (default: when stderr is a terminal and ``GFLAB_NO_PROGRESS``
             is unset).
 
@@ -360,9 +366,15 @@ def generate_dataset(out: Path, n_scenes: int, split: str, seed: int, jobs: int 
         raise DatasetError(f"shard {shard!r}: use K/N with 1 <= K <= N")
     if max_open is not None and not 0.01 <= max_open <= 0.3:
         raise DatasetError(f"max_open={max_open} m: use a gripper stroke between 0.01 and 0.3 m")
+    if elevation is not None:
+        if camera != "workspace":
+            raise DatasetError("elevation: only for the workspace camera (top-down views tilt at most 6°)")
+        if not (len(elevation) == 2 and 10.0 <= float(elevation[0]) <= float(elevation[1]) <= 90.0):
+            raise DatasetError(f"elevation {tuple(elevation)!r}: use LOW HIGH degrees with 10 <= LOW <= HIGH <= 90")
     cfg = SynthConfig(split=split, seed=int(seed), kind=kind, size=int(size), renderer=renderer, noise=bool(noise),
                       views=int(views), max_open=None if max_open is None else float(max_open), camera=camera,
-                      more_shapes=bool(more_shapes))
+                      more_shapes=bool(more_shapes),
+                      elevation=DEFAULT_ELEVATION if elevation is None else (float(elevation[0]), float(elevation[1])))
     out.mkdir(parents=True, exist_ok=True)
     options = {"split": cfg.split, "seed": cfg.seed, "kind": cfg.kind, "size": cfg.size, "renderer": cfg.renderer,
                "noise": cfg.noise, "views": cfg.views}
@@ -372,6 +384,8 @@ def generate_dataset(out: Path, n_scenes: int, split: str, seed: int, jobs: int 
         options["camera"] = cfg.camera
     if cfg.more_shapes:  # recorded only when set (older manifests lack it)
         options["more_shapes"] = True
+    if cfg.elevation != DEFAULT_ELEVATION:  # recorded only when it differs (older manifests lack it)
+        options["elevation"] = list(cfg.elevation)
     from .rays import default_engine
 
     if default_engine() != "open3d":  # recorded only for the other engine (its renders differ in a few pixels)
