@@ -27,15 +27,15 @@ def predict_top1(model, config: dict[str, Any], x) -> "list":
     import torch
 
     from gflab.grasp.maps import BINS_KEY, decode_maps
+    from gflab.grasp.predictor import outputs_to_maps
 
     with torch.inference_mode():
         out = model(x)
     res = []
     for b in range(x.shape[0]):
-        m = {k: out[k][b, 0].float().cpu().numpy() for k in ("quality", "cos", "sin", "width")}
-        bins = out[BINS_KEY][b].float().cpu().numpy() if BINS_KEY in out else None
+        m = outputs_to_maps({k: v[b:b + 1] for k, v in out.items()})
         g = decode_maps(m["quality"], m["cos"], m["sin"], m["width"], width_norm=float(config["width_norm"]),
-                        top_k=1, threshold=0.0, bins=bins)
+                        top_k=1, threshold=0.0, bins=m.get(BINS_KEY))
         res.append((g[0], m))
     return res
 

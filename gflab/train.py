@@ -250,8 +250,9 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
     if rank == 0:
         (out / "config.json").write_text(json.dumps(mcfg, indent=2))
 
+    n_bins = angle_bins_of(model)
     train_ds = GraspMapDataset(base, tr_idx, size=cfg.size, train=True, width_norm=cfg.width_norm,
-                               seed=seed, augment=cfg.augment, angle_bins=angle_bins_of(model))
+                               seed=seed, augment=cfg.augment, angle_bins=n_bins)
     net = model
     if distributed:
         net = torch.nn.parallel.DistributedDataParallel(model, device_ids=[local_rank] if device.type == "cuda" else None)
@@ -271,7 +272,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
         loader = DataLoader(train_ds, batch_size=cfg.batch_size, sampler=sampler, num_workers=cfg.workers,
                             drop_last=True, persistent_workers=False)
         net.train()
-        keys = ("loss", *MAP_KEYS, *((BINS_KEY,) if angle_bins_of(model) else ()))
+        keys = ("loss", *MAP_KEYS, *((BINS_KEY,) if n_bins else ()))
         sums, n_b, t_ep = {k: 0.0 for k in keys}, 0, time.time()
         with Progress(TextColumn("[bold]epoch {task.fields[ep]}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
                       TextColumn("loss {task.fields[loss]:.4f}"), TextColumn("{task.fields[speed]:.1f} img/s"),

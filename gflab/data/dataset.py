@@ -195,6 +195,6 @@ class GraspMapDataset(torch.utils.data.Dataset):
         v = self.sample(k)
         x = normalize_rgbd(v.rgb, v.depth)
         maps = encode_grasps(v.grasps, (self.size, self.size), self.width_norm, angle_bins=self.angle_bins)
-        y = {key: torch.from_numpy(np.ascontiguousarray(m, dtype=np.float32)) for key, m in maps.items()}
-        y = {key: t if t.ndim == 3 else t[None] for key, t in y.items()}
+        y = {key: torch.from_numpy(np.ascontiguousarray(m if m.ndim == 3 else m[None], dtype=np.float32))
+             for key, m in maps.items()}  # every target C×size×size (C = 1, or K angle bins)
         return torch.from_numpy(x), y, int(self.indices[k])

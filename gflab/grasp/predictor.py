@@ -192,14 +192,19 @@ def model_input(rgb: np.ndarray, depth: np.ndarray, transform: ImageTransform) -
     return prepare_input(rgb, depth, (x0, y0, x1 - x0, y1 - y0), transform.model_size)
 
 
-def _outputs_to_maps(out: Any) -> dict[str, np.ndarray]:
-    """Model output (dict of B×1×h×w, or a B×4×h×w tensor / 4-sequence in MAP_KEYS order) → 4 h×w numpy maps,
-    plus "bins" (K×h×w) when the output dict has an angle-bin map (B×K×h×w)."""
+def _as_float32(m: Any) -> np.ndarray:
+    """A torch tensor or array-like as a float32 numpy array (on the CPU)."""
+    a = m.detach().float().cpu().numpy() if hasattr(m, "detach") else m
+    return np.asarray(a, np.float32)
+
+
+def outputs_to_maps(out: Any) -> dict[str, np.ndarray]:
+    """One image's model output (dict of 1×1×h×w, or a 1×4×h×w tensor / 4-sequence in MAP_KEYS order) → 4 h×w
+    numpy maps, plus "bins" (K×h×w) when the output dict has an angle-bin map (1×K×h×w)."""
     bins = None
     if isinstance(out, dict) and BINS_KEY in out:
-        b = out[BINS_KEY]
-        b = b.detach().float().cpu().numpy() if hasattr(b, "detach") else np.asarray(b, np.float32)
-        bins = np.asarray(b, np.float32).reshape(b.shape[-3:])
+        b = _as_float32(out[BINS_KEY])
+        bins = b.reshape(b.shape[-3:])
     if isinstance(out, dict):
         missing = [k for k in MAP_KEYS if k not in out]
         if missing:
@@ -213,8 +218,8 @@ def _outputs_to_maps(out: Any) -> dict[str, np.ndarray]:
         raise ValueError(f"model must output 4 maps {MAP_KEYS}, got {len(maps)}")
     res = {}
     for k, m in zip(MAP_KEYS, maps):
-        a = m.detach().float().cpu().numpy() if hasattr(m, "detach") else np.asarray(m, np.float32)
-        res[k] = np.asarray(a, np.float32).reshape(a.shape[-2:])
+        a = _as_float32(m)
+        res[k] = a.reshape(a.shape[-2:])
     if bins is not None:
         res[BINS_KEY] = bins
     return res
@@ -347,7 +352,7 @@ class GraspPredictor:
         self.input = x
         with torch.inference_mode():
             out = self.model(torch.from_numpy(np.ascontiguousarray(x))[None].to(self.device))
-        self._maps = _outputs_to_maps(out)
+        self._maps = outputs_to_maps(out)
         self._transform = tf
 
     def tiles_for(self, capture: Capture, roi: tuple[int, int, int, int] | None, tile_m: float | None = None,
@@ -402,7 +407,7 @@ class GraspPredictor:
         self._tiles = []
         for b, tf in enumerate(tfs):
             ob = {k: v[b:b + 1] for k, v in out.items()} if isinstance(out, dict) else out[b:b + 1]
-            self._tiles.append((tf, _outputs_to_maps(ob)))
+            self._tiles.append((tf, outputs_to_maps(ob)))
         self.input = xs[0]
         self._transform, self._maps = self._tiles[0]
 

@@ -263,7 +263,7 @@ def _build_workspace_scene(folder: Path, sid: str, index: int, cfg: SynthConfig,
     for n in range(cfg.views):
         sc = base if n == 0 else S.make_table_scene(rng, placed)  # new table texture and light per view
         aim = rng.uniform(-0.6, 0.6, 2) * half
-        cam = S.workspace_camera(rng, aim, size=cfg.size, elevation_deg=tuple(cfg.elevation))
+        cam = S.workspace_camera(rng, aim, size=cfg.size, elevation_deg=cfg.elevation)
         views.append(_labelled_view(folder, n, sid, sc, cam, rs, g3, spec, cfg, rng))
     return _write_summary(folder, sid, index, kind, cfg, spec, obj_meta, views, camera="workspace")
 
@@ -369,12 +369,12 @@ def generate_dataset(out: Path, n_scenes: int, split: str, seed: int, jobs: int 
     if elevation is not None:
         if camera != "workspace":
             raise DatasetError("elevation: only for the workspace camera (top-down views tilt at most 6°)")
-        if not (len(elevation) == 2 and 10.0 <= float(elevation[0]) <= float(elevation[1]) <= 90.0):
-            raise DatasetError(f"elevation {tuple(elevation)!r}: use LOW HIGH degrees with 10 <= LOW <= HIGH <= 90")
+        elevation = tuple(float(e) for e in elevation)
+        if not (len(elevation) == 2 and 10.0 <= elevation[0] <= elevation[1] <= 90.0):
+            raise DatasetError(f"elevation {elevation!r}: use LOW HIGH degrees with 10 <= LOW <= HIGH <= 90")
     cfg = SynthConfig(split=split, seed=int(seed), kind=kind, size=int(size), renderer=renderer, noise=bool(noise),
                       views=int(views), max_open=None if max_open is None else float(max_open), camera=camera,
-                      more_shapes=bool(more_shapes),
-                      elevation=DEFAULT_ELEVATION if elevation is None else (float(elevation[0]), float(elevation[1])))
+                      more_shapes=bool(more_shapes), elevation=elevation or DEFAULT_ELEVATION)
     out.mkdir(parents=True, exist_ok=True)
     options = {"split": cfg.split, "seed": cfg.seed, "kind": cfg.kind, "size": cfg.size, "renderer": cfg.renderer,
                "noise": cfg.noise, "views": cfg.views}
