@@ -63,6 +63,13 @@ class DepthKind(str, Enum):
     stereo = "stereo"
 
 
+class DepthReference(str, Enum):
+    """What the depth input is relative to (see gflab.grasp.preprocess)."""
+
+    mean = "mean"
+    table = "table"
+
+
 class TrainDepth(str, Enum):
     """Which Jacquard depth image training reads (mixed: either, at random per read)."""
 
@@ -269,6 +276,10 @@ def train(
     max_minutes: float = typer.Option(0.0, "--max-minutes", help="Stop cleanly after this wall time (0 = no limit)."),
     angle_bins: int = typer.Option(0, "--angle-bins", min=0, help="GraspFormer only: add a head of this many "
                                    "opening-angle bins (one quality map per bin; ours, not the paper's); 0 = none."),
+    depth_reference: DepthReference = typer.Option(DepthReference.mean, "--depth-reference", help="Depth input "
+                                                   "relative to its mean (the paper's) or to the supporting plane "
+                                                   "fitted in each image (table; ours: flat whatever the camera's "
+                                                   "tilt). Stored in the checkpoint; inference follows it."),
 ) -> None:
     """Train a grasp detector (paper recipe by default)."""
     from gflab.train import TrainConfig, default_augment, train as run_train
@@ -278,7 +289,8 @@ def train(
                       split=split.value, size=size, depth=depth.value, seed=seed, workers=workers, threads=threads,
                       max_minutes=max_minutes, init=str(init) if init else "",
                       augment=default_augment(dataset.value) if augment is None else augment,
-                      model_kwargs={"angle_bins": angle_bins} if angle_bins else {})
+                      model_kwargs={"angle_bins": angle_bins} if angle_bins else {},
+                      depth_reference=depth_reference.value)
     run_train(cfg, resume=resume)
 
 

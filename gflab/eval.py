@@ -84,10 +84,12 @@ def evaluate_model(model, config: dict[str, Any], base, indices: list[int],
 
     from gflab.data.dataset import eval_view
     from gflab.grasp.metric import grasp_matches
+    from gflab.grasp.preprocess import input_norm_of
 
     was_training = model.training
     model.eval()
     size = int(config.get("size", 224))
+    norm = input_norm_of(config)
     device = next(model.parameters(), torch.empty(0)).device  # parameter-free baselines run on the CPU
     per_obj: dict[str, list[int]] = {}
     items = []
@@ -100,7 +102,7 @@ def evaluate_model(model, config: dict[str, Any], base, indices: list[int],
         if not sample.grasps:  # nothing to match against: not counted (reported as "skipped")
             skipped += 1
             continue
-        x, _, tf = eval_view(sample, size)
+        x, _, tf = eval_view(sample, size, norm=norm)
         (g_model, maps), = predict_top1(model, config, torch.as_tensor(x)[None].to(device))
         g = tf.to_original(g_model)
         ok = bool(grasp_matches(g, sample.grasps, mode=mode))

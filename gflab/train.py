@@ -72,6 +72,8 @@ class TrainConfig:
     augment: bool = True
     model_kwargs: dict[str, Any] = field(default_factory=dict)
     init: str = ""  # a checkpoint of the same model to start from (fine-tuning); "" = random initialisation
+    depth_reference: str = "mean"  # what the depth input is relative to: "mean" (the field's, the paper's) or
+    #                                "table" (the supporting plane, ours); see gflab.grasp.preprocess
 
 
 #: Augmentation by dataset when the user does not say: the paper trains Jacquard without augmentation (its 54k
@@ -137,13 +139,20 @@ def init_new_head(model, state: dict) -> list[str]:
     return filled
 
 
+def input_norm_for(cfg: TrainConfig) -> str:
+    """The input-normalisation identifier of a run's ``depth_reference``; GflabError names the known ones."""
+    from gflab.grasp.preprocess import DEPTH_REFERENCES
+
+    if cfg.depth_reference not in DEPTH_REFERENCES:
+        raise GflabError(f"unknown depth reference {cfg.depth_reference!r}; use one of {sorted(DEPTH_REFERENCES)}")
+    return DEPTH_REFERENCES[cfg.depth_reference]
+
+
 def model_config(cfg: TrainConfig, base_desc: str) -> dict[str, Any]:
     """The JSON-able config stored in checkpoints: what the predictor needs to reproduce training's input."""
-    from gflab.grasp.preprocess import INPUT_NORM
-
     return {
         "model": cfg.model, "in_chans": 4, "model_kwargs": dict(cfg.model_kwargs), "width_norm": cfg.width_norm,
-        "input_norm": INPUT_NORM, "size": cfg.size,
+        "input_norm": input_norm_for(cfg), "size": cfg.size,
         "dataset": {"kind": cfg.dataset, "root": str(cfg.root), "split": cfg.split, "depth": cfg.depth,
                     "seed": cfg.seed, "test_fraction": cfg.test_fraction, "val_fraction": cfg.val_fraction,
                     "max_val_items": cfg.max_val_items, "description": base_desc},
@@ -196,6 +205,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
     from gflab.grasp.checkpoint import save_checkpoint
     from gflab.grasp.registry import create_model
 
+    input_norm_for(cfg)  # an unknown depth reference fails before any work
     rank, world, local_rank = _dist_info()
     distributed = world > 1
     if distributed:
@@ -244,15 +254,19 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
         state = {k: v.float() for k, v in ck["state_dict"].items()}
         new_head = init_new_head(model, state)
         load_state_into(model, state, cfg.init)
+        init_norm = (ck.get("config") or {}).get("input_norm")
         if rank == 0:
             print(f"[gflab] starting from the weights of {cfg.init}"
                   + (f" (the angle-bin head is new: {', '.join(new_head)} initialised fresh)" if new_head else ""))
+            if init_norm and init_norm != mcfg["input_norm"]:
+                print(f"[gflab] note: {cfg.init} was trained with input normalisation {init_norm!r}; this run "
+                      f"prepares inputs as {mcfg['input_norm']!r} (fine-tuning adapts to it)")
     if rank == 0:
         (out / "config.json").write_text(json.dumps(mcfg, indent=2))
 
     n_bins = angle_bins_of(model)
     train_ds = GraspMapDataset(base, tr_idx, size=cfg.size, train=True, width_norm=cfg.width_norm,
-                               seed=seed, augment=cfg.augment, angle_bins=n_bins)
+                               seed=seed, augment=cfg.augment, angle_bins=n_bins, input_norm=mcfg["input_norm"])
     net = model
     if distributed:
         net = torch.nn.parallel.DistributedDataParallel(model, device_ids=[local_rank] if device.type == "cuda" else None)

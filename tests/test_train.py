@@ -257,3 +257,28 @@ def test_angle_bin_head_starts_from_a_checkpoint_without_one(tiny_jacquard, tmp_
     assert float(rows[-1]["train_bins"]) < float(rows[0]["train_bins"])
     with pytest.raises(GflabError, match="does not take"):
         train(_cfg(tiny_jacquard, tmp_path / "d", model="ggcnn_test", model_kwargs={"angle_bins": 6}))
+
+
+def test_depth_reference_is_trained_validated_and_stored(tiny_jacquard, tmp_path, monkeypatch):
+    """``--depth-reference table``: every input of the run (training batches and the validation that picks
+    best.pt) is prepared with the table reference, the checkpoint records it and a predictor built from it follows
+    it; an unknown reference fails before anything is written."""
+    import gflab.grasp.preprocess as pre
+    from gflab.errors import GflabError
+    from gflab.grasp.predictor import GraspPredictor
+
+    seen: list[str] = []
+    real = pre.normalize_rgbd
+
+    def recording(rgb, depth, norm=pre.INPUT_NORM):
+        seen.append(norm)
+        return real(rgb, depth, norm)
+
+    monkeypatch.setattr(pre, "normalize_rgbd", recording)
+    res = train(_cfg(tiny_jacquard, tmp_path / "t", epochs=1, batches_per_epoch=2, depth_reference="table"))
+    assert len(seen) >= 2 * 4 + 1 and set(seen) == {pre.INPUT_NORM_TABLE}
+    pred = GraspPredictor.from_checkpoint(res["best"])
+    assert pred.config["input_norm"] == pred.input_norm == pre.INPUT_NORM_TABLE
+    with pytest.raises(GflabError, match="depth reference"):
+        train(_cfg(tiny_jacquard, tmp_path / "u", depth_reference="median"))
+    assert not (tmp_path / "u").exists()

@@ -96,17 +96,18 @@ def view_sample(sample: GraspSample, size: int, view: ViewMode = "crop") -> tupl
     return out, ViewTransform(M, sample.shape, (size, size))
 
 
-def eval_view(sample: GraspSample, size: int = 224, view: ViewMode = "crop"
+def eval_view(sample: GraspSample, size: int = 224, view: ViewMode = "crop", norm: str | None = None
               ) -> tuple[np.ndarray, list[Grasp2D], ViewTransform]:
     """Model input for evaluation: (x 4×size×size float32, ground-truth grasps in view pixels, transform).
 
     Deterministic and independent of the labels; ``transform.to_original(g)`` maps a predicted grasp back to
-    the original image (evaluate there, or in view pixels against the returned grasps).
+    the original image (evaluate there, or in view pixels against the returned grasps). ``norm``: the
+    checkpoint's input normalisation (default :data:`gflab.grasp.preprocess.INPUT_NORM`).
     """
-    from gflab.grasp.preprocess import normalize_rgbd
+    from gflab.grasp.preprocess import INPUT_NORM, normalize_rgbd
 
     v, T = view_sample(sample, size, view)
-    return normalize_rgbd(v.rgb, v.depth), v.grasps, T
+    return normalize_rgbd(v.rgb, v.depth, norm or INPUT_NORM), v.grasps, T
 
 
 def _worker_seed() -> int:
@@ -133,9 +134,10 @@ class GraspMapDataset(torch.utils.data.Dataset):
         view: "crop" or "pad" (see :func:`view_box`).
         rotate, zoom, crop, flip: augmentation settings (see :func:`gflab.data.augment.sample_params`).
         angle_bins: K > 0 adds the angle-bin target "bins" (K×size×size) for models with an angle-bin head.
+        input_norm: the input normalisation (:data:`gflab.grasp.preprocess.INPUT_NORMS`; default ``INPUT_NORM``).
 
     Items:
-        x: float32 tensor 4×size×size (depth, r, g, b) from ``normalize_rgbd``;
+        x: float32 tensor 4×size×size (depth, r, g, b) from ``normalize_rgbd`` with ``input_norm``;
         y: dict "quality", "cos", "sin", "width" of float32 tensors 1×size×size from ``encode_grasps`` (and
             "bins", K×size×size, with ``angle_bins``);
         idx: the BASE dataset index of the item (int).
@@ -145,7 +147,9 @@ class GraspMapDataset(torch.utils.data.Dataset):
                  size: int = 224, train: bool = False, width_norm: float, seed: int = 0,
                  augment: bool = True, view: ViewMode = "crop", rotate: bool = True,
                  zoom: tuple[float, float] | None = (0.8, 1.2), crop: float = 0.1, flip: bool = True,
-                 angle_bins: int = 0) -> None:
+                 angle_bins: int = 0, input_norm: str | None = None) -> None:
+        from gflab.grasp.preprocess import INPUT_NORM, INPUT_NORMS
+
         if width_norm <= 0:
             raise ValueError(f"width_norm must be positive, got {width_norm}")
         self.base = base
@@ -156,6 +160,9 @@ class GraspMapDataset(torch.utils.data.Dataset):
         self.train = bool(train)
         self.width_norm = float(width_norm)
         self.angle_bins = int(angle_bins)
+        self.input_norm = input_norm or INPUT_NORM
+        if self.input_norm not in INPUT_NORMS:
+            raise ValueError(f"unknown input normalisation {self.input_norm!r}; known: {sorted(INPUT_NORMS)}")
         self.seed = int(seed)
         self.augment = bool(augment) and self.train
         self.view: ViewMode = view
@@ -193,7 +200,7 @@ class GraspMapDataset(torch.utils.data.Dataset):
         from gflab.grasp.preprocess import normalize_rgbd
 
         v = self.sample(k)
-        x = normalize_rgbd(v.rgb, v.depth)
+        x = normalize_rgbd(v.rgb, v.depth, self.input_norm)
         maps = encode_grasps(v.grasps, (self.size, self.size), self.width_norm, angle_bins=self.angle_bins)
         y = {key: torch.from_numpy(np.ascontiguousarray(m if m.ndim == 3 else m[None], dtype=np.float32))
              for key, m in maps.items()}  # every target C×size×size (C = 1, or K angle bins)

@@ -176,7 +176,7 @@ def square_crop(roi: tuple[int, int, int, int] | None, shape: tuple[int, int], p
     return x0, y0, side
 
 
-def model_input(rgb: np.ndarray, depth: np.ndarray, transform: ImageTransform) -> np.ndarray:
+def model_input(rgb: np.ndarray, depth: np.ndarray, transform: ImageTransform, norm: str | None = None) -> np.ndarray:
     """The 4×h×w float32 (D, R, G, B) network input of the crop that ``transform`` describes.
 
     Exactly the dataset path (:func:`gflab.grasp.preprocess.prepare_input`, which
@@ -185,11 +185,12 @@ def model_input(rgb: np.ndarray, depth: np.ndarray, transform: ImageTransform) -
 
     Args:
         rgb: H×W×3 uint8 RGB. depth: H×W metres (0/NaN = invalid). transform: from :meth:`GraspPredictor.crop_for`.
+        norm: the checkpoint's input normalisation (default :data:`gflab.grasp.preprocess.INPUT_NORM`).
     """
-    from gflab.grasp.preprocess import prepare_input
+    from gflab.grasp.preprocess import INPUT_NORM, prepare_input
 
     x0, y0, x1, y1 = transform.crop_box
-    return prepare_input(rgb, depth, (x0, y0, x1 - x0, y1 - y0), transform.model_size)
+    return prepare_input(rgb, depth, (x0, y0, x1 - x0, y1 - y0), transform.model_size, norm=norm or INPUT_NORM)
 
 
 def _as_float32(m: Any) -> np.ndarray:
@@ -231,8 +232,8 @@ class GraspPredictor:
     Args:
         model: a gflab grasp network (B×C×h×w → dict of four B×1×h×w maps, see :mod:`gflab.grasp.registry`).
         config: the checkpoint's config: ``"width_norm"`` (px of the model input, required by decoding),
-            ``"size"`` (model input side for the crop policies, default 224), ``"input_norm"`` (must equal
-            :data:`gflab.grasp.preprocess.INPUT_NORM` when present), ``"in_chans"`` (4 = D,R,G,B; 1 = depth;
+            ``"size"`` (model input side for the crop policies, default 224), ``"input_norm"`` (one of
+            :data:`gflab.grasp.preprocess.INPUT_NORMS`; absent = ``INPUT_NORM``), ``"in_chans"`` (4 = D,R,G,B; 1 = depth;
             3 = RGB; default 4).
         device: torch device for inference.
         policy: default crop/resize policy (see the module docstring).
@@ -246,13 +247,13 @@ class GraspPredictor:
                  tile_m: float = 0.35) -> None:
         from gflab.errors import CheckpointError
         from gflab.grasp.maps import DEFAULT_WIDTH_NORM
-        from gflab.grasp.preprocess import INPUT_NORM
+        from gflab.grasp.preprocess import input_norm_of
 
         cfg = dict(config or {})
-        norm = cfg.get("input_norm")
-        if norm is not None and norm != INPUT_NORM:
-            raise CheckpointError(f"model was trained with input normalisation {norm!r}, but this gflab prepares "
-                                  f"inputs as {INPUT_NORM!r}; retrain or use a matching gflab version")
+        try:
+            self.input_norm = input_norm_of(cfg)
+        except ValueError as exc:
+            raise CheckpointError(str(exc)) from None
         self.width_norm = float(cfg.get("width_norm", DEFAULT_WIDTH_NORM))
         self.size = int(cfg.get("size", 224))
         self.in_chans = int(cfg.get("in_chans", 4))
@@ -348,7 +349,7 @@ class GraspPredictor:
             raise ValueError("the 'tiles' policy needs a capture (intrinsics): use set_capture")
         self._tiles = []
         tf = self.crop_for(depth.shape, roi, policy)
-        x = self._channels(model_input(rgb, depth, tf))
+        x = self._channels(model_input(rgb, depth, tf, self.input_norm))
         self.input = x
         with torch.inference_mode():
             out = self.model(torch.from_numpy(np.ascontiguousarray(x))[None].to(self.device))
@@ -400,7 +401,7 @@ class GraspPredictor:
         """Run the network on every tile in one batch; keeps per-tile maps for :meth:`predict`."""
         import torch
 
-        xs = [self._channels(model_input(rgb, depth, tf)) for tf in tfs]
+        xs = [self._channels(model_input(rgb, depth, tf, self.input_norm)) for tf in tfs]
         batch = torch.from_numpy(np.ascontiguousarray(np.stack(xs))).to(self.device)
         with torch.inference_mode():
             out = self.model(batch)

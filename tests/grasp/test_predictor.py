@@ -268,6 +268,42 @@ def test_tiles_input_equals_dataset_input() -> None:
         np.testing.assert_array_equal(batch[b], normalize_rgbd(view.rgb, view.depth))
 
 
+
+def test_predictor_prepares_inputs_by_the_checkpoints_depth_reference() -> None:
+    """A checkpoint trained with the table reference gets table-referenced inputs — the evaluation view's, bit for
+    bit, in the single-crop and the tiles paths — where the table reads 0 (the mean reference keeps its slope)."""
+    from gflab.data.common import GraspSample, clean_depth, crop_resize_sample
+    from gflab.data.dataset import eval_view
+    from gflab.grasp.preprocess import INPUT_NORM_TABLE, normalize_rgbd
+    from gflab.types import CameraIntrinsics, Capture
+
+    H, W = 480, 640
+    vv, uu = np.mgrid[0:H, 0:W]
+    depth = (1.0 / (1.1 + 0.0012 * uu + 0.0009 * vv)).astype(np.float32)  # a tilted table: 1/z affine in u, v
+    depth[200:260, 300:380] -= 0.05  # a box on it
+    depth[np.random.default_rng(2).random((H, W)) < 0.1] = 0.0
+    rgb = np.random.default_rng(1).integers(0, 256, (H, W, 3), dtype=np.uint8)
+    config = {**CONFIG, "input_norm": INPUT_NORM_TABLE}
+    model = RecordingModel()
+    pred = GraspPredictor(model, config)
+    pred.set_image(rgb, depth, policy="center")
+    sample = GraspSample(rgb=rgb, depth=clean_depth(depth), mask=None, grasps=[Grasp2D((60.0, 50.0), 0.3, 30.0, 10.0)],
+                         object_id="o", image_id="i", path="")
+    x_eval, _, _ = eval_view(sample, 224, norm=INPUT_NORM_TABLE)
+    np.testing.assert_array_equal(model.inputs[-1][0].numpy(), x_eval)
+    table = x_eval[0][np.abs(x_eval[0]) < 0.02]
+    assert table.size > 0.7 * x_eval[0].size and np.abs(table).mean() < 1e-3
+    assert np.ptp(eval_view(sample, 224)[0][0]) > 0.1  # the mean reference: the table's slope is in the input
+
+    pred = GraspPredictor(model, config, tile_m=0.2)
+    cap = Capture(rgb, depth, CameraIntrinsics(W, H, 600.0, 600.0, 319.5, 239.5))
+    tfs = pred.tiles_for(cap, (60, 50, 600, 430))
+    pred._run_tiles(rgb, depth, tfs)
+    for b, tf in enumerate(tfs):
+        x0, y0, x1, y1 = tf.crop_box
+        view, _ = crop_resize_sample(sample, (x0, y0, x1 - x0, y1 - y0), tf.model_size)
+        np.testing.assert_array_equal(model.inputs[-1][b].numpy(), normalize_rgbd(view.rgb, view.depth, INPUT_NORM_TABLE))
+
 class BinsPeakModel(PeakModel):
     """A :class:`PeakModel` whose cos/sin say one angle and whose angle bins (K = 12) say another."""
 
