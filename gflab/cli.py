@@ -253,7 +253,8 @@ def _parse_shard(text: Optional[str]) -> Optional[tuple[int, int]]:
 def train(
     model: str = typer.Option("graspformer_s", "--model", help="Registered model name (see `gflab models`)."),
     dataset: DatasetKind = typer.Option(DatasetKind.synth, "--dataset", help="Dataset format of --root."),
-    root: Path = typer.Option(..., "--root", help="Dataset root."),
+    root: list[Path] = typer.Option(..., "--root", metavar="<path>", help="Dataset root; repeat to train on several as one (their "
+                                    "splits pooled, ids prefixed by each root's name)."),
     out: Path = typer.Option(..., "--out", help="Run folder (checkpoints, metrics.csv)."),
     epochs: int = typer.Option(100, "--epochs", min=1, help="Epochs (paper: 100)."),
     batches_per_epoch: int = typer.Option(200, "--batches-per-epoch", min=1, help="Batches per epoch (paper: 200)."),
@@ -284,7 +285,8 @@ def train(
     """Train a grasp detector (paper recipe by default)."""
     from gflab.train import TrainConfig, default_augment, train as run_train
 
-    cfg = TrainConfig(model=model, dataset=dataset.value, root=str(root), out=str(out), epochs=epochs,
+    cfg = TrainConfig(model=model, dataset=dataset.value, root=str(root[0]), extra_roots=[str(r) for r in root[1:]],
+                      out=str(out), epochs=epochs,
                       batches_per_epoch=batches_per_epoch, batch_size=batch_size, lr=lr, lr_step=lr_step,
                       split=split.value, size=size, depth=depth.value, seed=seed, workers=workers, threads=threads,
                       max_minutes=max_minutes, init=str(init) if init else "",
@@ -298,7 +300,8 @@ def train(
 def eval_cmd(
     weights: Optional[Path] = typer.Option(None, "--weights", help="Checkpoint (default: shipped GraspFormer)."),
     dataset: DatasetKind = typer.Option(DatasetKind.synth, "--dataset", help="Dataset format of --root."),
-    root: Path = typer.Option(..., "--root", help="Dataset root."),
+    root: list[Path] = typer.Option(..., "--root", metavar="<path>", help="Dataset root; repeat for several read as one (as "
+                                    "training combined them: give the same roots in the same order)."),
     split: EvalSplit = typer.Option(EvalSplit.test, "--split", help="test: the held-out split; all: every image."),
     split_kind: Optional[SplitKind] = typer.Option(None, "--split-kind", help="How the test split was held out "
                                                    "(default: the checkpoint's when --root is its training data, "

@@ -12,7 +12,7 @@ import os
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
@@ -116,7 +116,8 @@ def evaluate_model(model, config: dict[str, Any], base, indices: list[int],
             img = draw_grasps(sample.rgb, gt=sample.grasps, pred=[g], correct=ok)
             import cv2
 
-            cv2.imwrite(str(overlay_dir / f"{sample.object_id}_{sample.image_id}.png"), img[..., ::-1])
+            name = f"{sample.object_id}_{sample.image_id}".replace("/", "_")  # combined roots prefix "root/"
+            cv2.imwrite(str(overlay_dir / f"{name}.png"), img[..., ::-1])
     model.train(was_training)
     correct = sum(item["correct"] for item in items)
     n = len(items)
@@ -139,26 +140,36 @@ def _combine(results: list[dict[str, Any]]) -> dict[str, Any]:
             "skipped_no_ground_truth": sum(r["skipped_no_ground_truth"] for r in results)}
 
 
-def split_config(config: dict[str, Any], dataset: str, root: Path, depth: str = "perfect",
+def split_config(config: dict[str, Any], dataset: str, root: Path | Sequence[Path], depth: str = "perfect",
                  split_kind: str | None = None, seed: int | None = None) -> "DatasetConfig":
     """The :class:`gflab.data.DatasetConfig` an evaluation rebuilds its splits from.
 
-    When ``root`` is the dataset the checkpoint was trained on (its config's ``dataset``: same kind and folder), the
-    split kind, seed and fractions are the checkpoint's, so the test split is the one training held out; a
-    different ``split_kind`` or ``seed`` given by the user is an error (it would test on training images). For any
-    other dataset the user's values (default: object-wise, seed 0) are used.
+    ``root``: one dataset root or several (read as one, as ``gflab train --root A --root B`` does). When they are the
+    dataset the checkpoint was trained on (its config's ``dataset``: same kind and folders, in order), the split
+    kind, seed and fractions are the checkpoint's, so the test split is the one training held out; a different
+    ``split_kind`` or ``seed`` given by the user is an error (it would test on training images). For any other
+    dataset the user's values (default: object-wise, seed 0) are used.
 
     Raises:
         GflabError: a split option contradicts the checkpoint's training split.
     """
     from gflab.data.factory import DatasetConfig
 
+    roots = [Path(root)] if isinstance(root, (str, Path)) else [Path(r) for r in root]
+    if not roots:
+        raise GflabError("give at least one dataset root")
+    extra = tuple(str(r) for r in roots[1:])
     trained = config.get("dataset") or {}
-    same = (trained.get("kind") == dataset and bool(trained.get("root"))
-            and Path(trained["root"]).expanduser().resolve() == Path(root).expanduser().resolve())
+    trained_roots = [trained["root"], *trained.get("extra_roots", [])] if trained.get("root") else []
+
+    def resolved(paths: Sequence[str | Path]) -> list[Path]:
+        return [Path(p).expanduser().resolve() for p in paths]
+
+    same = trained.get("kind") == dataset and bool(trained_roots) and resolved(trained_roots) == resolved(roots)
     if not same:
-        return DatasetConfig(kind=dataset, root=str(root), depth=depth, split=split_kind or "object",
-                             seed=0 if seed is None else int(seed))
+        return DatasetConfig(kind=dataset, root=str(roots[0]), depth=depth, split=split_kind or "object",
+                             seed=0 if seed is None else int(seed), extra_roots=extra)
+    root = roots[0]
     t_split, t_seed = trained.get("split", "object"), int(trained.get("seed", 0))
     for name, given, want in (("--split-kind", split_kind, t_split), ("--seed", seed, t_seed)):
         if given is not None and given != want:
@@ -167,7 +178,7 @@ def split_config(config: dict[str, Any], dataset: str, root: Path, depth: str = 
     return DatasetConfig(kind=dataset, root=str(root), depth=depth, split=t_split, seed=t_seed,
                          test_fraction=float(trained.get("test_fraction", 0.1)),
                          val_fraction=float(trained.get("val_fraction", 0.1)),
-                         max_val_items=int(trained.get("max_val_items", 300)))
+                         max_val_items=int(trained.get("max_val_items", 300)), extra_roots=extra)
 
 
 def load_evaluated(weights: Path | None, model_name: str | None = None) -> tuple[Any, dict[str, Any], str]:
@@ -189,7 +200,8 @@ def load_evaluated(weights: Path | None, model_name: str | None = None) -> tuple
     return model, config, str(wpath)
 
 
-def evaluate_cli(weights: Path | None, dataset: str, root: Path, split: str = "test", split_kind: str | None = None,
+def evaluate_cli(weights: Path | None, dataset: str, root: Path | Sequence[Path], split: str = "test",
+                 split_kind: str | None = None,
                  json_out: Path | None = None, save_overlays: Path | None = None, depth: str = "perfect",
                  seed: int | None = None, model_name: str | None = None) -> dict[str, Any]:
     """`gflab eval`: load a checkpoint (default: shipped) or a baseline, pick the split, evaluate, print, save JSON.
@@ -224,7 +236,8 @@ def evaluate_cli(weights: Path | None, dataset: str, root: Path, split: str = "t
     con.print(f"accuracy {100 * res['accuracy']:.2f} %  ({res['correct']}/{res['n']})  {label}")
     if json_out is not None:
         payload = {"accuracy": res["accuracy"], "n": res["n"], "correct": res["correct"],
-                   "per_object": res["per_object"], "weights": label, "dataset": dataset, "root": str(root),
+                   "per_object": res["per_object"], "weights": label, "dataset": dataset,
+                   "root": "+".join(splits.config.roots),
                    "split": split, "split_kind": splits.config.split, "seed": splits.config.seed,
                    "skipped_no_ground_truth": res["skipped_no_ground_truth"]}
         from gflab.fileio import atomic_write_json

@@ -72,6 +72,7 @@ class TrainConfig:
     augment: bool = True
     model_kwargs: dict[str, Any] = field(default_factory=dict)
     init: str = ""  # a checkpoint of the same model to start from (fine-tuning); "" = random initialisation
+    extra_roots: list[str] = field(default_factory=list)  # further dataset roots read together with ``root``
     depth_reference: str = "mean"  # what the depth input is relative to: "mean" (the field's, the paper's) or
     #                                "table" (the supporting plane, ours); see gflab.grasp.preprocess
 
@@ -92,7 +93,7 @@ def dataset_config(cfg: TrainConfig) -> "DatasetConfig":
 
     return DatasetConfig(kind=cfg.dataset, root=str(cfg.root), depth=cfg.depth, split=cfg.split,
                          test_fraction=cfg.test_fraction, seed=cfg.seed, val_fraction=cfg.val_fraction,
-                         max_val_items=cfg.max_val_items)
+                         max_val_items=cfg.max_val_items, extra_roots=tuple(str(r) for r in cfg.extra_roots))
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -153,7 +154,8 @@ def model_config(cfg: TrainConfig, base_desc: str) -> dict[str, Any]:
     return {
         "model": cfg.model, "in_chans": 4, "model_kwargs": dict(cfg.model_kwargs), "width_norm": cfg.width_norm,
         "input_norm": input_norm_for(cfg), "size": cfg.size,
-        "dataset": {"kind": cfg.dataset, "root": str(cfg.root), "split": cfg.split, "depth": cfg.depth,
+        "dataset": {"kind": cfg.dataset, "root": str(cfg.root), "extra_roots": [str(r) for r in cfg.extra_roots],
+                    "split": cfg.split, "depth": cfg.depth,
                     "seed": cfg.seed, "test_fraction": cfg.test_fraction, "val_fraction": cfg.val_fraction,
                     "max_val_items": cfg.max_val_items, "description": base_desc},
         "train": asdict(cfg),
@@ -228,7 +230,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
     val_base = validation_base(cfg, splits)
     if len(tr_idx) < 2:
         raise DatasetError(f"{cfg.root}: only {len(tr_idx)} training images; need at least 2")
-    desc = f"{cfg.dataset}:{cfg.root} ({len(tr_idx)} train / {len(va_idx)} val images)"
+    desc = f"{cfg.dataset}:{'+'.join(splits.config.roots)} ({len(tr_idx)} train / {len(va_idx)} val images)"
     mcfg = model_config(cfg, desc)
 
     try:

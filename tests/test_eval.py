@@ -235,3 +235,48 @@ def test_eval_does_not_import_train() -> None:
     assert "gflab.train" not in _imports(gflab.eval)
     assert "gflab.eval" in _imports(gflab.train)
     assert "gflab.data.factory" in _imports(gflab.eval) and "gflab.data.factory" in _imports(gflab.train)
+
+
+def test_eval_rebuilds_the_split_of_several_training_roots(known_answer_root: Path, tmp_path: Path,
+                                                           monkeypatch) -> None:
+    """A checkpoint trained on ``--root A --root B``: eval with the same roots in the same order rebuilds its split
+    (a contradicting --seed is an error); other roots, or the same in another order, are another dataset."""
+    import shutil
+
+    from typer.testing import CliRunner
+
+    from gflab.cli import app
+    from gflab.data import make_dataset
+    from gflab.errors import GflabError
+    from gflab.eval import split_config
+    from gflab.grasp import registry
+    from gflab.grasp.checkpoint import save_checkpoint
+
+    roots = []
+    for name in ("a", "b"):
+        root = tmp_path / name
+        for obj in ("obj00", "obj01", "obj02", "obj03"):
+            shutil.copytree(known_answer_root / obj, root / ("test" if obj == "obj03" else "train") / obj)
+        roots.append(root)
+    a, b = roots
+    trained = {"kind": "synth", "root": str(a), "extra_roots": [str(b)], "split": "image", "seed": 3,
+               "test_fraction": 0.34, "val_fraction": 0.1}
+    cfg = split_config({"dataset": trained}, "synth", [a, b])
+    assert (cfg.split, cfg.seed, cfg.test_fraction, cfg.roots) == ("image", 3, 0.34, (str(a), str(b)))
+    with pytest.raises(GflabError, match="--seed 3"):
+        split_config({"dataset": trained}, "synth", [a, b], seed=0)
+    for other in ([b, a], [a]):
+        c = split_config({"dataset": trained}, "synth", other)
+        assert (c.split, c.seed, c.roots) == ("object", 0, tuple(str(r) for r in other))
+
+    monkeypatch.setitem(registry._MODELS, CONFIG["model"], FixedGraspModel)
+    ck = save_checkpoint(tmp_path / "trained.pt", FixedGraspModel(), {**CONFIG, "dataset": trained})
+    test = make_dataset(cfg).test
+    assert {test.base.object_ids[i].split("/")[0] for i in test.indices} == {"a", "b"}  # scenes of both roots
+    out = tmp_path / "r.json"
+    r = CliRunner().invoke(app, ["eval", "--weights", str(ck), "--dataset", "synth", "--root", str(a), "--root",
+                                 str(b), "--json", str(out)])
+    assert r.exit_code == 0, r.output
+    payload = json.loads(out.read_text())
+    n_gt = sum(bool(test.base[i].grasps) for i in test.indices)
+    assert (payload["n"], payload["seed"], payload["split_kind"], payload["root"]) == (n_gt, 3, "image", f"{a}+{b}")

@@ -282,3 +282,24 @@ def test_depth_reference_is_trained_validated_and_stored(tiny_jacquard, tmp_path
     with pytest.raises(GflabError, match="depth reference"):
         train(_cfg(tiny_jacquard, tmp_path / "u", depth_reference="median"))
     assert not (tmp_path / "u").exists()
+
+
+def test_training_on_two_roots_records_both(tiny_jacquard, tmp_path):
+    """``--root A --root B``: the run trains on both (its description counts their images) and the checkpoint
+    records both roots, from which the same split is rebuilt."""
+    import shutil
+
+    from gflab.data.factory import make_dataset
+    from gflab.eval import split_config
+    from gflab.grasp.checkpoint import load_checkpoint
+
+    extra = tmp_path / "extra"
+    shutil.copytree(tiny_jacquard, extra)
+    res = train(_cfg(tiny_jacquard, tmp_path / "r", epochs=1, batches_per_epoch=1, extra_roots=[str(extra)]))
+    _, config = load_checkpoint(res["last"])
+    assert config["dataset"]["extra_roots"] == [str(extra)]
+    cfg = split_config(config, "jacquard", [tiny_jacquard, extra])
+    splits = make_dataset(cfg)
+    assert len(splits.all[0].base) == 24 and cfg.split == "image"
+    n_train = len(splits.train)
+    assert f"({n_train} train /" in config["dataset"]["description"] and str(extra) in config["dataset"]["description"]

@@ -12,6 +12,12 @@ Split protocol (seeded and deterministic, :mod:`gflab.data.splits`):
   ``test/`` (objects never in ``train/``); image-wise test = whole scene folders of ``train/`` held out
   (:func:`synth_imagewise_test`). Training and validation use ``train/`` minus those held-out scenes, whichever
   ``split`` is chosen; validation holds out whole scenes (object ids are scene folders).
+- **Several roots** (``extra_roots``; ``--root A --root B``): the roots are read as one dataset
+  (:class:`gflab.data.concat.ConcatGraspDataset`, ids prefixed by each root's name) and split as above. When the
+  first is a synthetic root, every further synthetic root adds its ``train/`` to the training pool and its
+  ``test/`` to the test set, and a further plain folder of scenes (e.g. ``data/extra/train``, made with
+  ``gflab synth data/extra/train --split train``) adds training scenes only; otherwise all roots are pooled whole.
+  One root reads exactly as before (no prefix).
 
 Only numpy at import time: the dataset classes are imported when a dataset is opened.
 """
@@ -47,6 +53,7 @@ class DatasetConfig:
         seed: split seed; training and evaluation must use the same one.
         val_fraction: share of the training part held out for validation, in [0, 1) (0 = no validation set).
         max_val_items: cap on validation images (the first ones in index order; 0 = no validation set).
+        extra_roots: further roots of the same kind read together with ``root`` (see the module docstring).
     """
 
     kind: DatasetKind = "synth"
@@ -57,6 +64,12 @@ class DatasetConfig:
     seed: int = 0
     val_fraction: float = 0.1
     max_val_items: int = 300
+    extra_roots: tuple[str, ...] = ()
+
+    @property
+    def roots(self) -> tuple[str, ...]:
+        """``root`` and the ``extra_roots``, in order."""
+        return (str(self.root), *(str(r) for r in self.extra_roots))
 
 
 @dataclass(frozen=True)
@@ -108,7 +121,7 @@ class DatasetSplits:
     def describe(self) -> str:
         """One line: kind, root and the subset sizes."""
         c = self.config
-        return (f"{c.kind}:{c.root} ({len(self.train)} train / {len(self.val)} val / {len(self.test)} test images, "
+        return (f"{c.kind}:{'+'.join(c.roots)} ({len(self.train)} train / {len(self.val)} val / {len(self.test)} test images, "
                 f"{c.split}-wise)")
 
 
@@ -139,6 +152,35 @@ def synth_roots(root: str | Path) -> tuple[Path, Path] | None:
     if (root / "train").is_dir() and (root / "test").is_dir():
         return root / "train", root / "test"
     return None
+
+
+def open_roots(kind: str, roots: tuple[str | Path, ...], depth: str = "perfect") -> "GraspDatasetLike":
+    """One base dataset of one root (:func:`open_dataset`), or of several (ids prefixed by the roots' names)."""
+    if len(roots) == 1:
+        return open_dataset(kind, roots[0], depth)
+    from gflab.data.concat import ConcatGraspDataset, root_labels
+
+    return ConcatGraspDataset([open_dataset(kind, r, depth) for r in roots], root_labels(roots))
+
+
+def synth_layouts(kind: str, roots: tuple[str, ...]) -> tuple[tuple[Path, ...], tuple[Path, ...]] | None:
+    """(training folders, test folders) when the first root is a gflab synthetic root (``train/`` and ``test/``),
+    else None. Further synthetic roots add both folders, further plain folders training scenes only.
+
+    Raises:
+        DatasetError: the first root is a plain folder but a further one is a synthetic root (which test set?).
+    """
+    if kind != "synth":
+        return None
+    layouts = [synth_roots(r) for r in roots]
+    if layouts[0] is None:
+        if any(lay is not None for lay in layouts):
+            raise DatasetError(f"{roots[0]}: no train/ and test/ folders, but a further --root has them; give the "
+                               "synthetic root (train/ and test/) first, training-only folders after it")
+        return None
+    train = tuple(lay[0] if lay is not None else Path(r) for r, lay in zip(roots, layouts))
+    test = tuple(lay[1] for lay in layouts if lay is not None)
+    return train, test
 
 
 def synth_imagewise_test(base: "GraspDatasetLike", test_fraction: float = 0.1, seed: int = 0) -> list[int]:
@@ -176,10 +218,10 @@ def make_dataset(cfg: DatasetConfig) -> DatasetSplits:
         raise GflabError(f"unknown split {cfg.split!r}; use object or image")
     from gflab.data.splits import validation_split
 
-    roots = synth_roots(cfg.root) if cfg.kind == "synth" else None
-    if roots is not None:
-        base = open_dataset(cfg.kind, roots[0], cfg.depth)
-        test_base = open_dataset(cfg.kind, roots[1], cfg.depth)
+    layouts = synth_layouts(cfg.kind, cfg.roots)
+    if layouts is not None:
+        base = open_roots(cfg.kind, layouts[0], cfg.depth)
+        test_base = open_roots(cfg.kind, layouts[1], cfg.depth)
         held = synth_imagewise_test(base, cfg.test_fraction, cfg.seed)
         held_set = set(held)
         train_idx = [i for i in range(len(base)) if i not in held_set]
@@ -187,7 +229,7 @@ def make_dataset(cfg: DatasetConfig) -> DatasetSplits:
         everything = (Subset(base, list(range(len(base)))), Subset(test_base, list(range(len(test_base)))))
         by_object = True
     else:
-        base = open_dataset(cfg.kind, cfg.root, cfg.depth)
+        base = open_roots(cfg.kind, cfg.roots, cfg.depth)
         train_idx, test_idx = holdout_split(base, cfg.split, cfg.test_fraction, cfg.seed)
         test = Subset(base, test_idx)
         everything = (Subset(base, list(range(len(base)))),)

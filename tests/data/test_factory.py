@@ -80,3 +80,45 @@ def test_errors(tiny_jacquard: Path, tmp_path: Path) -> None:
         make_dataset(DatasetConfig(kind="imagenet", root=str(tiny_jacquard)))  # type: ignore[arg-type]
     with pytest.raises(GflabError, match="unknown split"):
         make_dataset(DatasetConfig(kind="jacquard", root=str(tiny_jacquard), split="all"))  # type: ignore[arg-type]
+
+
+def _synth_root(tiny_jacquard: Path, root: Path) -> Path:
+    """A synthetic root: train/ = obj00..obj02, test/ = obj03 (the same object names in every such root)."""
+    (root / "train").mkdir(parents=True)
+    (root / "test").mkdir()
+    for obj in ("obj00", "obj01", "obj02"):
+        shutil.copytree(tiny_jacquard / obj, root / "train" / obj)
+    shutil.copytree(tiny_jacquard / "obj03", root / "test" / "obj03")
+    return root
+
+
+def test_several_roots_read_as_one(tiny_jacquard: Path, tmp_path: Path) -> None:
+    """``--root A --root B --root C``: scenes named alike in different roots stay different objects (prefixed by
+    the root's name), synthetic roots pool train/ and test/, a plain folder adds training scenes only, every image
+    reads as it does from its own root, and one root reads exactly as before."""
+    import numpy as np
+
+    a, b = _synth_root(tiny_jacquard, tmp_path / "a"), _synth_root(tiny_jacquard, tmp_path / "b")
+    extra = tmp_path / "extra" / "train"
+    shutil.copytree(tiny_jacquard, extra)
+    s = make_dataset(DatasetConfig(kind="synth", root=str(a), extra_roots=(str(b), str(extra)), split="object",
+                                   val_fraction=0.34))
+    assert len(s.train.base) == 9 + 9 + 12 and len(s.test.base) == 3 + 3
+    assert _objects(s.test) == {"a/obj03", "b/obj03"}
+    assert {o.split("/")[0] for o in s.train.base.object_ids} == {"a", "b", "extra"}
+    seen = _objects(s.train) | _objects(s.val)
+    # one of the 10 training scenes is held out image-wise (as from one root), whichever split kind
+    assert not _objects(s.train) & _objects(s.val) and len(seen) == 3 + 3 + 4 - 1
+    assert not seen & _objects(s.test)
+    assert not set(s.train.indices) & set(s.val.indices)
+    k = 9 + 4  # the second root's 5th training image
+    sample, own = s.train.base[k], make_dataset(DatasetConfig(kind="synth", root=str(b))).train.base[4]
+    assert (sample.object_id, sample.image_id) == (f"b/{own.object_id}", f"b/{own.image_id}")
+    np.testing.assert_array_equal(sample.rgb, own.rgb)
+    np.testing.assert_array_equal(sample.depth, own.depth)
+    assert s.train.base.with_depth("stereo").depth_kind == "stereo"
+    alone = make_dataset(DatasetConfig(kind="synth", root=str(a), val_fraction=0.34))
+    assert _objects(alone.test) == {"obj03"} and alone.train.base.object_ids[0] == "obj00"
+    assert "+" in s.describe() and str(b) in s.describe()
+    with pytest.raises(DatasetError, match="give the synthetic root"):
+        make_dataset(DatasetConfig(kind="synth", root=str(extra), extra_roots=(str(a),)))
