@@ -44,3 +44,16 @@ def test_angle_bins_for_a_model_without_them_is_a_clear_error(tiny_jacquard, tmp
     assert "ggcnn_test" in res.stderr and "angle_bins" in res.stderr and "Traceback" not in res.stderr
     assert not any(out.glob("*.pt"))
     assert "--angle-bins" in _run("train", "--help").stdout
+
+
+def test_depth_reference_and_several_roots_on_the_command_line(tiny_jacquard, tmp_path):
+    """``--depth-reference`` lists and checks its choices; a missing second ``--root`` is exit code 1 naming it, with
+    nothing written."""
+    bad = _run("train", "--root", str(tiny_jacquard), "--out", str(tmp_path / "a"), "--depth-reference", "median")
+    assert bad.returncode == 2 and "'median' is not one of 'mean', 'table'" in bad.stderr
+    missing = tmp_path / "nope"
+    out = tmp_path / "b"
+    res = _run("train", "--dataset", "jacquard", "--root", str(tiny_jacquard), "--root", str(missing), "--out",
+               str(out), "--epochs", "1", "--batches-per-epoch", "1", "--size", "64")
+    assert res.returncode == 1 and str(missing) in res.stderr and "Traceback" not in res.stderr
+    assert not any(out.glob("*.pt"))
