@@ -141,17 +141,21 @@ def _combine(results: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def split_config(config: dict[str, Any], dataset: str, root: Path | Sequence[Path], depth: str = "perfect",
-                 split_kind: str | None = None, seed: int | None = None) -> "DatasetConfig":
+                 split_kind: str | None = None, seed: int | None = None, split: str = "test") -> "DatasetConfig":
     """The :class:`gflab.data.DatasetConfig` an evaluation rebuilds its splits from.
 
     ``root``: one dataset root or several (read as one, as ``gflab train --root A --root B`` does). When they are the
     dataset the checkpoint was trained on (its config's ``dataset``: same kind and folders, in order), the split
     kind, seed and fractions are the checkpoint's, so the test split is the one training held out; a different
     ``split_kind`` or ``seed`` given by the user is an error (it would test on training images). For any other
-    dataset the user's values (default: object-wise, seed 0) are used.
+    dataset the user's values (default: object-wise, seed 0) are used. Roots that overlap the training roots
+    without being the same list (a part of them, or another order) cannot rebuild the held-out split: for
+    ``split="test"`` that is an error, except object-wise on synthetic roots (their ``test/`` folders are never
+    trained on).
 
     Raises:
-        GflabError: a split option contradicts the checkpoint's training split.
+        GflabError: a split option contradicts the checkpoint's training split, or the roots overlap the training
+            roots without being them.
     """
     from gflab.data.factory import DatasetConfig
 
@@ -166,6 +170,16 @@ def split_config(config: dict[str, Any], dataset: str, root: Path | Sequence[Pat
         return [Path(p).expanduser().resolve() for p in paths]
 
     same = trained.get("kind") == dataset and bool(trained_roots) and resolved(trained_roots) == resolved(roots)
+    overlap = trained.get("kind") == dataset and set(resolved(trained_roots)) & set(resolved(roots))
+    if not same and overlap and split == "test":
+        from gflab.data.factory import synth_roots
+
+        synth_objects = (dataset == "synth" and (split_kind or "object") == "object"
+                         and all(synth_roots(r) is not None for r in roots))
+        if not synth_objects:
+            raise GflabError(f"{' + '.join(map(str, roots))}: the checkpoint was trained on "
+                             f"{' + '.join(trained_roots)}; its held-out split is rebuilt only from the same --root(s) "
+                             "in the same order (other roots would test on images it trained on)")
     if not same:
         return DatasetConfig(kind=dataset, root=str(roots[0]), depth=depth, split=split_kind or "object",
                              seed=0 if seed is None else int(seed), extra_roots=extra)
@@ -219,7 +233,7 @@ def evaluate_cli(weights: Path | None, dataset: str, root: Path | Sequence[Path]
     if split not in ("test", "all"):
         raise GflabError(f"unknown split {split!r}; use test or all")
     model, config, label = load_evaluated(weights, model_name)
-    splits = make_dataset(split_config(config, dataset, root, depth, split_kind, seed))
+    splits = make_dataset(split_config(config, dataset, root, depth, split_kind, seed, split=split))
     subsets = splits.subsets(split)
     total = sum(len(s) for s in subsets)
     with eval_progress(total) as advance:

@@ -265,9 +265,12 @@ def test_eval_rebuilds_the_split_of_several_training_roots(known_answer_root: Pa
     assert (cfg.split, cfg.seed, cfg.test_fraction, cfg.roots) == ("image", 3, 0.34, (str(a), str(b)))
     with pytest.raises(GflabError, match="--seed 3"):
         split_config({"dataset": trained}, "synth", [a, b], seed=0)
-    for other in ([b, a], [a]):
+    for other in ([b, a], [a]):  # object-wise on synthetic roots: their test/ folders, never trained on
         c = split_config({"dataset": trained}, "synth", other)
         assert (c.split, c.seed, c.roots) == ("object", 0, tuple(str(r) for r in other))
+        with pytest.raises(GflabError, match="same --root"):  # held-out scenes of train/: not the trained ones
+            split_config({"dataset": trained}, "synth", other, split_kind="image")
+        assert split_config({"dataset": trained}, "synth", other, split_kind="image", split="all").split == "image"
 
     monkeypatch.setitem(registry._MODELS, CONFIG["model"], FixedGraspModel)
     ck = save_checkpoint(tmp_path / "trained.pt", FixedGraspModel(), {**CONFIG, "dataset": trained})
