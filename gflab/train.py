@@ -73,6 +73,7 @@ class TrainConfig:
     model_kwargs: dict[str, Any] = field(default_factory=dict)
     init: str = ""  # a checkpoint of the same model to start from (fine-tuning); "" = random initialisation
     extra_roots: list[str] = field(default_factory=list)  # further dataset roots read together with ``root``
+    positive_weight: float = 0.0  # grasp pixels weigh 1 + this in the cos/sin/width losses (ours; paper: 0)
     depth_reference: str = "mean"  # what the depth input is relative to: "mean" (the field's, the paper's) or
     #                                "table" (the supporting plane, ours); see gflab.grasp.preprocess
 
@@ -104,15 +105,22 @@ def _dist_info() -> tuple[int, int, int]:
     return int(os.environ.get("RANK", 0)), int(os.environ.get("WORLD_SIZE", 1)), int(os.environ.get("LOCAL_RANK", 0))
 
 
-def map_loss(pred: dict, target: dict):
+def map_loss(pred: dict, target: dict, positive_weight: float = 0.0):
     """Sum over the maps of the mean smooth-L1 loss; returns (total, per-map dict of floats).
 
     The four maps always; the angle bins ("bins", B×K×H×W) when the model predicts them, their loss summed over
-    the K bins and averaged over pixels (so a pixel weighs as much as in the quality map).
+    the K bins and averaged over pixels (so a pixel weighs as much as in the quality map). ``positive_weight`` λ > 0
+    weighs the grasp pixels (quality target > 0) 1 + λ times in the cos, sin and width losses (ours; the paper's
+    loss is λ = 0): those maps are read only at grasp peaks, but averaged over the whole image they are mostly
+    the background's zeros.
     """
     import torch.nn.functional as F
 
     parts = {k: F.smooth_l1_loss(pred[k], target[k]) for k in MAP_KEYS}
+    if positive_weight > 0:
+        w = 1.0 + float(positive_weight) * (target["quality"] > 0).to(pred["quality"].dtype)
+        for k in ("cos", "sin", "width"):
+            parts[k] = (F.smooth_l1_loss(pred[k], target[k], reduction="none") * w).mean()
     if BINS_KEY in pred:
         if BINS_KEY not in target:
             raise ValueError("the model predicts angle bins but the targets have none (dataset angle_bins = 0)")
@@ -298,7 +306,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
                 x = x.to(device)
                 y = {k: v.to(device) for k, v in y.items()}
                 pred = net(x)
-                loss, parts = map_loss(pred, y)
+                loss, parts = map_loss(pred, y, cfg.positive_weight)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()

@@ -303,3 +303,24 @@ def test_training_on_two_roots_records_both(tiny_jacquard, tmp_path):
     assert len(splits.all[0].base) == 24 and cfg.split == "image"
     n_train = len(splits.train)
     assert f"({n_train} train /" in config["dataset"]["description"] and str(extra) in config["dataset"]["description"]
+
+
+def test_positive_weight_weighs_grasp_pixels_in_the_angle_and_width_losses():
+    """Known answers: an error on grasp pixels only costs 1 + λ times more in cos/sin/width, an error on the
+    background the same, and the quality loss never changes."""
+    from gflab.train import map_loss
+
+    target = {k: torch.zeros(2, 1, 8, 8) for k in ("quality", "cos", "sin", "width")}
+    target["quality"][:, :, 2:4, 2:4] = 1.0
+    on_grasp = {k: v.clone() for k, v in target.items()}
+    on_bg = {k: v.clone() for k, v in target.items()}
+    for k in ("cos", "sin", "width"):
+        on_grasp[k][:, :, 2:4, 2:4] += 0.5
+        on_bg[k][:, :, 5:7, 5:7] += 0.5
+    for pred in (on_grasp, on_bg):
+        _, plain = map_loss(pred, target)
+        _, weighted = map_loss(pred, target, positive_weight=4.0)
+        factor = 5.0 if pred is on_grasp else 1.0
+        for k in ("cos", "sin", "width"):
+            assert weighted[k] == pytest.approx(factor * plain[k], rel=1e-6) and plain[k] > 0
+        assert weighted["quality"] == plain["quality"] == 0.0
