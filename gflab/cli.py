@@ -279,6 +279,8 @@ def train(
                                    "opening-angle bins (one quality map per bin; ours, not the paper's); 0 = none."),
     positive_weight: float = typer.Option(0.0, "--positive-weight", min=0.0, help="Grasp pixels weigh 1 + this "
                                           "in the angle and width losses (ours; the paper's loss: 0)."),
+    negative_weight: float = typer.Option(0.0, "--negative-weight", min=0.0, help="Object pixels without a grasp "
+                                          "weigh 1 + this in the quality loss (ours; the paper's loss: 0)."),
     depth_reference: DepthReference = typer.Option(DepthReference.mean, "--depth-reference", help="Depth input "
                                                    "relative to its mean (the paper's) or to the supporting plane "
                                                    "fitted in each image (table; ours: flat whatever the camera's "
@@ -294,7 +296,8 @@ def train(
                       max_minutes=max_minutes, init=str(init) if init else "",
                       augment=default_augment(dataset.value) if augment is None else augment,
                       model_kwargs={"angle_bins": angle_bins} if angle_bins else {},
-                      depth_reference=depth_reference.value, positive_weight=positive_weight)
+                      depth_reference=depth_reference.value, positive_weight=positive_weight,
+                      negative_weight=negative_weight)
     run_train(cfg, resume=resume)
 
 

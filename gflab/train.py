@@ -74,6 +74,7 @@ class TrainConfig:
     init: str = ""  # a checkpoint of the same model to start from (fine-tuning); "" = random initialisation
     extra_roots: list[str] = field(default_factory=list)  # further dataset roots read together with ``root``
     positive_weight: float = 0.0  # grasp pixels weigh 1 + this in the cos/sin/width losses (ours; paper: 0)
+    negative_weight: float = 0.0  # object pixels without a grasp weigh 1 + this in the quality loss (ours; paper: 0)
     depth_reference: str = "mean"  # what the depth input is relative to: "mean" (the field's, the paper's) or
     #                                "table" (the supporting plane, ours); see gflab.grasp.preprocess
 
@@ -105,14 +106,15 @@ def _dist_info() -> tuple[int, int, int]:
     return int(os.environ.get("RANK", 0)), int(os.environ.get("WORLD_SIZE", 1)), int(os.environ.get("LOCAL_RANK", 0))
 
 
-def map_loss(pred: dict, target: dict, positive_weight: float = 0.0):
+def map_loss(pred: dict, target: dict, positive_weight: float = 0.0, negative_weight: float = 0.0):
     """Sum over the maps of the mean smooth-L1 loss; returns (total, per-map dict of floats).
 
     The four maps always; the angle bins ("bins", B×K×H×W) when the model predicts them, their loss summed over
     the K bins and averaged over pixels (so a pixel weighs as much as in the quality map). ``positive_weight`` λ > 0
     weighs the grasp pixels (quality target > 0) 1 + λ times in the cos, sin and width losses (ours; the paper's
     loss is λ = 0): those maps are read only at grasp peaks, but averaged over the whole image they are mostly
-    the background's zeros.
+    the background's zeros. ``negative_weight`` μ > 0 weighs the object pixels without a grasp (``target["object"]``
+    > 0 and quality target 0) 1 + μ times in the quality loss (ours): the places a top-1 grasp must not land on.
     """
     import torch.nn.functional as F
 
@@ -121,6 +123,12 @@ def map_loss(pred: dict, target: dict, positive_weight: float = 0.0):
         w = 1.0 + float(positive_weight) * (target["quality"] > 0).to(pred["quality"].dtype)
         for k in ("cos", "sin", "width"):
             parts[k] = (F.smooth_l1_loss(pred[k], target[k], reduction="none") * w).mean()
+    if negative_weight > 0:
+        if "object" not in target:
+            raise ValueError("negative_weight needs the object-mask target (dataset object_mask=True)")
+        neg = (target["object"] > 0) & (target["quality"] <= 0)
+        wq = 1.0 + float(negative_weight) * neg.to(pred["quality"].dtype)
+        parts["quality"] = (F.smooth_l1_loss(pred["quality"], target["quality"], reduction="none") * wq).mean()
     if BINS_KEY in pred:
         if BINS_KEY not in target:
             raise ValueError("the model predicts angle bins but the targets have none (dataset angle_bins = 0)")
@@ -276,7 +284,8 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
 
     n_bins = angle_bins_of(model)
     train_ds = GraspMapDataset(base, tr_idx, size=cfg.size, train=True, width_norm=cfg.width_norm,
-                               seed=seed, augment=cfg.augment, angle_bins=n_bins, input_norm=mcfg["input_norm"])
+                               seed=seed, augment=cfg.augment, angle_bins=n_bins, input_norm=mcfg["input_norm"],
+                               object_mask=cfg.negative_weight > 0)
     net = model
     if distributed:
         net = torch.nn.parallel.DistributedDataParallel(model, device_ids=[local_rank] if device.type == "cuda" else None)
@@ -306,7 +315,7 @@ def train(cfg: TrainConfig, resume: bool = False) -> dict[str, Any]:
                 x = x.to(device)
                 y = {k: v.to(device) for k, v in y.items()}
                 pred = net(x)
-                loss, parts = map_loss(pred, y, cfg.positive_weight)
+                loss, parts = map_loss(pred, y, cfg.positive_weight, cfg.negative_weight)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()

@@ -324,3 +324,29 @@ def test_positive_weight_weighs_grasp_pixels_in_the_angle_and_width_losses():
         for k in ("cos", "sin", "width"):
             assert weighted[k] == pytest.approx(factor * plain[k], rel=1e-6) and plain[k] > 0
         assert weighted["quality"] == plain["quality"] == 0.0
+
+
+def test_negative_weight_weighs_unlabelled_object_pixels_in_the_quality_loss(tiny_jacquard):
+    """Known answers: quality predicted on an object pixel without a grasp costs 1 + μ times more, on the table or
+    on a grasp pixel the same; the dataset's "object" target is the view's mask."""
+    from gflab.data.dataset import GraspMapDataset
+    from gflab.data.factory import DatasetConfig, make_dataset
+    from gflab.train import map_loss
+
+    target = {k: torch.zeros(1, 1, 8, 8) for k in ("quality", "cos", "sin", "width", "object")}
+    target["object"][:, :, 1:5, 1:5] = 1.0
+    target["quality"][:, :, 2:4, 2:4] = 1.0
+    for where, factor in (((slice(1, 2), slice(1, 5)), 4.0), ((slice(6, 8), slice(6, 8)), 1.0),
+                          ((slice(2, 4), slice(2, 4)), 1.0)):
+        pred = {k: v.clone() for k, v in target.items()}
+        pred["quality"][(0, 0, *where)] += 0.5
+        _, plain = map_loss(pred, target)
+        _, weighted = map_loss(pred, target, negative_weight=3.0)
+        assert weighted["quality"] == pytest.approx(factor * plain["quality"], rel=1e-6) and plain["quality"] > 0
+    with pytest.raises(ValueError, match="object-mask"):
+        map_loss(pred, {k: v for k, v in target.items() if k != "object"}, negative_weight=1.0)
+    splits = make_dataset(DatasetConfig(kind="jacquard", root=str(tiny_jacquard), split="image"))
+    ds = GraspMapDataset(splits.train.base, splits.train.indices, size=64, width_norm=100.0, object_mask=True)
+    _, y, _ = ds[0]
+    view = ds.sample(0)
+    assert torch.equal(y["object"][0] > 0, torch.from_numpy(view.mask)) and view.mask.any()

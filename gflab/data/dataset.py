@@ -135,6 +135,8 @@ class GraspMapDataset(torch.utils.data.Dataset):
         rotate, zoom, crop, flip: augmentation settings (see :func:`gflab.data.augment.sample_params`).
         angle_bins: K > 0 adds the angle-bin target "bins" (K×size×size) for models with an angle-bin head.
         input_norm: the input normalisation (:data:`gflab.grasp.preprocess.INPUT_NORMS`; default ``INPUT_NORM``).
+        object_mask: add the target "object" (1×size×size, 1 on the object mask, all 0 for a sample without one),
+            for the negative weight of :func:`gflab.train.map_loss`.
 
     Items:
         x: float32 tensor 4×size×size (depth, r, g, b) from ``normalize_rgbd`` with ``input_norm``;
@@ -147,7 +149,7 @@ class GraspMapDataset(torch.utils.data.Dataset):
                  size: int = 224, train: bool = False, width_norm: float, seed: int = 0,
                  augment: bool = True, view: ViewMode = "crop", rotate: bool = True,
                  zoom: tuple[float, float] | None = (0.8, 1.2), crop: float = 0.1, flip: bool = True,
-                 angle_bins: int = 0, input_norm: str | None = None) -> None:
+                 angle_bins: int = 0, input_norm: str | None = None, object_mask: bool = False) -> None:
         from gflab.grasp.preprocess import INPUT_NORM, INPUT_NORMS
 
         if width_norm <= 0:
@@ -161,6 +163,7 @@ class GraspMapDataset(torch.utils.data.Dataset):
         self.width_norm = float(width_norm)
         self.angle_bins = int(angle_bins)
         self.input_norm = input_norm or INPUT_NORM
+        self.object_mask = bool(object_mask)
         if self.input_norm not in INPUT_NORMS:
             raise ValueError(f"unknown input normalisation {self.input_norm!r}; known: {sorted(INPUT_NORMS)}")
         self.seed = int(seed)
@@ -204,4 +207,7 @@ class GraspMapDataset(torch.utils.data.Dataset):
         maps = encode_grasps(v.grasps, (self.size, self.size), self.width_norm, angle_bins=self.angle_bins)
         y = {key: torch.from_numpy(np.ascontiguousarray(m if m.ndim == 3 else m[None], dtype=np.float32))
              for key, m in maps.items()}  # every target C×size×size (C = 1, or K angle bins)
+        if self.object_mask:
+            obj = np.zeros((1, self.size, self.size), np.float32) if v.mask is None else v.mask[None].astype(np.float32)
+            y["object"] = torch.from_numpy(np.ascontiguousarray(obj))
         return torch.from_numpy(x), y, int(self.indices[k])
