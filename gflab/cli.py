@@ -253,8 +253,8 @@ def _parse_shard(text: Optional[str]) -> Optional[tuple[int, int]]:
 def train(
     model: str = typer.Option("graspformer_s", "--model", help="Registered model name (see `gflab models`)."),
     dataset: DatasetKind = typer.Option(DatasetKind.synth, "--dataset", help="Dataset format of --root."),
-    root: list[Path] = typer.Option(..., "--root", metavar="<path>", help="Dataset root; repeat to train on several as one (their "
-                                    "splits pooled, ids prefixed by each root's name)."),
+    root: list[Path] = typer.Option(..., "--root", metavar="<path>", help="Dataset root; repeat to train on "
+                                    "several as one (their splits pooled, ids prefixed by each root's name)."),
     out: Path = typer.Option(..., "--out", help="Run folder (checkpoints, metrics.csv)."),
     epochs: int = typer.Option(100, "--epochs", min=1, help="Epochs (paper: 100)."),
     batches_per_epoch: int = typer.Option(200, "--batches-per-epoch", min=1, help="Batches per epoch (paper: 200)."),
@@ -305,8 +305,8 @@ def train(
 def eval_cmd(
     weights: Optional[Path] = typer.Option(None, "--weights", help="Checkpoint (default: shipped GraspFormer)."),
     dataset: DatasetKind = typer.Option(DatasetKind.synth, "--dataset", help="Dataset format of --root."),
-    root: list[Path] = typer.Option(..., "--root", metavar="<path>", help="Dataset root; repeat for several read as one (as "
-                                    "training combined them: give the same roots in the same order)."),
+    root: list[Path] = typer.Option(..., "--root", metavar="<path>", help="Dataset root; repeat for several read "
+                                    "as one (as training combined them: give the same roots in the same order)."),
     split: EvalSplit = typer.Option(EvalSplit.test, "--split", help="test: the held-out split; all: every image."),
     split_kind: Optional[SplitKind] = typer.Option(None, "--split-kind", help="How the test split was held out "
                                                    "(default: the checkpoint's when --root is its training data, "

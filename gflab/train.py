@@ -118,17 +118,18 @@ def map_loss(pred: dict, target: dict, positive_weight: float = 0.0, negative_we
     """
     import torch.nn.functional as F
 
+    def weighted(k: str, extra: float, where):  # mean smooth-L1 of map k, the pixels ``where`` weighing 1 + extra
+        w = 1.0 + float(extra) * where.to(pred[k].dtype)
+        return (F.smooth_l1_loss(pred[k], target[k], reduction="none") * w).mean()
+
     parts = {k: F.smooth_l1_loss(pred[k], target[k]) for k in MAP_KEYS}
     if positive_weight > 0:
-        w = 1.0 + float(positive_weight) * (target["quality"] > 0).to(pred["quality"].dtype)
         for k in ("cos", "sin", "width"):
-            parts[k] = (F.smooth_l1_loss(pred[k], target[k], reduction="none") * w).mean()
+            parts[k] = weighted(k, positive_weight, target["quality"] > 0)
     if negative_weight > 0:
         if "object" not in target:
             raise ValueError("negative_weight needs the object-mask target (dataset object_mask=True)")
-        neg = (target["object"] > 0) & (target["quality"] <= 0)
-        wq = 1.0 + float(negative_weight) * neg.to(pred["quality"].dtype)
-        parts["quality"] = (F.smooth_l1_loss(pred["quality"], target["quality"], reduction="none") * wq).mean()
+        parts["quality"] = weighted("quality", negative_weight, (target["object"] > 0) & (target["quality"] <= 0))
     if BINS_KEY in pred:
         if BINS_KEY not in target:
             raise ValueError("the model predicts angle bins but the targets have none (dataset angle_bins = 0)")

@@ -30,7 +30,8 @@ class ConcatGraspDataset:
     """Base datasets (JacquardDataset, CornellDataset, ...) one after another, their ids prefixed by ``labels``.
 
     Args:
-        parts: the base datasets, in order (item ``i`` of part ``k`` is item ``offset_k + i``).
+        parts: the base datasets (with ``object_ids`` and ``items``), in order (item ``i`` of part ``k`` is item
+            ``offset_k + i``).
         labels: one label per part (see :func:`root_labels`).
 
     Attributes:
@@ -48,8 +49,7 @@ class ConcatGraspDataset:
         for p in self.parts:
             self.offsets.append(self.offsets[-1] + len(p))
         self.object_ids: list[str] = [f"{lab}/{o}" for lab, p in zip(self.labels, self.parts) for o in p.object_ids]
-        self.items = [(f"{lab}/{o}", f"{lab}/{i}") for lab, p in zip(self.labels, self.parts)
-                      for o, i in getattr(p, "items", [(o, str(k)) for k, o in enumerate(p.object_ids)])]
+        self.items = [(f"{lab}/{o}", f"{lab}/{i}") for lab, p in zip(self.labels, self.parts) for o, i in p.items]
 
     def __len__(self) -> int:
         return self.offsets[-1]
@@ -67,11 +67,6 @@ class ConcatGraspDataset:
         s = self.parts[k][j]
         return dataclasses.replace(s, object_id=f"{self.labels[k]}/{s.object_id}",
                                    image_id=f"{self.labels[k]}/{s.image_id}")
-
-    def grasps(self, i: int):
-        """Ground-truth grasps of item ``i`` (when the parts can read them alone)."""
-        k, j = self.locate(i)
-        return self.parts[k].grasps(j)
 
     @property
     def depth_kind(self) -> str | None:

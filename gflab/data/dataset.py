@@ -104,10 +104,10 @@ def eval_view(sample: GraspSample, size: int = 224, view: ViewMode = "crop", nor
     the original image (evaluate there, or in view pixels against the returned grasps). ``norm``: the
     checkpoint's input normalisation (default :data:`gflab.grasp.preprocess.INPUT_NORM`).
     """
-    from gflab.grasp.preprocess import INPUT_NORM, normalize_rgbd
+    from gflab.grasp.preprocess import normalize_rgbd
 
     v, T = view_sample(sample, size, view)
-    return normalize_rgbd(v.rgb, v.depth, norm or INPUT_NORM), v.grasps, T
+    return normalize_rgbd(v.rgb, v.depth, norm), v.grasps, T
 
 
 def _worker_seed() -> int:
@@ -150,7 +150,7 @@ class GraspMapDataset(torch.utils.data.Dataset):
                  augment: bool = True, view: ViewMode = "crop", rotate: bool = True,
                  zoom: tuple[float, float] | None = (0.8, 1.2), crop: float = 0.1, flip: bool = True,
                  angle_bins: int = 0, input_norm: str | None = None, object_mask: bool = False) -> None:
-        from gflab.grasp.preprocess import INPUT_NORM, INPUT_NORMS
+        from gflab.grasp.preprocess import known_input_norm
 
         if width_norm <= 0:
             raise ValueError(f"width_norm must be positive, got {width_norm}")
@@ -162,10 +162,8 @@ class GraspMapDataset(torch.utils.data.Dataset):
         self.train = bool(train)
         self.width_norm = float(width_norm)
         self.angle_bins = int(angle_bins)
-        self.input_norm = input_norm or INPUT_NORM
+        self.input_norm = known_input_norm(input_norm)
         self.object_mask = bool(object_mask)
-        if self.input_norm not in INPUT_NORMS:
-            raise ValueError(f"unknown input normalisation {self.input_norm!r}; known: {sorted(INPUT_NORMS)}")
         self.seed = int(seed)
         self.augment = bool(augment) and self.train
         self.view: ViewMode = view

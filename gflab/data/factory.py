@@ -121,8 +121,8 @@ class DatasetSplits:
     def describe(self) -> str:
         """One line: kind, root and the subset sizes."""
         c = self.config
-        return (f"{c.kind}:{'+'.join(c.roots)} ({len(self.train)} train / {len(self.val)} val / {len(self.test)} test images, "
-                f"{c.split}-wise)")
+        return (f"{c.kind}:{'+'.join(c.roots)} ({len(self.train)} train / {len(self.val)} val / "
+                f"{len(self.test)} test images, {c.split}-wise)")
 
 
 def open_dataset(kind: str, root: str | Path, depth: str = "perfect") -> "GraspDatasetLike":

@@ -187,10 +187,10 @@ def model_input(rgb: np.ndarray, depth: np.ndarray, transform: ImageTransform, n
         rgb: H×W×3 uint8 RGB. depth: H×W metres (0/NaN = invalid). transform: from :meth:`GraspPredictor.crop_for`.
         norm: the checkpoint's input normalisation (default :data:`gflab.grasp.preprocess.INPUT_NORM`).
     """
-    from gflab.grasp.preprocess import INPUT_NORM, prepare_input
+    from gflab.grasp.preprocess import prepare_input
 
     x0, y0, x1, y1 = transform.crop_box
-    return prepare_input(rgb, depth, (x0, y0, x1 - x0, y1 - y0), transform.model_size, norm=norm or INPUT_NORM)
+    return prepare_input(rgb, depth, (x0, y0, x1 - x0, y1 - y0), transform.model_size, norm=norm)
 
 
 def _as_float32(m: Any) -> np.ndarray:
@@ -233,8 +233,8 @@ class GraspPredictor:
         model: a gflab grasp network (B×C×h×w → dict of four B×1×h×w maps, see :mod:`gflab.grasp.registry`).
         config: the checkpoint's config: ``"width_norm"`` (px of the model input, required by decoding),
             ``"size"`` (model input side for the crop policies, default 224), ``"input_norm"`` (one of
-            :data:`gflab.grasp.preprocess.INPUT_NORMS`; absent = ``INPUT_NORM``), ``"in_chans"`` (4 = D,R,G,B; 1 = depth;
-            3 = RGB; default 4).
+            :data:`gflab.grasp.preprocess.INPUT_NORMS`; absent = ``INPUT_NORM``), ``"in_chans"`` (4 = D,R,G,B;
+            1 = depth; 3 = RGB; default 4).
         device: torch device for inference.
         policy: default crop/resize policy (see the module docstring).
         pad: ROI padding, fraction of its larger side on each side.

@@ -40,16 +40,21 @@ DEPTH_REFERENCES = {"mean": INPUT_NORM, "table": INPUT_NORM_TABLE}
 INPUT_NORMS = frozenset(DEPTH_REFERENCES.values())
 
 
+def known_input_norm(norm: str | None) -> str:
+    """``norm`` (None = :data:`INPUT_NORM`) when this gflab knows it; ValueError naming the known ones otherwise."""
+    norm = norm or INPUT_NORM
+    if norm not in INPUT_NORMS:
+        raise ValueError(f"input normalisation {norm!r} is not one this gflab knows ({sorted(INPUT_NORMS)}); "
+                         "retrain or use a matching gflab version")
+    return norm
+
+
 def input_norm_of(config: dict | None) -> str:
     """The input normalisation of a checkpoint config (``"input_norm"``; absent = :data:`INPUT_NORM`).
 
     Raises ValueError for an identifier this gflab does not know (a checkpoint from another version).
     """
-    norm = (config or {}).get("input_norm") or INPUT_NORM
-    if norm not in INPUT_NORMS:
-        raise ValueError(f"model was trained with input normalisation {norm!r}, but this gflab knows only "
-                         f"{sorted(INPUT_NORMS)}; retrain or use a matching gflab version")
-    return norm
+    return known_input_norm((config or {}).get("input_norm"))
 
 
 def inpaint_depth(depth: np.ndarray) -> np.ndarray:
@@ -142,14 +147,15 @@ def support_plane_depth(depth: np.ndarray, **fit_kwargs) -> np.ndarray | None:
     return (1.0 / np.maximum(inv, 0.01)).astype(np.float32)
 
 
-def normalize_rgbd(rgb: np.ndarray, depth: np.ndarray, norm: str = INPUT_NORM) -> np.ndarray:
+def normalize_rgbd(rgb: np.ndarray, depth: np.ndarray, norm: str | None = INPUT_NORM) -> np.ndarray:
     """The network input for one image.
 
     Args:
         rgb: H×W×3 uint8 RGB.
         depth: H×W float32 metres (0 or NaN = invalid; inpainted here).
         norm: :data:`INPUT_NORM` (depth minus its mean) or :data:`INPUT_NORM_TABLE` (depth minus the supporting
-            plane's depth, fitted on the valid pixels before inpainting; the mean when no plane is found).
+            plane's depth, fitted on the valid pixels before inpainting; the mean when no plane is found);
+            None = :data:`INPUT_NORM`.
 
     Returns:
         4×H×W float32: (depth − reference, clipped to ±1), (rgb/255 − mean) for r, g, b.
@@ -159,8 +165,7 @@ def normalize_rgbd(rgb: np.ndarray, depth: np.ndarray, norm: str = INPUT_NORM) -
         raise ValueError(f"rgb must be H×W×3, got shape {rgb.shape}")
     if depth.shape != rgb.shape[:2]:
         raise ValueError(f"depth shape {depth.shape} differs from rgb shape {rgb.shape[:2]}")
-    if norm not in INPUT_NORMS:
-        raise ValueError(f"unknown input normalisation {norm!r}; known: {sorted(INPUT_NORMS)}")
+    norm = known_input_norm(norm)
     d = inpaint_depth(depth)
     ref = support_plane_depth(depth) if norm == INPUT_NORM_TABLE else None
     d = np.clip(d - (d.mean() if ref is None else ref), -1.0, 1.0)
@@ -231,6 +236,7 @@ def crop_resize_rgbd(rgb: np.ndarray, depth: np.ndarray, box: Box, out_shape: tu
 
 
 def prepare_input(rgb: np.ndarray, depth: np.ndarray, box: Box, out_shape: tuple[int, int],
-                  norm: str = INPUT_NORM) -> np.ndarray:
-    """The 4×H'×W' float32 network input of a crop: :func:`crop_resize_rgbd` then :func:`normalize_rgbd` (``norm``)."""
+                  norm: str | None = INPUT_NORM) -> np.ndarray:
+    """The 4×H'×W' float32 network input of a crop: :func:`crop_resize_rgbd`, then :func:`normalize_rgbd` by
+    ``norm``."""
     return normalize_rgbd(*crop_resize_rgbd(rgb, depth, box, out_shape), norm=norm)

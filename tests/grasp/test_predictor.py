@@ -302,7 +302,8 @@ def test_predictor_prepares_inputs_by_the_checkpoints_depth_reference() -> None:
     for b, tf in enumerate(tfs):
         x0, y0, x1, y1 = tf.crop_box
         view, _ = crop_resize_sample(sample, (x0, y0, x1 - x0, y1 - y0), tf.model_size)
-        np.testing.assert_array_equal(model.inputs[-1][b].numpy(), normalize_rgbd(view.rgb, view.depth, INPUT_NORM_TABLE))
+        want = normalize_rgbd(view.rgb, view.depth, INPUT_NORM_TABLE)
+        np.testing.assert_array_equal(model.inputs[-1][b].numpy(), want)
 
 class BinsPeakModel(PeakModel):
     """A :class:`PeakModel` whose cos/sin say one angle and whose angle bins (K = 12) say another."""
