@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.gflab-installed
 
-.PHONY: install test demo bench clean-venv
+.PHONY: install test test-fast notebook demo bench clean-venv
 
 install: $(STAMP)
 
@@ -15,6 +15,14 @@ $(STAMP): pyproject.toml scripts/install_system.sh scripts/install_python.sh
 
 test: install
 	OMP_NUM_THREADS=2 $(BIN)/python -m pytest tests
+
+# the tests not marked slow or browser (a few minutes on 2 cores)
+test-fast: install
+	OMP_NUM_THREADS=2 $(BIN)/python -m pytest tests -m "not slow and not browser"
+
+# the inspection notebook in JupyterLab on this machine only (--allow-root: containers run as root)
+notebook: install
+	$(BIN)/jupyter lab --ip 127.0.0.1 --no-browser --allow-root notebooks/inspect_scene.ipynb
 
 demo: install
 	$(BIN)/gflab grasp samples/scene01

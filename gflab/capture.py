@@ -6,8 +6,10 @@ A capture folder holds (see ``docs/DESIGN.md``):
 ``color.png``      8-bit RGB, H×W (stored as any 8-bit PNG OpenCV reads; BGR on disk is converted to RGB,
                    an alpha channel is dropped)
 ``depth.png``      16-bit single-channel depth aligned to colour; ``depth / depth_scale`` = metres; 0 = invalid
-``camera.json``    ``{"width", "height", "fx", "fy", "cx", "cy", "depth_scale"}``; optional ``"T_base_camera"``
-                   (4×4 nested list, rigid), optional ``"device"`` (free text)
+``camera.json``    ``{"width", "height", "fx", "fy", "cx", "cy", "depth_scale"}`` (numbers, not strings; focal
+                   lengths within :data:`FOCAL_RANGE` × the image width, the principal point inside the image);
+                   optional ``"T_base_camera"`` (4×4 nested list of numbers, rigid within :data:`RIGID_TOL`; its
+                   rotation is projected onto SO(3), see :func:`check_rigid`), optional ``"device"`` (free text)
 ``scene.json``     optional ground truth of synthetic scenes (free-form JSON object)
 =================  ======================================================================================
 
@@ -28,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from gflab.errors import CaptureError
+from gflab.errors import CaptureError, GflabError
 from gflab.types import CameraIntrinsics, Capture
 
 COLOR_FILE = "color.png"
@@ -39,9 +41,19 @@ SCENE_FILE = "scene.json"
 RIGID_TOL = 1e-4
 """Tolerance on ``RᵀR = I``, ``det R = 1`` and the last row ``[0, 0, 0, 1]`` of ``T_base_camera``."""
 
+EXACT_TOL = 1e-12
+"""A rotation block orthonormal within this is taken as it is (no projection, so its bits are kept)."""
+
+NOTE_TOL = 1e-6
+"""A rotation correction (largest entry change) above this is reported (:func:`capture_notes`)."""
+
+FOCAL_RANGE = (0.05, 20.0)
+"""Plausible focal lengths ``fx``, ``fy`` in pixels, as multiples of the image width (a 170° fisheye is about 0.15,
+a 1° telephoto about 57 — gflab's depth cameras lie near 0.9–1.4)."""
+
 __all__ = [
     "load_capture", "save_capture", "validate", "validate_capture", "read_camera_json", "check_rigid",
-    "COLOR_FILE", "DEPTH_FILE", "CAMERA_FILE", "SCENE_FILE",
+    "orthonormalize", "capture_notes", "COLOR_FILE", "DEPTH_FILE", "CAMERA_FILE", "SCENE_FILE",
 ]
 
 
@@ -86,28 +98,94 @@ def _num(cam: dict, key: str, path: Path) -> float:
     return float(v)
 
 
-def check_rigid(T: Any, where: str = "T_base_camera") -> np.ndarray:
-    """Return ``T`` as a 4×4 float64 array, or raise :class:`CaptureError` if it is not a rigid transform.
+def _numbers(x: Any) -> bool:
+    """Nested lists of numbers only (no strings, booleans or None)."""
+    if isinstance(x, (list, tuple)):
+        return all(_numbers(y) for y in x)
+    if isinstance(x, np.ndarray):
+        return x.dtype.kind in "fiu"
+    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
 
-    Rigid means: shape 4×4, finite, last row ``[0, 0, 0, 1]``, rotation block orthonormal with det +1
-    (all within :data:`RIGID_TOL`). ``where`` names the source in the message.
+
+def orthonormalize(T: np.ndarray) -> tuple[np.ndarray, float]:
+    """Project the rotation block of a 4×4 transform onto SO(3) (the nearest rotation in the Frobenius norm, by an
+    SVD: ``R' = U diag(1, 1, det(U Vᵀ)) Vᵀ``) and set the last row to ``[0, 0, 0, 1]``.
+
+    Returns (the corrected 4×4 float64 transform, the largest absolute change of an entry).
     """
+    A = np.asarray(T, dtype=np.float64).copy()
+    U, _, Vt = np.linalg.svd(A[:3, :3])
+    D = np.diag([1.0, 1.0, float(np.sign(np.linalg.det(U @ Vt))) or 1.0])
+    R = U @ D @ Vt
+    B = A.copy()
+    B[:3, :3] = R
+    B[3] = (0.0, 0.0, 0.0, 1.0)
+    return B, float(np.abs(B - A).max())
+
+
+def check_rigid(T: Any, where: str = "T_base_camera", name: str = "T_base_camera",
+                error: type[GflabError] = CaptureError) -> np.ndarray:
+    """Return ``T`` as a 4×4 float64 rigid transform, or raise :class:`CaptureError` if it is not one.
+
+    Rigid means: a 4×4 list of numbers (strings are refused), finite, last row ``[0, 0, 0, 1]``, rotation block
+    orthonormal with det +1 (all within :data:`RIGID_TOL`). The accepted matrix is then made exactly rigid unless it
+    already is within :data:`EXACT_TOL` (:func:`orthonormalize`: a calibration written with 4 decimals passes the check but is not orthonormal enough for
+    IK, which needs 1e-5); :func:`capture_notes` reports a correction above :data:`NOTE_TOL`. ``where`` names the
+    source in the message, ``name`` the matrix; ``error`` is the exception raised (e.g. a calibration error).
+    """
+    if not _numbers(T):
+        raise error(f"{where}: {name} must be a 4×4 list of numbers (not strings), got {_short(T)}")
     try:
         A = np.asarray(T, dtype=np.float64)
     except (TypeError, ValueError):
-        raise CaptureError(f"{where}: T_base_camera must be a 4×4 list of numbers") from None
+        raise error(f"{where}: {name} must be a 4×4 list of numbers") from None
     if A.shape != (4, 4):
-        raise CaptureError(f"{where}: T_base_camera must be 4×4, got shape {A.shape}")
+        raise error(f"{where}: {name} must be 4×4, got shape {A.shape}")
     if not np.all(np.isfinite(A)):
-        raise CaptureError(f"{where}: T_base_camera has non-finite entries")
+        raise error(f"{where}: {name} has non-finite entries")
     if np.abs(A[3] - np.array([0.0, 0.0, 0.0, 1.0])).max() > RIGID_TOL:
-        raise CaptureError(f"{where}: T_base_camera's last row must be [0, 0, 0, 1], got {A[3].tolist()}")
+        raise error(f"{where}: {name}'s last row must be [0, 0, 0, 1], got {A[3].tolist()}")
     R = A[:3, :3]
     err = float(np.abs(R.T @ R - np.eye(3)).max())
     if err > RIGID_TOL or abs(float(np.linalg.det(R)) - 1.0) > RIGID_TOL:
-        raise CaptureError(f"{where}: T_base_camera is not a rigid transform (rotation block not orthonormal "
+        raise error(f"{where}: {name} is not a rigid transform (rotation block not orthonormal "
                            f"with det +1; |RᵀR − I| = {err:.2e}, det = {np.linalg.det(R):.4f})")
-    return A
+    if err <= EXACT_TOL and abs(float(np.linalg.det(R)) - 1.0) <= EXACT_TOL and np.array_equal(A[3], [0, 0, 0, 1]):
+        return A  # already rigid to rounding: kept bit for bit (reproducible capture folders and replays)
+    return orthonormalize(A)[0]
+
+
+def _short(x: Any, n: int = 60) -> str:
+    r = repr(x)
+    return r if len(r) <= n else r[: n - 3] + "..."
+
+
+def capture_notes(capture: Capture) -> list[str]:
+    """Corrections made when the capture was loaded, for the run's summary and ``grasp.json`` (empty when none):
+    today the projection of ``T_base_camera``'s rotation onto SO(3) when it changed an entry by more than
+    :data:`NOTE_TOL` (read again from the folder's ``camera.json``)."""
+    if capture.T_base_camera is None or not capture.path:
+        return []
+    f = Path(capture.path) / CAMERA_FILE
+    try:
+        raw = json.loads(f.read_text(encoding="utf-8")).get("T_base_camera")
+        A = np.asarray(raw, dtype=np.float64)
+    except (OSError, ValueError, TypeError, AttributeError):
+        return []
+    if A.shape != (4, 4):
+        return []
+    change = float(np.abs(np.asarray(capture.T_base_camera, float) - A).max())
+    if change <= NOTE_TOL:
+        return []
+    return [f"{f}: T_base_camera's rotation was made orthonormal (projected onto SO(3); largest entry change "
+            f"{change:.1e})"]
+
+
+def _check_focal(f: float, width: int, what: str) -> None:
+    lo, hi = FOCAL_RANGE
+    if not (lo * width <= f <= hi * width):
+        raise CaptureError(f"{what} = {f:g} px is implausible for a {width} px wide image (expected "
+                           f"{lo * width:g} to {hi * width:g} px, i.e. {lo:g} to {hi:g} × the width)")
 
 
 def read_camera_json(path: str | os.PathLike) -> dict[str, Any]:
@@ -135,6 +213,7 @@ def read_camera_json(path: str | os.PathLike) -> dict[str, Any]:
     for k in ("fx", "fy"):
         if out[k] <= 0:
             raise CaptureError(f"{path}: focal length {k!r} must be positive, got {cam[k]!r}")
+        _check_focal(out[k], out["width"], f"{path}: focal length {k!r}")
     if not (0.0 <= out["cx"] <= out["width"]):
         raise CaptureError(f"{path}: principal point cx={out['cx']} lies outside the image width {out['width']}")
     if not (0.0 <= out["cy"] <= out["height"]):
@@ -143,7 +222,25 @@ def read_camera_json(path: str | os.PathLike) -> dict[str, Any]:
     out["T_base_camera"] = None if T is None else check_rigid(T, str(path))
     dev = cam.get("device")
     out["device"] = None if dev is None else str(dev)
+    serial = cam.get("serial")
+    out["serial"] = None if serial is None else str(serial)
+    out["distortion"] = _distortion(cam.get("distortion"), path)
     return out
+
+
+def _distortion(d: Any, path: Path) -> tuple[str, np.ndarray] | None:
+    """The optional ``distortion`` entry, ``{"model": NAME, "coeffs": [5 numbers]}``, checked: (model, coeffs), or
+    None when absent or all coefficients are zero (nothing to undo)."""
+    if d is None:
+        return None
+    from gflab.distortion import check_distortion
+
+    if not isinstance(d, dict) or set(d) - {"model", "coeffs"} or "model" not in d or "coeffs" not in d:
+        raise CaptureError(f"{path}: 'distortion' must be {{\"model\": NAME, \"coeffs\": [5 numbers]}}, got {d!r}")
+    if not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in (d["coeffs"] or [])):
+        raise CaptureError(f"{path}: distortion coefficients must be numbers, got {d['coeffs']!r}")
+    model, coeffs = check_distortion(d["model"], d["coeffs"], where=str(path))
+    return None if model == "none" or not np.any(coeffs) else (model, coeffs)
 
 
 def load_capture(path: str | os.PathLike) -> Capture:
@@ -200,6 +297,11 @@ def load_capture(path: str | os.PathLike) -> Capture:
                            f"images ({W}×{H})")
     if not np.any(raw_d > 0):
         raise CaptureError(f"{dpath}: depth has no valid pixel (all zero)")
+    intr = CameraIntrinsics(W, H, cam["fx"], cam["fy"], cam["cx"], cam["cy"])
+    if cam["distortion"] is not None:  # undone here: colour bilinear, depth nearest, the same pinhole intrinsics
+        from gflab.distortion import undistort_capture_arrays
+
+        color, raw_d = undistort_capture_arrays(color, raw_d, intr, *cam["distortion"], where=str(root / CAMERA_FILE))
     depth = (raw_d.astype(np.float32) / np.float32(cam["depth_scale"])).astype(np.float32)
 
     scene = None
@@ -208,7 +310,6 @@ def load_capture(path: str | os.PathLike) -> Capture:
         if not isinstance(scene, dict):
             raise CaptureError(f"{root / SCENE_FILE}: must hold a JSON object, got {type(scene).__name__}")
 
-    intr = CameraIntrinsics(W, H, cam["fx"], cam["fy"], cam["cx"], cam["cy"])
     return Capture(color=np.ascontiguousarray(color), depth=depth, intrinsics=intr,
                    T_base_camera=cam["T_base_camera"], scene=scene, path=str(root),
                    depth_scale=cam["depth_scale"], device=cam["device"])
@@ -237,6 +338,8 @@ def validate_capture(capture: Capture) -> None:
         raise CaptureError(f"{where}: intrinsics width×height {K.width}×{K.height} disagrees with the images {W}×{H}")
     if not (K.fx > 0 and K.fy > 0):
         raise CaptureError(f"{where}: focal lengths must be positive (fx={K.fx}, fy={K.fy})")
+    _check_focal(K.fx, W, f"{where}: focal length fx")
+    _check_focal(K.fy, W, f"{where}: focal length fy")
     if not (0 <= K.cx <= W and 0 <= K.cy <= H):
         raise CaptureError(f"{where}: principal point ({K.cx}, {K.cy}) lies outside the {W}×{H} image")
     if not (math.isfinite(capture.depth_scale) and capture.depth_scale > 0):

@@ -1,6 +1,7 @@
 """User-facing errors. Raise these (with the file and the problem in the message) for anything a user can fix.
 
-The command line exits with status 1 on any of them (2 is left to command-line usage errors, 130 to Ctrl-C).
+The command line exits with status 1 on any of them (2 is left to command-line usage errors, 130 to Ctrl-C, 143 and
+129 to SIGTERM and SIGHUP). An output problem is raised before any compute (:mod:`gflab.fileio`).
 """
 
 from __future__ import annotations

@@ -9,25 +9,28 @@ image-wise over the chosen split, plus per object folder.
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Sequence
+from dataclasses import replace
+from typing import Any, Sequence
 
 import numpy as np
 
+from gflab.stats import wilson_interval
+from gflab.report import machine_info, provenance, utc_now, write_report
+from gflab.data.factory import DatasetConfig, make_dataset, synth_roots
 from gflab.errors import GflabError
-
-if TYPE_CHECKING:  # pragma: no cover
-    from gflab.data.factory import DatasetConfig
+from gflab.grasp.maps import decode_maps
+from gflab.grasp.metric import grasp_matches
+from gflab.grasp.predictor import outputs_to_maps
+from gflab.weights import default_weights
 
 
 def predict_top1(model, config: dict[str, Any], x) -> "list":
     """Decode the top-1 grasp of a batch of model inputs (B×4×S×S tensor); returns one Grasp2D per image."""
     import torch
-
-    from gflab.grasp.maps import BINS_KEY, decode_maps
-    from gflab.grasp.predictor import outputs_to_maps
 
     with torch.inference_mode():
         out = model(x)
@@ -35,7 +38,7 @@ def predict_top1(model, config: dict[str, Any], x) -> "list":
     for b in range(x.shape[0]):
         m = outputs_to_maps({k: v[b:b + 1] for k, v in out.items()})
         g = decode_maps(m["quality"], m["cos"], m["sin"], m["width"], width_norm=float(config["width_norm"]),
-                        top_k=1, threshold=0.0, bins=m.get(BINS_KEY))
+                        top_k=1, threshold=0.0)
         res.append((g[0], m))
     return res
 
@@ -83,13 +86,10 @@ def evaluate_model(model, config: dict[str, Any], base, indices: list[int],
     import torch
 
     from gflab.data.dataset import eval_view
-    from gflab.grasp.metric import grasp_matches
-    from gflab.grasp.preprocess import input_norm_of
 
     was_training = model.training
     model.eval()
     size = int(config.get("size", 224))
-    norm = input_norm_of(config)
     device = next(model.parameters(), torch.empty(0)).device  # parameter-free baselines run on the CPU
     per_obj: dict[str, list[int]] = {}
     items = []
@@ -102,7 +102,7 @@ def evaluate_model(model, config: dict[str, Any], base, indices: list[int],
         if not sample.grasps:  # nothing to match against: not counted (reported as "skipped")
             skipped += 1
             continue
-        x, _, tf = eval_view(sample, size, norm=norm)
+        x, _, tf = eval_view(sample, size)
         (g_model, maps), = predict_top1(model, config, torch.as_tensor(x)[None].to(device))
         g = tf.to_original(g_model)
         ok = bool(grasp_matches(g, sample.grasps, mode=mode))
@@ -157,23 +157,21 @@ def split_config(config: dict[str, Any], dataset: str, root: Path | Sequence[Pat
         GflabError: a split option contradicts the checkpoint's training split, or the roots overlap the training
             roots without being them.
     """
-    from gflab.data.factory import DatasetConfig
-
     roots = [Path(root)] if isinstance(root, (str, Path)) else [Path(r) for r in root]
     if not roots:
         raise GflabError("give at least one dataset root")
     extra = tuple(str(r) for r in roots[1:])
-    trained = config.get("dataset") or {}
-    trained_roots = [trained["root"], *trained.get("extra_roots", [])] if trained.get("root") else []
+    record = config.get("dataset") or {}
+    trained = DatasetConfig.from_record(record) if record.get("kind") and record.get("root") else None
+    trained_roots = list(trained.roots) if trained is not None else []
 
     def resolved(paths: Sequence[str | Path]) -> list[Path]:
         return [Path(p).expanduser().resolve() for p in paths]
 
-    same = trained.get("kind") == dataset and bool(trained_roots) and resolved(trained_roots) == resolved(roots)
-    overlap = trained.get("kind") == dataset and set(resolved(trained_roots)) & set(resolved(roots))
+    by_kind = trained is not None and trained.kind == dataset
+    same = by_kind and resolved(trained_roots) == resolved(roots)
+    overlap = by_kind and set(resolved(trained_roots)) & set(resolved(roots))
     if not same and overlap and split == "test":
-        from gflab.data.factory import synth_roots
-
         synth_objects = (dataset == "synth" and (split_kind or "object") == "object"
                          and all(synth_roots(r) is not None for r in roots))
         if not synth_objects:
@@ -183,16 +181,12 @@ def split_config(config: dict[str, Any], dataset: str, root: Path | Sequence[Pat
     if not same:
         return DatasetConfig(kind=dataset, root=str(roots[0]), depth=depth, split=split_kind or "object",
                              seed=0 if seed is None else int(seed), extra_roots=extra)
-    root = roots[0]
-    t_split, t_seed = trained.get("split", "object"), int(trained.get("seed", 0))
-    for name, given, want in (("--split-kind", split_kind, t_split), ("--seed", seed, t_seed)):
+    for name, given, want in (("--split-kind", split_kind, trained.split), ("--seed", seed, int(trained.seed))):
         if given is not None and given != want:
-            raise GflabError(f"{root}: the checkpoint was trained on this dataset with {name} {want}; evaluating "
+            raise GflabError(f"{roots[0]}: the checkpoint was trained on this dataset with {name} {want}; evaluating "
                              f"with {given} would test on images it trained on (leave {name} out)")
-    return DatasetConfig(kind=dataset, root=str(root), depth=depth, split=t_split, seed=t_seed,
-                         test_fraction=float(trained.get("test_fraction", 0.1)),
-                         val_fraction=float(trained.get("val_fraction", 0.1)),
-                         max_val_items=int(trained.get("max_val_items", 300)), extra_roots=extra)
+    # the checkpoint's split (kind, seed, fractions) over the roots as given here, read with the depth asked for
+    return replace(trained, root=str(roots[0]), extra_roots=extra, depth=depth, seed=int(trained.seed))
 
 
 def load_evaluated(weights: Path | None, model_name: str | None = None) -> tuple[Any, dict[str, Any], str]:
@@ -207,7 +201,6 @@ def load_evaluated(weights: Path | None, model_name: str | None = None) -> tuple
             raise GflabError("give either --weights (a checkpoint) or --model (a parameter-free baseline), not both")
         return (*load_baseline(model_name), model_name)
     from gflab.grasp.checkpoint import load_checkpoint
-    from gflab.weights import default_weights
 
     wpath = Path(weights) if weights is not None else default_weights()
     model, config = load_checkpoint(wpath)
@@ -228,10 +221,9 @@ def evaluate_cli(weights: Path | None, dataset: str, root: Path | Sequence[Path]
     from rich.console import Console
     from rich.table import Table
 
-    from gflab.data.factory import make_dataset
-
     if split not in ("test", "all"):
         raise GflabError(f"unknown split {split!r}; use test or all")
+    started = time.perf_counter()
     model, config, label = load_evaluated(weights, model_name)
     splits = make_dataset(split_config(config, dataset, root, depth, split_kind, seed, split=split))
     subsets = splits.subsets(split)
@@ -247,14 +239,20 @@ def evaluate_cli(weights: Path | None, dataset: str, root: Path | Sequence[Path]
         tab.add_row(k, f"{100 * v:.1f} %")
     if len(res["per_object"]) <= 40:
         con.print(tab)
-    con.print(f"accuracy {100 * res['accuracy']:.2f} %  ({res['correct']}/{res['n']})  {label}")
+    lo, hi = wilson_interval(res["correct"], res["n"])
+    con.print(f"accuracy {100 * res['accuracy']:.2f} %  ({res['correct']}/{res['n']}; 95 % Wilson "
+              f"{100 * lo:.1f}–{100 * hi:.1f} %)  {label}")
     if json_out is not None:
+        command = (f"gflab eval --dataset {dataset} " + " ".join(f"--root {r}" for r in splits.config.roots)
+                   + f" --split {split} --split-kind {splits.config.split} --seed {splits.config.seed} --depth {depth}")
         payload = {"accuracy": res["accuracy"], "n": res["n"], "correct": res["correct"],
-                   "per_object": res["per_object"], "weights": label, "dataset": dataset,
+                   "wilson95": [lo, hi], "per_object": res["per_object"], "weights": label, "dataset": dataset,
                    "root": "+".join(splits.config.roots),
                    "split": split, "split_kind": splits.config.split, "seed": splits.config.seed,
-                   "skipped_no_ground_truth": res["skipped_no_ground_truth"]}
-        from gflab.fileio import atomic_write_json
-
-        atomic_write_json(json_out, payload)
+                   "skipped_no_ground_truth": res["skipped_no_ground_truth"],
+                   "items": [{"image": it["image"], "object": it["object"], "correct": bool(it["correct"])}
+                             for it in res["items"]],
+                   "command": command, "date": utc_now(), "machine": machine_info(),
+                   "provenance": provenance(label if Path(str(label)).is_file() else None, None, started)}
+        write_report(payload, json_out)
     return res

@@ -6,6 +6,8 @@ SAPIEN uses wxyz quaternions; scipy and Rerun use xyzw. All transforms are 4×4 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -117,3 +119,9 @@ def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = np.array([0.0,
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
     return make_T(np.stack([x, y, z], axis=1), eye)
+
+
+def rotate_about(v: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
+    """Vector ``v`` (3,) rotated about the unit ``axis`` (3,) by ``angle`` rad (Rodrigues' formula), in their frame."""
+    c, s = math.cos(angle), math.sin(angle)
+    return v * c + np.cross(axis, v) * s + axis * float(axis @ v) * (1.0 - c)

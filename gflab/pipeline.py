@@ -23,15 +23,16 @@ from contextlib import contextmanager
 from dataclasses import replace
 from datetime import datetime
 from pathlib import Path
-from typing import TYPE_CHECKING, Iterator
+from typing import TYPE_CHECKING, Iterator, Sequence
 
 from gflab.errors import GflabError, NoFeasiblePlanError, NoGraspError, PlanningError
 from gflab.sim.judge import ReplayConfig
-from gflab.results import DetectResult, GraspRun
+from gflab.results import DetectResult, GraspRun, PlanOutcome
 from gflab.types import GraspPlan, PlanAttempt, ReplayResult
 
 if TYPE_CHECKING:  # pragma: no cover
     from gflab.grasp.protocol import Predictor
+    from gflab.sim.objects import ReplayScene
 
 #: Candidates kept and planned by default.
 DEFAULT_TOP_K = 8
@@ -97,13 +98,19 @@ def load_predictor(weights: str | Path | None = None):
 
 def run_detect(scene_dir: str | Path, *, weights: str | Path | None = None, top_k: int = DEFAULT_TOP_K,
                stages: Stages | None = None, predictor: "Predictor | None" = None,
-               policy: str | None = None) -> DetectResult:
+               policy: str | None = None, analytic: bool = True) -> DetectResult:
     """Capture → cloud → detector → at most ``top_k`` lifted, collision-ranked 6-DoF candidates (best first).
+
+    ``analytic``: also the analytic candidates through each object's centre of mass
+    (:func:`gflab.lift.analytic.axis_grasps`); off, only the detector's grasps are refined (to measure a detector
+    alone).
 
     With a virtual mounting the detection is based on a robot placed for the first candidate.
     """
     from gflab.capture import load_capture
-    from gflab.grasp.refine import refine_candidates
+    from gflab.lift.analytic import axis_grasps
+    from gflab.lift.robustness import cluster_com_feet
+    from gflab.lift.refine import refine_candidates
     from gflab.pointcloud import build_scene_cloud
     from gflab.robot.mounting import place_virtual_robot
 
@@ -122,7 +129,10 @@ def run_detect(scene_dir: str | Path, *, weights: str | Path | None = None, top_
         predictor.set_capture(cap, cloud, policy=policy)
         pred = predictor.predict(top_k=DECODE_FACTOR * top_k, threshold=QUALITY_THRESHOLD)
     with st.stage("lift", "image grasps → refined 6-DoF candidates, gripper collision check"):
-        ranked, rejected = refine_candidates(pred.grasps, cap, cloud)
+        quality = pred.maps_original(("quality",))["quality"] if "quality" in (pred.maps or {}) else None
+        coms = cluster_com_feet(cloud)  # once per capture: the analytic candidates and the refinement share them
+        extra = axis_grasps(cap, cloud, quality, coms=coms) if analytic else []
+        ranked, rejected = refine_candidates(pred.grasps, cap, cloud, analytic=extra, coms=coms)
         ranked = ranked[:top_k]
         det = DetectResult(cap, cloud, pred, tuple(p for p, _ in ranked), tuple(f for _, f in ranked),
                            cap.T_base_camera, "capture" if cap.T_base_camera is not None else "none", weights_used,
@@ -185,13 +195,51 @@ def replay(det: DetectResult, plan: GraspPlan, *, config: ReplayConfig = ReplayC
     return replay_trials(det, plan, 1, seed, config=config, render=render)[0]
 
 
+def plan_selected(det: DetectResult, selected: int | None, candidates: Sequence[int] | None = None) -> PlanOutcome:
+    """Plan the selected candidate with :func:`plan_candidates`, falling back to the other
+    ``candidates`` (``det.poses`` indices, default all, in rank order) when it is infeasible.
+
+    Returns a :class:`PlanOutcome` whose ranks refer to ``det.poses`` (1-based); ``plan`` is None with no
+    attempts when ``selected`` is None.
+    """
+    if selected is None or not det.poses:
+        return PlanOutcome(None, None)
+    rest = [i for i in (range(len(det.poses)) if candidates is None else candidates) if i != selected]
+    order = [int(selected)] + [int(i) for i in rest]
+    t0 = time.perf_counter()
+    plan, rank, attempts, used = plan_candidates(det.reordered(order))
+    dt = time.perf_counter() - t0
+    attempts = tuple(replace(a, rank=order[a.rank - 1] + 1) for a in attempts)
+    det_used = det if used.T_base_camera is det.T_base_camera else det.rebased(used.T_base_camera)
+    return PlanOutcome(plan, None if rank is None else order[rank - 1] + 1, attempts, tuple(order), dt, det_used)
+
+def _replay_scene(det: DetectResult) -> "ReplayScene":
+    """The objects a replay of ``det`` simulates (:func:`gflab.sim.objects.objects_for_replay`)."""
+    from gflab.sim.objects import objects_for_replay
+
+    return objects_for_replay(det.geometry(), det.capture.path, calibrated=det.mounting == "capture")
+
+
+def replay_once(det: DetectResult, plan: GraspPlan, config: ReplayConfig = ReplayConfig()) -> ReplayResult | None:
+    """The deterministic replay of ``plan`` in the scene of ``det`` (synthetic ground truth or the rebuilt
+    objects); None when the scene has no object. ``extra`` also says where the objects came from
+    (``"object_source"``: ``"scene.json"`` or ``"clusters"``) and how long the replay took (``"replay_wall_s"``)."""
+    from gflab.sim.replay import replay_plan
+
+    scene = _replay_scene(det)
+    if not scene.objects:
+        return None
+    t0 = time.perf_counter()
+    rep = replay_plan(plan, scene.objects, config=config, table_z=scene.table_z)
+    return replace(rep, extra={**rep.extra, "object_source": scene.source, "replay_wall_s": time.perf_counter() - t0})
+
+
 def replay_trials(det: DetectResult, plan: GraspPlan, n: int, seed: int = 0, *,
                   config: ReplayConfig = ReplayConfig(), render: bool = False) -> list[ReplayResult]:
     """The deterministic replay and ``n - 1`` perturbed ones (:mod:`gflab.sim.trials`; ``seed`` picks them)."""
-    from gflab.sim.objects import objects_for_replay
     from gflab.sim.trials import perturbed_trials
 
-    scene = objects_for_replay(det.geometry(), det.capture.path, calibrated=det.mounting == "capture")
+    scene = _replay_scene(det)
     if not scene.objects:
         raise NoGraspError(f"{det.capture.path}: no object in the scene to replay the grasp with")
     return perturbed_trials(plan, scene.objects, n, seed, config=config, render=render, table_z=scene.table_z)
@@ -201,91 +249,165 @@ def run_grasp(scene_dir: str | Path, *, out: str | Path | None = None, weights: 
               top_k: int = DEFAULT_TOP_K, sim: bool = True, verbose: bool = True,
               predictor: "Predictor | None" = None, render: bool = True,
               replay_config: ReplayConfig = ReplayConfig(), trials: int = 1, seed: int = 0,
-              stills: bool = False) -> GraspRun:
+              stills: bool = False, overwrite: bool = False, verify: int = 0, verify_trials: int = 3,
+              analytic: bool = True) -> GraspRun:
     """The whole chain; writes the run folder ``out`` (default ``runs/<scene>-<timestamp>``, see :mod:`gflab.runs`).
 
     ``trials`` > 1 replays the chosen grasp that many times, perturbed from the second on (``seed`` picks the
     perturbations, :mod:`gflab.sim.trials`); the recorded replay is the first, the success rate is in ``grasp.json``.
     ``stills``: also PNG pictures of the 3-D view at the pre-grasp, closed and lifted moments (:mod:`gflab.stills`).
+    ``verify`` > 0 replays the best ``verify`` candidates that plan, ``verify_trials`` perturbed trials each, in the
+    scene rebuilt from the capture, and executes the one with the most successes (:mod:`gflab.verify`); the run's
+    ``verification`` says what was tried. ``analytic``: as :func:`run_detect`.
+
+    Before any compute the output folder is checked and locked (:func:`gflab.fileio.claim_output_dir`: a non-empty
+    folder only with ``overwrite``, never a capture folder) and the weights are loaded; the run is written into a
+    temporary sibling folder (stills included) that replaces ``out`` as a whole at the end.
 
     Raises:
+        GflabError: an unusable ``out`` (a file, under a file, a dangling link, read-only, non-empty without
+            ``overwrite``, a capture folder, or being written by another run), or bad weights.
         NoGraspError: no candidate lifted to a 6-DoF pose.
         NoFeasiblePlanError: every candidate failed planning (its ``attempts`` say why).
     """
-    from gflab.runs import write_run
+    from gflab.fileio import atomic_dir, claim_output_dir
+    from gflab.runs import write_run_files
 
     st = Stages(verbose=verbose)
     scene_dir = Path(scene_dir)
-    det = run_detect(scene_dir, weights=weights, top_k=top_k, stages=st, predictor=predictor)
-    if not det.poses:
-        if not det.cloud.clusters:
-            raise NoGraspError(f"{scene_dir}: no object to grasp: no object stands on the detected table")
-        reasons = sorted({r.reason.split(":")[0] for r in det.rejected})
-        raise NoGraspError(f"{scene_dir}: no feasible grasp: none of the {len(det.rejected)} detected grasps is on an "
-                           f"object that fits the gripper ({'; '.join(reasons[:4]) or 'no detection'})")
-    with st.stage("plan", "robot: pre-grasp, approach, close, lift (Pinocchio IK, TOPP-RA)"):
-        plan, rank, attempts, det = plan_candidates(det, replay_config)
-    if plan is None:
-        if all(a.reason == "gripper collides" for a in attempts):
-            raise NoFeasiblePlanError(f"{scene_dir}: no feasible grasp: the gripper collides with the scene at every "
-                                      f"one of the {len(attempts)} candidates", attempts)
-        why = "; ".join(f"#{a.rank}: {a.reason}" for a in attempts)
-        raise NoFeasiblePlanError(f"{scene_dir}: no feasible grasp: every candidate failed planning ({why})", attempts)
-    result, outcomes = None, ()
-    if sim:
-        what = "SAPIEN physics replay of the plan" + (f" ({trials} trials, perturbed)" if trials > 1 else "")
-        with st.stage("replay", what):
-            results = replay_trials(det, plan, trials, seed, config=replay_config, render=render)
-        result, outcomes = results[0], tuple(bool(r.success) for r in results)
     out_dir = Path(out) if out is not None else Path("runs") / f"{scene_dir.name}-{datetime.now():%Y%m%d-%H%M%S}"
-    run = GraspRun(det, plan, rank, result, attempts, st.timings, trial_successes=outcomes, trial_seed=seed)
-    with st.stage("record", f"writing {out_dir}"):
-        write_run(run, out_dir)
-    if stills:
-        from gflab.stills import write_stills
+    with claim_output_dir(out_dir, overwrite=overwrite):
+        weights_used = None
+        if predictor is None:  # the weights are checked before the point cloud is built
+            weights_used = str(resolve_weights(weights))
+            predictor = load_predictor(weights_used)
+        det = run_detect(scene_dir, weights=weights, top_k=top_k, stages=st, predictor=predictor, analytic=analytic)
+        if weights_used is not None:
+            det = replace(det, weights=weights_used)
+        if verbose:
+            from gflab.capture import capture_notes
 
-        with st.stage("stills", "pictures of the 3-D view (Rerun's headless viewer)"):
-            write_stills(out_dir / "run.rrd", out_dir, plan.trajectory.phases)
+            for note in capture_notes(det.capture):  # also in grasp.json's "notes"
+                st.console.print(f"[yellow]note[/] {note}")
+        if not det.poses:
+            if not det.cloud.clusters:
+                raise NoGraspError(f"{scene_dir}: no object to grasp: no object stands on the detected table")
+            reasons = sorted({r.reason.split(":")[0] for r in det.rejected})
+            raise NoGraspError(f"{scene_dir}: no feasible grasp: none of the {len(det.rejected)} detected grasps is "
+                               f"on an object that fits the gripper ({'; '.join(reasons[:4]) or 'no detection'})")
+        verification = None
+        if verify > 0:
+            from gflab.verify import verify_candidates
+
+            with st.stage("verify", f"the best {verify} candidates, {verify_trials} perturbed replays each, in the "
+                                    f"scene rebuilt from the capture"):
+                verification = verify_candidates(det, verify, verify_trials, seed, replay_config)
+            plan, rank, attempts, det = (verification.plan, verification.chosen_rank, verification.attempts,
+                                         verification.det)
+        else:
+            with st.stage("plan", "robot: pre-grasp, approach, close, lift (Pinocchio IK, TOPP-RA)"):
+                plan, rank, attempts, det = plan_candidates(det, replay_config)
+        if plan is None:
+            tried = _objects_tried(det, attempts)
+            if all(a.reason == "gripper collides" for a in attempts):
+                raise NoFeasiblePlanError(f"{scene_dir}: no feasible grasp: the gripper collides with the scene at "
+                                          f"every one of the {len(attempts)} candidates ({tried})", attempts)
+            why = "; ".join(f"#{a.rank}{_on(det, a.rank)}: {a.reason}" for a in attempts)
+            raise NoFeasiblePlanError(f"{scene_dir}: no feasible grasp: every candidate failed planning ({why}; "
+                                      f"{tried})", attempts)
+        result, outcomes = None, ()
+        if sim:
+            what = "SAPIEN physics replay of the plan" + (f" ({trials} trials, perturbed)" if trials > 1 else "")
+            with st.stage("replay", what):
+                results = replay_trials(det, plan, trials, seed, config=replay_config, render=render)
+            result, outcomes = results[0], tuple(bool(r.success) for r in results)
+        run = GraspRun(det, plan, rank, result, attempts, st.timings, trial_successes=outcomes, trial_seed=seed,
+                       verification=verification)
+        with atomic_dir(out_dir, overwrite=overwrite) as tmp:
+            with st.stage("record", f"writing {out_dir}"):
+                write_run_files(run, tmp, shown=out_dir)
+            if stills:
+                from gflab.stills import write_stills
+
+                with st.stage("stills", "pictures of the 3-D view (Rerun's headless viewer)"):
+                    write_stills(tmp / "run.rrd", tmp, plan.trajectory.phases)
     return replace(run, out_dir=str(out_dir))
+
+
+def _on(det: DetectResult, rank: int) -> str:
+    """`` on cluster_<id>`` for the candidate of 1-based ``rank`` (empty when its object is unknown)."""
+    oid = det.poses[rank - 1].object_id if 0 < rank <= len(det.poses) else -1
+    return f" on cluster_{oid}" if oid >= 0 else ""
+
+
+def _objects_tried(det: DetectResult, attempts: Sequence[PlanAttempt]) -> str:
+    """Which objects the failed candidates were on, and which objects had none: for the no-feasible-grasp error."""
+    on = sorted({det.poses[a.rank - 1].object_id for a in attempts if 0 < a.rank <= len(det.poses)} - {-1})
+    without = [c.id for c in det.cloud.clusters if c.id not in on]
+    text = "objects tried: " + (", ".join(f"cluster_{i}" for i in on) or "none known")
+    if without:
+        text += "; objects without a candidate: " + ", ".join(f"cluster_{i}" for i in without)
+    return text
 
 
 def replay_run(run_dir: str | Path, *, config: ReplayConfig = ReplayConfig(), verbose: bool = True,
                stills: bool = False) -> ReplayResult:
     """Replay the plan saved in a run folder with the scene it saved (no weights, no detection); rewrites the
-    run's ``run.rrd`` and the ``sim`` block of its ``grasp.json``."""
+    run's ``run.rrd`` and the ``sim`` block of its ``grasp.json`` (holding the folder's writer lock).
+
+    The objects come from the folder alone: the true objects stored in ``geometry.npz`` (schema 2, synthetic scenes
+    with a calibrated base) or the saved object clusters; only a schema-1 run re-reads ``scene.json`` from its capture
+    folder. The capture's images go into the recording when the capture folder is still there.
+
+    Raises:
+        GflabError: a missing or malformed run file (every field is checked, :func:`gflab.runs.load_run`), a plan
+            outside the robot's joint limits, or another process writing the folder.
+    """
     from gflab.capture import load_capture
     from gflab.console import replay_line
     from gflab.errors import CaptureError
-    from gflab.fileio import atomic_write_json
+    from gflab.fileio import atomic_write_json, lock_dir
     from gflab.record import record_run
     from gflab.runs import load_run, replay_json
-    from gflab.sim.objects import objects_for_replay
+    from gflab.sim.objects import ReplayScene, objects_for_replay
     from gflab.sim.replay import replay_plan
 
     st = Stages(verbose=verbose)
-    with st.stage("load", f"reading {run_dir}"):
-        saved = load_run(run_dir)
-    scene = saved.doc.get("scene")
-    with st.stage("replay", "SAPIEN physics replay of the saved plan"):
-        sim_scene = objects_for_replay(saved.geometry, scene, calibrated=saved.doc.get("mounting") == "capture")
-        if not sim_scene.objects:
-            raise NoGraspError(f"{run_dir}: the saved scene has no object to replay the grasp with")
-        result = replay_plan(saved.plan, sim_scene.objects, config=config, table_z=sim_scene.table_z)
-    with st.stage("record", f"rewriting {Path(run_dir) / 'run.rrd'}"):
-        try:
-            capture = load_capture(scene) if scene else None
-        except CaptureError:
-            capture = None  # the capture folder moved: the recording goes without the camera images
-        doc = dict(saved.doc, sim=replay_json(result))
-        record_run(Path(run_dir) / "run.rrd", name=Path(str(scene)).name, geometry=saved.geometry, capture=capture,
-                   T_base_camera=saved.T_base_camera, candidates=saved.candidates, maps=saved.maps, plan=saved.plan,
-                   chosen=saved.chosen, replay=result,
-                   summary={"scene": scene, "mounting": doc.get("mounting"), "sim": replay_line(result)},
-                   sim_objects=sim_scene.objects)
-        atomic_write_json(Path(run_dir) / "grasp.json", doc)
-    if stills:
-        from gflab.stills import write_stills
+    run_dir = Path(run_dir)
+    if not (run_dir / "grasp.json").is_file():
+        load_run(run_dir)  # the one-line "not found" error, before anything is locked or created
+    with lock_dir(run_dir):
+        with st.stage("load", f"reading {run_dir}"):
+            saved = load_run(run_dir)
+        scene = saved.doc.get("scene")
+        calibrated = saved.doc.get("mounting") == "capture"
+        with st.stage("replay", "SAPIEN physics replay of the saved plan"):
+            if saved.sim_objects is not None:
+                sim_scene = ReplayScene(list(saved.sim_objects), "geometry.npz", saved.sim_table_z)
+            else:  # schema 1 reads scene.json through the stored path, as it did
+                sim_scene = objects_for_replay(saved.geometry, scene if saved.schema < 2 else None,
+                                               calibrated=calibrated)
+            if not sim_scene.objects:
+                raise NoGraspError(f"{run_dir}: the saved scene has no object to replay the grasp with")
+            result = replay_plan(saved.plan, sim_scene.objects, config=config, table_z=sim_scene.table_z)
+        with st.stage("record", f"rewriting {run_dir / 'run.rrd'}"):
+            try:
+                capture = load_capture(scene) if scene else None
+            except CaptureError:
+                capture = None  # the capture folder moved: the recording goes without the camera images
+            sim_doc = replay_json(result)
+            old_sim = saved.doc.get("sim") or {}
+            sim_doc.update({k: old_sim[k] for k in ("verified", "judged_in") if k in old_sim})  # the same scene
+            doc = dict(saved.doc, sim=sim_doc)
+            record_run(run_dir / "run.rrd", name=Path(str(scene)).name, geometry=saved.geometry, capture=capture,
+                       T_base_camera=saved.T_base_camera, candidates=saved.candidates, maps=saved.maps,
+                       plan=saved.plan, chosen=saved.chosen, replay=result,
+                       summary={"scene": scene, "mounting": doc.get("mounting"), "sim": replay_line(result)},
+                       sim_objects=sim_scene.objects)
+            atomic_write_json(run_dir / "grasp.json", doc)
+        if stills:
+            from gflab.stills import write_stills
 
-        with st.stage("stills", "pictures of the 3-D view (Rerun's headless viewer)"):
-            write_stills(Path(run_dir) / "run.rrd", run_dir, saved.plan.trajectory.phases)
+            with st.stage("stills", "pictures of the 3-D view (Rerun's headless viewer)"):
+                write_stills(run_dir / "run.rrd", run_dir, saved.plan.trajectory.phases)
     return result

@@ -11,11 +11,13 @@ Entity tree (all 3D entities in the robot ``base`` frame, metres, right-handed, 
     world/camera                       Transform3D = T_base_camera
     world/camera/image                 Pinhole (OpenCV RDF) + Image (RGB)
     world/camera/image/depth           DepthImage (meter = 1.0)
-    world/camera/image/grasps          LineStrips2D rectangles, labels "#1 q=0.93"
+    world/camera/image/grasps          LineStrips2D rectangles, one label per place ("#1 q=0.93", "#2,#5 q=0.81")
     world/camera/image/grasps/plates   LineStrips2D, the two finger-plate edges of each rectangle
+    world/camera/image/rejected        LineStrips2D, the image grasps that did not become candidates (grey)
     world/points                       Points3D (colours)
     world/objects/<k>                  Points3D of cluster k + world/objects/<k>/bbox (Boxes3D, AABB)
-    world/grasp/best                   Transform3D = T_base_tcp + TransformAxes3D + finger Boxes3D + outline
+    world/grasp/best                   Transform3D = T_base_tcp + TransformAxes3D + finger Boxes3D + outline, labelled
+                                       with the object width and the jaw opening
     world/grasp/candidates             LineStrips3D gripper outlines of the other candidates
     world/plan/tcp_path                LineStrips3D of the planned tcp positions
     world/robot/<link>                 Transform3D = T_base_link over sim_time (+ static geometry children)
@@ -26,6 +28,7 @@ Entity tree (all 3D entities in the robot ``base`` frame, metres, right-handed, 
     plots/object_height, plots/finger_gap  Scalars (m) over sim_time
     stages                             TextLog, one line per pipeline stage
     summary                            TextDocument (markdown, static)
+    legend                             TextDocument (markdown, static): the camera panel's legend, overlay.png's lines
 
 Timelines:
 
@@ -33,6 +36,9 @@ Timelines:
 - ``sim_time`` (duration, seconds). Everything logged before the replay is stamped ``sim_time = 0`` by
   :func:`log_stage`, so the capture, the cloud and the grasps stay visible while scrubbing the replay;
   the replay is stamped ``stage = 5`` so its final state shows on the stage timeline.
+
+Grasps take their colours from :data:`gflab.viz.overlay.GRASP_COLOURS` (the executed one blue, the other
+candidates orange, rejected grey), the same as ``overlay.png``.
 
 Wall-clock ``log_time``/``log_tick`` timelines are disabled, so a recording depends only on its inputs.
 
@@ -56,10 +62,11 @@ from gflab.errors import GflabError
 from gflab.geometry import R_to_quat_xyzw, transform_points
 from gflab.types import (Capture, Grasp2D, GraspPlan, GraspPose, JointTrajectory, ReplayFrames, ReplayResult,
                          SceneGeometry)
+from gflab.viz.overlay import GRASP_COLOURS, legend_markdown, place_labels, width_words
 
 __all__ = [
     "STAGES", "Recorder", "default_blueprint", "entity_name",
-    "log_stage", "log_sim_time", "log_capture", "log_pointcloud", "log_table_plane", "log_clusters",
+    "log_stage", "log_capture", "log_pointcloud", "log_table_plane", "log_clusters",
     "log_maps", "log_grasps_2d", "log_grasp_pose", "log_grasp_candidates", "log_trajectory",
     "log_joint_trajectory", "log_replay", "log_replay_result", "log_summary", "record_run", "workspace_eye",
     "sim_object_meshes",
@@ -80,8 +87,12 @@ def _gripper_drawing() -> tuple[tuple[float, float, float], float, float]:
     half = tuple(float(v) / 2.0 for v in g.pad_size_m)
     return half, g.pad_length_m / 2.0, -g.palm_gap_m  # type: ignore[return-value]
 
-_RANK_COLORS = np.array([[40, 220, 60], [255, 200, 0], [255, 120, 0], [230, 60, 60], [200, 60, 200],
-                         [80, 140, 255]], dtype=np.uint8)
+
+def _grasp_colour(i: int, executed: int | None) -> np.ndarray:
+    """The colour of candidate ``i`` (:data:`~gflab.viz.overlay.GRASP_COLOURS`, shared with ``overlay.png``)."""
+    return np.array(GRASP_COLOURS["executed" if i == executed else "candidate"], dtype=np.uint8)
+
+
 _CLUSTER_COLORS = np.array([[230, 25, 75], [60, 180, 75], [255, 225, 25], [0, 130, 200], [245, 130, 48],
                             [145, 30, 180], [70, 240, 240], [240, 50, 230], [210, 245, 60], [250, 190, 212]],
                            dtype=np.uint8)
@@ -262,10 +273,6 @@ def log_stage(rec: RecLike, index: int | str, name: str | None = None) -> int:
     return index
 
 
-def log_sim_time(rec: RecLike, t: float) -> None:
-    """Set the ``sim_time`` cursor (seconds) of the stream for the following log calls."""
-    _stream(rec).set_time("sim_time", duration=float(t))
-
 
 # ------------------------------------------------------------------------------------------------------
 # capture, point cloud, table, clusters
@@ -377,23 +384,32 @@ def log_maps(rec: RecLike, maps: Mapping[str, np.ndarray], *, entity: str = "map
 
 
 def log_grasps_2d(rec: RecLike, grasps: Sequence[Grasp2D], *, entity: str = "world/camera/image/grasps",
-                  radius: float = 1.5) -> None:
-    """Log ranked image grasps as rectangles (closed line strips) labelled ``"#1 q=0.93"``.
+                  radius: float = 1.5, executed: int | None = 0, rejected: Sequence[Grasp2D] = ()) -> None:
+    """Log ranked image grasps as rectangles (closed line strips), one label per place (``"#1 q=0.93"``,
+    ``"#2,#5 q=0.81"``: :func:`gflab.viz.overlay.place_labels`, as ``overlay.png``).
 
     Rotated rectangles are drawn as ``LineStrips2D`` (``Boxes2D`` cannot rotate); the two finger-plate edges
-    (across the opening axis) go to ``<entity>/plates``, thicker. Rank 1 is green. Pixel coordinates
-    (x right, y down) of the image under the camera pinhole.
+    (across the opening axis) go to ``<entity>/plates``, thicker. The executed grasp (index ``executed``, None: none)
+    is blue, the others orange; ``rejected`` image grasps go to ``world/camera/image/rejected``, thin and grey.
+    Pixel coordinates (x right, y down) of the image under the camera pinhole.
     """
     s = _stream(rec)
-    rects, plates, labels, colors, plate_colors = [], [], [], [], []
+    rects, plates, colors, plate_colors = [], [], [], []
+    labels = [""] * len(grasps)
+    for i, text, _ in place_labels(grasps, executed, quality_format="q={:.2f}"):
+        labels[i] = text
     for i, g in enumerate(grasps):
         c = g.corners()  # c-a-n, c+a-n, c+a+n, c-a+n (a: opening axis)
         rects.append(np.vstack([c, c[:1]]))
         plates += [c[[1, 2]], c[[3, 0]]]
-        labels.append(f"#{i + 1} q={g.quality:.2f}")
-        col = _RANK_COLORS[min(i, len(_RANK_COLORS) - 1)]
+        col = _grasp_colour(i, executed)
         colors.append(col)
         plate_colors += [col, col]
+    parent = entity.rsplit("/", 1)[0] if "/" in entity else entity
+    if rejected:
+        s.log(f"{parent}/rejected", rr.LineStrips2D([np.vstack([g.corners(), g.corners()[:1]]) for g in rejected],
+                                                    colors=[GRASP_COLOURS["rejected"]], radii=radius / 2,
+                                                    draw_order=19.0))
     if not rects:
         s.log(entity, rr.Clear(recursive=True))
         return
@@ -411,47 +427,58 @@ def _gripper_outline(width_m: float) -> list[np.ndarray]:
     return [u, stem]
 
 
-def log_grasp_pose(rec: RecLike, T_base_tcp: np.ndarray, width_m: float, *, entity: str = "world/grasp/best",
-                   label: str | None = None, quality: float | None = None) -> None:
+def log_grasp_pose(rec: RecLike, T_base_tcp: np.ndarray, opening_m: float, *, entity: str = "world/grasp/best",
+                   label: str | None = None, quality: float | None = None, object_width_m: float | None = None,
+                   rank: int | None = None) -> None:
     """Log the chosen 6-DoF grasp: ``Transform3D`` = T_base_tcp, tcp axes, finger pads and an outline.
 
-    The gripper is drawn in the tcp frame: z = approach, x = closing direction, pads at x = ±width/2.
+    The gripper is drawn in the tcp frame at its jaw opening ``opening_m`` (what the planner commands): z =
+    approach, x = closing direction, pads at x = ±opening/2. The label names the widths: ``"grasp #1 q=0.93:
+    object width 32.6 mm, jaw opening 52.6 mm"`` (``object_width_m``: the object's width across the closing line).
     """
     T = _T(T_base_tcp, "log_grasp_pose T_base_tcp")
     s = _stream(rec)
     s.log(entity, _transform(T), rr.TransformAxes3D(axis_length=0.05))
-    w = float(width_m) / 2.0
+    w = float(opening_m) / 2.0
     pad_half = _gripper_drawing()[0]
     hx = pad_half[0]
-    text = label or (f"grasp q={quality:.2f} w={width_m * 1000:.0f} mm" if quality is not None
-                     else f"grasp w={width_m * 1000:.0f} mm")
+    head = "grasp" + (f" #{rank}" if rank is not None else "") + (f" q={quality:.2f}" if quality is not None else "")
+    words = (width_words(object_width_m, opening_m) if object_width_m is not None
+             else f"jaw opening {1000 * float(opening_m):.1f} mm")
+    text = label or f"{head}: {words}"
+    col = [list(GRASP_COLOURS["executed"])]
     s.log(f"{entity}/fingers", rr.Boxes3D(half_sizes=[pad_half, pad_half],
                                           centers=[[-w - hx, 0, 0], [w + hx, 0, 0]],
-                                          colors=[[40, 220, 60]], fill_mode="solid"))
-    s.log(f"{entity}/outline", rr.LineStrips3D(_gripper_outline(width_m), colors=[[40, 220, 60]], radii=0.002,
+                                          colors=col, fill_mode="solid"))
+    s.log(f"{entity}/outline", rr.LineStrips3D(_gripper_outline(opening_m), colors=col, radii=0.002,
                                                labels=[text, ""], show_labels=True))
 
 
 def log_grasp_candidates(rec: RecLike, poses: Sequence[np.ndarray | GraspPose],
                          widths_m: Sequence[float] | None = None, qualities: Sequence[float] | None = None, *,
-                         entity: str = "world/grasp/candidates") -> None:
-    """Log candidate 6-DoF grasps as gripper outlines in the base frame, labelled ``"#k q=…"``.
+                         entity: str = "world/grasp/candidates", executed: int | None = None) -> None:
+    """Log candidate 6-DoF grasps as gripper outlines in the base frame, labelled ``"#k q=…"``, each open at its
+    jaw opening (the executed one, index ``executed``, blue; the others orange).
 
     Args:
-        poses: 4×4 ``T_base_tcp`` arrays or :class:`GraspPose` values (their width/quality are then used).
+        poses: 4×4 ``T_base_tcp`` arrays or :class:`GraspPose` values (their quality is then used, and their jaw
+            opening is the robot's ``gripper.opening`` of their object width, as the planner's).
         widths_m: jaw openings (m) for array poses (default 0.08).
         qualities: scores for the labels.
     """
+    from gflab.robot.spec import robot_spec
+
+    gripper = robot_spec().gripper
     strips, labels, colors = [], [], []
     for i, P in enumerate(poses):
         if isinstance(P, GraspPose):
-            T, w, q = P.T_base_tcp, P.width_m, P.quality
+            T, w, q = P.T_base_tcp, gripper.opening(P.width_m), P.quality
         else:
             T = P
             w = widths_m[i] if widths_m is not None else 0.08
             q = qualities[i] if qualities is not None else None
         T = _T(T, f"log_grasp_candidates pose {i}")
-        col = _RANK_COLORS[min(i, len(_RANK_COLORS) - 1)]
+        col = _grasp_colour(i, executed)
         for j, part in enumerate(_gripper_outline(w)):
             strips.append(transform_points(T, part))
             labels.append((f"#{i + 1}" + (f" q={q:.2f}" if q is not None else "")) if j == 0 else "")
@@ -633,6 +660,14 @@ def _markdown(d: Mapping[str, Any], level: int = 0) -> list[str]:
     return out
 
 
+def log_legend(rec: RecLike, lines: Sequence[tuple[str, str]], *, entity: str = "legend") -> str:
+    """Log the legend of the camera panel (``(text, colour role)`` lines of :func:`gflab.viz.overlay.legend_lines`,
+    the same as ``overlay.png``'s) as a static markdown ``TextDocument``; returns the markdown."""
+    text = legend_markdown(lines, title="Camera panel legend")
+    _stream(rec).log(entity, rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
+    return text
+
+
 def log_summary(rec: RecLike, summary: Mapping[str, Any], *, title: str = "gflab run",
                 entity: str = "summary") -> str:
     """Log a (nested) dict as a markdown ``TextDocument`` (static, visible on every timeline).
@@ -661,12 +696,14 @@ def default_blueprint(eye: tuple[np.ndarray, np.ndarray] | None = None) -> rrb.B
             rrb.Vertical(
                 rrb.Spatial2DView(origin="world/camera/image", name="camera + grasps",
                                   contents=["+ $origin/**", "- $origin/depth"]),
+                rrb.TextDocumentView(origin="legend", name="legend"),
                 rrb.Tabs(
                     rrb.Spatial2DView(origin="world/camera/image/depth", name="depth"),
                     rrb.Spatial2DView(origin="maps/quality", name="quality"),
                     rrb.Spatial2DView(origin="maps/angle", name="angle"),
                     rrb.Spatial2DView(origin="maps/width", name="width"),
                 ),
+                row_shares=[4, 1, 3],
             ),
             rrb.Vertical(
                 rrb.Tabs(
@@ -732,7 +769,8 @@ def record_run(path: str | os.PathLike[str], *, name: str, geometry: SceneGeomet
                T_base_camera: np.ndarray | None, candidates: Sequence[GraspPose],
                maps: Mapping[str, np.ndarray] | None = None, plan: GraspPlan | None = None,
                chosen: GraspPose | None = None, replay: ReplayResult | None = None,
-               summary: Mapping[str, Any] | None = None, sim_objects: Sequence[Any] | None = None) -> Path:
+               summary: Mapping[str, Any] | None = None, sim_objects: Sequence[Any] | None = None,
+               rejected: Sequence[Grasp2D] = (), legend: Sequence[tuple[str, str]] = ()) -> Path:
     """Log every stage of a run into one recording and save it to ``path`` (atomically).
 
     Args:
@@ -749,6 +787,8 @@ def record_run(path: str | os.PathLike[str], *, name: str, geometry: SceneGeomet
         sim_objects: the :class:`gflab.sim.objects.SimObject` bodies the replay simulated (true meshes or the
             reconstruction of a real capture): their collision shapes are drawn at the replayed poses
             (``world/sim_objects``), so the recording shows what the simulator grasped and lifted.
+        rejected: the image grasps that did not become candidates (drawn grey on the camera image).
+        legend: the camera panel's legend (:func:`log_legend`; ``overlay.png``'s lines), logged when given.
     """
     from gflab.robot.kinematics import get_robot
 
@@ -765,13 +805,18 @@ def record_run(path: str | os.PathLike[str], *, name: str, geometry: SceneGeomet
     log_stage(rec, "detect")
     if maps:
         log_maps(rec, {k: v for k, v in maps.items() if k in ("quality", "angle", "width")})
-    log_grasps_2d(rec, [p.grasp2d for p in candidates])
+    executed = next((i for i, p in enumerate(candidates) if p is chosen), None) if plan is not None else None
+    log_grasps_2d(rec, [p.grasp2d for p in candidates], executed=executed, rejected=rejected)
+    if legend:
+        log_legend(rec, legend)
     log_stage(rec, "lift")
     if candidates:
-        log_grasp_candidates(rec, list(candidates))
+        log_grasp_candidates(rec, list(candidates), executed=executed)
     robot = get_robot()
     if plan is not None:
-        log_grasp_pose(rec, plan.T_base_tcp, plan.width_m, quality=None if chosen is None else chosen.quality)
+        log_grasp_pose(rec, plan.T_base_tcp, plan.width_m, quality=None if chosen is None else chosen.quality,
+                       object_width_m=None if chosen is None else chosen.width_m,
+                       rank=None if executed is None else executed + 1)
         log_stage(rec, "plan")
         log_joint_trajectory(rec, plan.trajectory, np.array([robot.fk(q)[:3, 3] for q in plan.trajectory.q]))
     if replay is not None and replay.frames is not None:

@@ -15,6 +15,7 @@ from gflab.types import Capture, GraspPlan, GraspPose, PlanAttempt, RejectedGras
 if TYPE_CHECKING:  # pragma: no cover
     from gflab.grasp.predictor import PredictionResult
     from gflab.pointcloud.scene import SceneCloud
+    from gflab.verify import Verification
 
 Mounting = Literal["capture", "virtual", "none"]
 
@@ -104,6 +105,7 @@ class GraspRun:
         out_dir: the run folder, once written.
         trial_successes: the verdict of every replay trial (the first is ``replay``; more with ``--trials``).
         trial_seed: the seed of the perturbed trials.
+        verification: what ``--verify`` tried (:class:`gflab.verify.Verification`), or None.
     """
 
     detect: DetectResult
@@ -115,8 +117,30 @@ class GraspRun:
     out_dir: str | None = None
     trial_successes: tuple[bool, ...] = ()
     trial_seed: int = 0
+    verification: "Verification | None" = None
 
     @property
     def chosen_pose(self) -> GraspPose | None:
         """The planned candidate."""
         return None if self.chosen_rank is None else self.detect.poses[self.chosen_rank - 1]
+
+
+@dataclass(frozen=True)
+class PlanOutcome:
+    """A plan for one chosen candidate (see :func:`gflab.pipeline.plan_selected`).
+
+    Attributes:
+        plan: the plan, or None when no candidate could be planned (or there was none).
+        rank: 1-based rank in ``det.poses`` of the candidate that was planned, or None.
+        attempts: every tried candidate (ranks in ``det.poses``).
+        order: ``det.poses`` indices in the order they were tried.
+        seconds: planning wall time.
+        det: the detection the plan is expressed in (a virtual mounting is placed per candidate).
+    """
+
+    plan: GraspPlan | None
+    rank: int | None
+    attempts: tuple[PlanAttempt, ...] = ()
+    order: tuple[int, ...] = ()
+    seconds: float = 0.0
+    det: DetectResult | None = None

@@ -183,17 +183,50 @@ class Capture:
 
 
 @dataclass(frozen=True)
+class Robustness:
+    """How well a refined grasp tolerates the errors of a real execution, from the cloud alone
+    (:mod:`gflab.lift.robustness`).
+
+    Attributes:
+        perturbation_share: share (0–1) of the small perturbations of the grasp (±3 mm across and along the closing
+            line, ±5° yaw, ±5 mm depth) whose pads still close on the object with antipodal contacts, within the
+            stroke and above the table.
+        com_offset_m: distance in the table plane from the closing line to the object's estimated centre of mass,
+            across the line (tcp y), metres.
+        object_extent_m: the object's extent across the closing line (tcp y), metres.
+        stroke_margin_m: what the stroke leaves beyond the object width, metres.
+        score: the rank score (higher first): ``0.25·quality + 0.75·perturbation_share·max(0, 1 − com_share / 0.5)``.
+    """
+
+    perturbation_share: float
+    com_offset_m: float
+    object_extent_m: float
+    stroke_margin_m: float
+    score: float
+
+    @property
+    def com_share(self) -> float:
+        """``com_offset_m`` as a share of ``object_extent_m`` (0 = through the centre of mass)."""
+        return float(self.com_offset_m / max(self.object_extent_m, 1e-6))
+
+
+@dataclass(frozen=True)
 class GraspPose:
     """A 6-DoF parallel-jaw grasp.
 
     Attributes:
         T_base_tcp: 4×4 tcp pose in the robot base frame (z = approach, x = closing direction,
             origin between the finger pads at the grasp depth).
-        width_m: jaw opening needed, metres (distance between the contact points).
+        width_m: the object's width across the closing line, metres (distance between the contact points); the
+            jaw opens wider than this on the approach (:meth:`gflab.robot.spec.GripperSpec.opening`).
         quality: detector score.
         grasp2d: the image grasp it was lifted from.
         T_camera_tcp: the same pose in the camera frame.
         depth_m: camera depth of the grasp centre, metres.
+        object_id: the cloud cluster it closes on (-1 when unknown).
+        robustness: its :class:`Robustness` (None when it was not scored, e.g. read from an older run).
+        source: ``"network"`` (a detector peak) or ``"analytic"`` (a line across an object's axis through its
+            estimated centre of mass, :mod:`gflab.lift.analytic`).
     """
 
     T_base_tcp: np.ndarray
@@ -202,6 +235,9 @@ class GraspPose:
     grasp2d: Grasp2D
     T_camera_tcp: np.ndarray
     depth_m: float = 0.0
+    object_id: int = -1
+    robustness: Robustness | None = None
+    source: str = "network"
 
 
 @dataclass(frozen=True)

@@ -41,6 +41,10 @@ def recordings(paths: list[Path]) -> list[Path]:
     return out
 
 
+LOOPBACK = ("127.0.0.1", "localhost", "::1")
+"""Addresses only this machine can reach; any other ``--bind`` exposes the recordings to the network."""
+
+
 def port_free(bind: str, port: int) -> bool:
     """Whether ``bind:port`` can be listened on now."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
@@ -50,6 +54,43 @@ def port_free(bind: str, port: int) -> bool:
         except OSError:
             return False
     return True
+
+
+def check_bind(bind: str) -> None:
+    """Raise :class:`GflabError` when ``bind`` is not an IPv4 address (or host name) of this machine."""
+    try:
+        addr = socket.gethostbyname(bind)
+    except (socket.gaierror, UnicodeError, ValueError) as e:
+        raise GflabError(f"--bind {bind}: not an address or host name this machine can resolve ({e})") from None
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        try:
+            s.bind((addr, 0))
+        except OSError as e:
+            raise GflabError(f"--bind {bind}: not an address of this machine ({e.strerror}); use 127.0.0.1 (this "
+                             "machine only) or 0.0.0.0 (every interface)") from None
+
+
+def check_port(bind: str, port: int, what: str) -> None:
+    """Raise :class:`GflabError` when ``port`` cannot be listened on at ``bind`` (in use, or not allowed)."""
+    import errno
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((socket.gethostbyname(bind), port))
+        except OSError as e:
+            if e.errno == errno.EADDRINUSE:
+                raise GflabError(f"{what} {port}: the port is in use on {bind} (choose another with {what})") from None
+            raise GflabError(f"{what} {port}: cannot listen on {bind}:{port} ({e.strerror})") from None
+
+
+def exposure_warning(bind: str) -> str | None:
+    """The warning for a ``--bind`` other than the loopback address (None for 127.0.0.1 / localhost)."""
+    if bind in LOOPBACK:
+        return None
+    where = "every network interface" if bind in ("0.0.0.0", "") else bind
+    return (f"gflab view: warning: --bind {bind} serves on {where}: anyone who can reach this machine on the network "
+            "can read the recordings (no password); bind 127.0.0.1 and use the ssh -L line below for remote review")
 
 
 def viewer_url(host: str, port: int, grpc_port: int) -> str:
@@ -73,13 +114,23 @@ def view(paths: list[Path], port: int = 9090, grpc_port: int = 9876, bind: str =
 
     Returns the running server process (for ``wait=False``: the caller stops it).
 
+    A ``bind`` other than the loopback address prints a warning first (:func:`exposure_warning`): the viewer and the
+    recordings are then readable by anyone on the network.
+
     Raises:
-        GflabError: a missing or corrupt recording, a port in use, or a server that does not start.
+        GflabError: a missing or corrupt recording, a port out of range or in use, a ``bind`` that is not an address
+            of this machine, or a server that does not start.
     """
     files = recordings(paths)
     for what, p in (("--port", port), ("--grpc-port", grpc_port)):
-        if not port_free(bind, p):
-            raise GflabError(f"{what} {p}: the port is in use on {bind} (choose another with {what})")
+        if not 1 <= int(p) <= 65535:
+            raise GflabError(f"{what} {p}: a port is a number from 1 to 65535")
+    check_bind(bind)
+    warning = exposure_warning(bind)
+    if warning:
+        print(warning, file=sys.stderr)
+    for what, p in (("--port", port), ("--grpc-port", grpc_port)):
+        check_port(bind, p, what)
     cmd = serve_command(files, port, grpc_port, bind)
     # its own process group: the `rerun` entry point runs the viewer binary as a child, and both must stop together
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)

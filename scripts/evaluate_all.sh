@@ -6,6 +6,9 @@
 #   seen-object test (when present): data/synth_ws_seen/test, fresh scenes of the TRAINING objects (`gflab synth
 #                   data/synth_ws_seen/test --n-scenes 400 --split train --seed 2`), stereo depth: tells an object gap
 #                   from a scene gap
+#   reporting workspace test (when present): data/synth_ws_report, the reporting half of the unseen objects
+#                   (`gflab synth data/synth_ws_report --n-scenes 400 --split test-report --seed 1000`), stereo depth;
+#                   evaluated once per adopted change, never used to choose
 #   Jacquard samples (never trained or tuned on), perfect and stereo depth.
 # CONTENDERS: checkpoints (files) and baseline names; results go to $OUTDIR/<name>/eval_*.json.
 set -euo pipefail
@@ -14,6 +17,7 @@ G=.venv/bin/gflab
 WS=${WS:-data/synth_ws/test}
 TD=${TD:-data/synth/test}
 SEEN=${SEEN:-data/synth_ws_seen/test}
+REPORT=${REPORT:-data/synth_ws_report}
 JAC=${JAC:-../shared/data/jacquard_samples}
 OUTDIR=${OUTDIR:-runs/eval}
 export GFLAB_NO_PROGRESS=1
@@ -23,6 +27,7 @@ for c in ${CONTENDERS:-center_guess geometric gflab/weights/graspformer_synth.pt
   mkdir -p "$d"
   [ -d "$WS" ] && $G eval "${sel[@]}" --dataset synth --root "$WS" --split all --depth stereo --json "$d/eval_workspace.json"
   [ -d "$SEEN" ] && $G eval "${sel[@]}" --dataset synth --root "$SEEN" --split all --depth stereo --json "$d/eval_seen.json"
+  [ -d "$REPORT" ] && $G eval "${sel[@]}" --dataset synth --root "$REPORT" --split all --depth stereo --json "$d/eval_report.json"
   [ -d "$TD" ] && $G eval "${sel[@]}" --dataset synth --root "$TD" --split all --json "$d/eval_topdown.json"
   if [ -d "$JAC" ]; then
     for depth in perfect stereo; do

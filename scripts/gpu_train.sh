@@ -15,7 +15,8 @@
 # Knobs (environment): MODEL (graspformer_s), MINUTES of training (5), N_TRAIN scenes (5000, two views each;
 # generation stops after GEN_SECONDS=200 and training takes the scenes finished by then),
 # JOBS generator processes (all cores), INIT weights to fine-tune ('' = from scratch), OUT (./out), WORK (scratch
-# folder for the dataset and the run), KIT (.gpu_kit), PY (python3), MORE_SHAPES (non-empty: the larger catalogue).
+# folder for the dataset and the run), KIT (.gpu_kit), PY (python3), CATALOGUE of objects (standard, or large;
+# MORE_SHAPES non-empty, the earlier knob, also means large).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${OUT:-out}
@@ -28,6 +29,8 @@ INIT=${INIT-gflab/weights/graspformer_synth.pt}
 WORK=${WORK:-/tmp/gflab_gpu}
 KIT=${KIT:-.gpu_kit}
 PY=${PY:-python3}
+CATALOGUE=${CATALOGUE:-${MORE_SHAPES:+large}}
+CATALOGUE=${CATALOGUE:-standard}
 mkdir -p "$OUT/$MODEL" "$WORK"
 LOG="$OUT/$MODEL/gpu_train.log"
 exec > >(tee -a "$LOG") 2>&1
@@ -56,7 +59,7 @@ pids=()
 for k in $(seq 1 "$JOBS"); do  # the shards together are the same dataset as one unsharded run
   # stopped (SIGINT, a clean stop) after GEN_SECONDS: training then uses the scenes finished by then
   timeout -s INT "$GEN_SECONDS" "${G[@]}" synth "$WORK/synth_ws" --n-scenes "$N_TRAIN" --split train --seed 1 \
-    --views 2 --shard "$k/$JOBS" ${MORE_SHAPES:+--more-shapes} > "$WORK/synth_$k.log" 2>&1 &
+    --views 2 --shard "$k/$JOBS" --catalogue "$CATALOGUE" > "$WORK/synth_$k.log" 2>&1 &
   pids+=($!)
 done
 failed=0

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Creates .venv at the repository root and installs gflab editable with its dev extras.
+# Creates .venv at the repository root and installs gflab editable with its dev extras and the arm extras
+# (realsense, ros, realman), so every test runs.
 # torch is pinned to the local CPU wheel (2.13.0). sapien depends on opencv-python, whose cv2 would
 # shadow opencv-python-headless; we remove it and reinstall the headless build last, so `import cv2`
 # is the headless one.
@@ -9,7 +10,7 @@ PY=${PY:-python3}
 [ -x .venv/bin/python ] || $PY -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip >/dev/null
 .venv/bin/python -m pip install -q "torch==2.13.0"
-.venv/bin/python -m pip install -q -e ".[dev]"
+.venv/bin/python -m pip install -q -e ".[dev,realsense,ros,realman]"
 if .venv/bin/python -m pip show opencv-python >/dev/null 2>&1; then
   .venv/bin/python -m pip uninstall -q -y opencv-python
 fi

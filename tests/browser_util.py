@@ -13,8 +13,11 @@ CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 """Debian's chromium (``make install`` adds it); Playwright's own browser download is never used."""
 
 LAUNCH_ARGS = ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist", "--no-sandbox",
-               "--disable-background-networking", "--disable-component-update", "--no-first-run"]
-"""WebGL2 on SwiftShader (no GPU here), and no background calls of the browser itself."""
+               "--disable-background-networking", "--disable-component-update", "--no-first-run",
+               "--disable-background-timer-throttling", "--disable-renderer-backgrounding",
+               "--disable-backgrounding-occluded-windows"]
+"""WebGL2 on SwiftShader (no GPU here), no background calls of the browser itself, and no throttling of the page's
+timers and frames when chromium thinks it is in the background (a headless page has no window to be in front)."""
 
 NO_CHROMIUM = f"Debian's chromium is not installed at {CHROMIUM} (make install adds it)"
 

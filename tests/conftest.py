@@ -71,3 +71,46 @@ def shared():
 def tiny_jacquard(tmp_path: Path) -> Path:
     """A tiny Jacquard-format dataset (3 objects × 3 views, 64×64)."""
     return write_tiny_jacquard(tmp_path / "tiny", n_objects=4, n_views=3)
+
+
+# Test tiers (`make test-fast` runs what is neither slow nor browser; `make test`, as CI, runs everything). Whole files
+# whose tests run the chain, train, replay many scenes or start servers, and single long tests elsewhere; measured with
+# `pytest --durations` (2026-12-18).
+BROWSER_FILES = {"test_notebook_browser.py", "test_view.py"}
+SLOW_FILES = {
+    "test_safe_outputs.py", "test_shared_captures.py", "test_notebook.py", "test_train.py", "test_export.py",
+    "test_pipeline.py", "test_realsense.py", "test_stills.py", "test_scene_pictures.py", "test_calibrate.py",
+    "bench/test_captures.py", "bench/test_ablation.py", "bench/test_labels.py", "bench/test_sim.py",
+    "bench/test_models.py", "data/test_synth_workspace.py", "data/test_rays.py", "sim/test_sim_determinism.py",
+    "sim/test_trials.py", "test_verify.py",
+}
+SLOW_TESTS = {
+    "test_every_catalogue_mesh_loads", "test_parallel_jobs_match_serial",
+    "test_catalogue_is_recorded_and_earlier_more_shapes_manifests_resume",
+    "test_auto_collision_keeps_convex_parts_and_splits_concave_ones", "test_coacd_decomposition_keeps_the_hole",
+    "test_grasp_on_a_4_decimal_calibration_succeeds_and_says_so", "test_bench_compare_command_line",
+    "test_dataset_uses_only_its_split", "test_pcd_depth_metres_from_range", "test_dataset_samples", "test_cache_tiffs",
+    "test_distortion_in_camera_json_is_undone_at_load", "test_eval_refuses_a_table_depth_reference_checkpoint",
+    "test_a_missing_second_root_is_a_clear_error", "test_exit_codes", "test_capture_scene_round_trip",
+    "test_same_seed_gives_identical_files", "test_plan_bench_small_grid",
+    "test_labels_match_the_rendered_images", "test_help_lists_choices_and_exit_codes",
+    "test_resume_skips_finished_scenes", "test_round_trip_same_outputs", "test_object_map_and_object_split",
+    "test_seeded_pose_noise_is_reproducible", "test_resting_poses_are_physically_stable",
+    "test_sapien_loads_physics_urdf_and_keeps_mimic", "test_planned_grasp_lifts_the_cube",
+    "test_no_grasp_on_an_empty_table", "test_grip_force_obeys_coulomb_friction", "test_top_down_plans",
+    "test_sample_arrays_and_depth_units", "test_shared_lifted_grasps_have_heights", "test_shared_table_plane",
+    "test_render_frames_when_vulkan_exists", "test_sapien_renderer_matches_open3d",
+    "test_dense_capture_scene", "test_dense_draws_over_ten_seeds", "test_synth_dense_training_scenes",
+    "test_the_rebuilt_stack_stands_still", "test_a_box_on_a_box_is_two_bodies_one_on_the_other", "test_the_planner_sees_the_stack_as_two_boxes", "test_tote_walls_are_obstacles_and_the_objects_inside_stay_objects", "test_boxes_side_by_side_or_behind_stand_on_the_table", "test_shared_totes_keep_their_objects",
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark the tiers (see above)."""
+    tests_dir = Path(__file__).resolve().parent
+    for item in items:
+        rel = Path(str(item.fspath)).resolve().relative_to(tests_dir).as_posix()
+        if rel in BROWSER_FILES:
+            item.add_marker(pytest.mark.browser)
+        if rel in SLOW_FILES or getattr(item, "originalname", item.name) in SLOW_TESTS:
+            item.add_marker(pytest.mark.slow)

@@ -177,3 +177,112 @@ def test_shared_captures_load(name: str, scale: float, shared) -> None:
     assert cap.shape == (480, 640) and cap.depth_scale == scale and cap.T_base_camera is None
     valid = cap.depth[cap.depth > 0]
     assert 0.3 < float(np.median(valid)) < 1.5  # metres: the depth scale was applied
+
+
+# --------------------------------------------------------------------------------------------------------------
+# calibrations written with few decimals, strings, implausible intrinsics (issue 28)
+# --------------------------------------------------------------------------------------------------------------
+GFLAB = str(Path(__import__("sys").executable).parent / "gflab")
+SAMPLE = Path(__file__).resolve().parents[1] / "samples" / "scene01"
+
+
+def test_a_rounded_calibration_is_made_orthonormal_and_noted(folder: Path) -> None:
+    from gflab.capture import NOTE_TOL, capture_notes, check_rigid
+
+    T = np.asarray(load_capture(folder).T_base_camera)
+    rounded = np.round(T, 4)
+    R = rounded[:3, :3]
+    assert 1e-5 < np.abs(R.T @ R - np.eye(3)).max() <= 1e-4  # passes the rigidity check, not IK's 1e-5
+    _edit_camera(folder, T_base_camera=rounded.tolist())
+    cap = load_capture(folder)
+    R2 = cap.T_base_camera[:3, :3]
+    assert np.abs(R2.T @ R2 - np.eye(3)).max() < 1e-12 and abs(np.linalg.det(R2) - 1) < 1e-12
+    # the nearest rotation (the SVD's polar factor), translation untouched
+    U, _, Vt = np.linalg.svd(R)
+    np.testing.assert_allclose(R2, U @ Vt, atol=1e-15)
+    np.testing.assert_array_equal(cap.T_base_camera[:3, 3], rounded[:3, 3])
+    notes = capture_notes(cap)
+    assert len(notes) == 1 and "camera.json" in notes[0] and "orthonormal" in notes[0]
+    assert np.abs(cap.T_base_camera - rounded).max() > NOTE_TOL
+    np.testing.assert_array_equal(check_rigid(T), T)  # an exactly rigid transform is kept bit for bit
+    np.testing.assert_array_equal(check_rigid(cap.T_base_camera), cap.T_base_camera)  # the projection is final
+    assert capture_notes(load_capture(SAMPLE)) == []  # 6 decimals: the correction stays under 1e-6
+
+
+@pytest.mark.parametrize("changes, pattern", [
+    ({"T_base_camera": [["1", 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}, "not strings"),
+    ({"T_base_camera": [[True, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}, "not strings"),
+    ({"fx": 1e-9}, "implausible"),
+    ({"fy": 1e6}, "implausible"),
+    ({"fx": 2.0}, "implausible"),  # 64 px wide: below 0.05 x the width
+])
+def test_strings_and_implausible_intrinsics_are_refused(folder: Path, changes: dict, pattern: str) -> None:
+    _edit_camera(folder, **changes)
+    with pytest.raises(CaptureError, match=pattern) as e:
+        load_capture(folder)
+    assert "camera.json" in str(e.value)
+
+
+def test_implausible_focal_length_in_memory() -> None:
+    c = _capture()
+    bad = Capture(c.color, c.depth, CameraIntrinsics(64, 48, 1e-9, 51.0, 32.0, 24.0), c.T_base_camera)
+    with pytest.raises(CaptureError, match="implausible"):
+        validate_capture(bad)
+
+
+def test_grasp_on_a_4_decimal_calibration_succeeds_and_says_so(tmp_path: Path) -> None:
+    """IK needs an orthonormal rotation to 1e-5; the 4-decimal calibration is corrected and the run notes it."""
+    import subprocess
+
+    cap = tmp_path / "cap"
+    shutil.copytree(SAMPLE, cap)
+    cam = json.loads((cap / "camera.json").read_text())
+    cam["T_base_camera"] = np.round(np.asarray(cam["T_base_camera"]), 4).tolist()
+    (cap / "camera.json").write_text(json.dumps(cam))
+    r = subprocess.run([GFLAB, "grasp", str(cap), "--no-sim", "--weights", "geometric", "--out", str(tmp_path / "run")],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((tmp_path / "run" / "grasp.json").read_text())
+    assert doc["chosen"] is not None
+    # no candidate failed for the arm's kinematics (inverse kinematics or reach): the rotation was usable
+    assert not [a for a in doc["attempts"] if not a["ok"] and a["reason"] in ("ik", "reach")], doc["attempts"]
+    assert any("orthonormal" in n for n in doc["notes"]) and "orthonormal" in r.stderr
+
+
+def test_distortion_in_camera_json_is_undone_at_load(tmp_path):
+    """camera.json's optional distortion: zero coefficients change nothing, Brown-Conrady ones are undone (the same as
+    gflab.distortion on the raw arrays, intrinsics unchanged), a model gflab cannot undo is refused by name."""
+    import json
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from gflab.capture import load_capture
+    from gflab.distortion import undistort_capture_arrays
+
+    sample = Path(__file__).resolve().parents[1] / "samples" / "scene01"
+    ref = load_capture(sample)
+    cap = tmp_path / "cap"
+    shutil.copytree(sample, cap)
+    cam = json.loads((cap / "camera.json").read_text())
+
+    def with_distortion(d):
+        (cap / "camera.json").write_text(json.dumps({**cam, "distortion": d, "serial": "0123"}))
+
+    with_distortion({"model": "brown_conrady", "coeffs": [0, 0, 0, 0, 0]})
+    zero = load_capture(cap)
+    assert np.array_equal(zero.color, ref.color) and np.array_equal(zero.depth, ref.depth)
+    with_distortion({"model": "brown_conrady", "coeffs": [0.08, -0.02, 0.001, 0.0, 0.0]})
+    und = load_capture(cap)
+    import cv2
+
+    raw_d = cv2.imread(str(sample / "depth.png"), cv2.IMREAD_UNCHANGED)
+    c_exp, d_exp = undistort_capture_arrays(ref.color, raw_d, ref.intrinsics, "brown_conrady",
+                                            [0.08, -0.02, 0.001, 0.0, 0.0])
+    assert np.array_equal(und.color, c_exp)
+    assert np.array_equal(und.depth, (d_exp.astype(np.float32) / np.float32(ref.depth_scale)))
+    assert not np.array_equal(und.color, ref.color) and und.intrinsics == ref.intrinsics
+    with_distortion({"model": "ftheta", "coeffs": [0.1, 0, 0, 0, 0]})
+    r = subprocess.run([sys.executable, "-m", "gflab", "detect", str(cap)], capture_output=True, text=True)
+    assert r.returncode == 1 and "ftheta" in r.stderr and "Traceback" not in r.stderr

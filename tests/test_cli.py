@@ -31,29 +31,29 @@ def test_help_lists_choices_and_exit_codes():
     grasp_help = _run("grasp", "--help").stdout
     assert "--seed" in grasp_help and "--trials" in grasp_help  # the seed picks the perturbed trials
     assert "planning" in grasp_help  # --top-k says what it controls
+    synth_help = _run("synth", "--help").stdout
+    assert "--catalogue" in synth_help and "standard|large" in synth_help and "--more-shapes" not in synth_help
 
 
-def test_angle_bins_for_a_model_without_them_is_a_clear_error(tiny_jacquard, tmp_path):
-    """``gflab train --angle-bins`` on a CNN baseline: exit code 1, the model and the option named, no traceback,
-    no run folder contents written."""
-    out = tmp_path / "run"
-    res = _run("train", "--model", "ggcnn_test", "--dataset", "jacquard", "--root", str(tiny_jacquard), "--out",
-               str(out), "--epochs", "1", "--batches-per-epoch", "1", "--batch-size", "2", "--size", "64",
-               "--split", "image", "--angle-bins", "6")
-    assert res.returncode == 1, res.stderr
-    assert "ggcnn_test" in res.stderr and "angle_bins" in res.stderr and "Traceback" not in res.stderr
-    assert not any(out.glob("*.pt"))
-    assert "--angle-bins" in _run("train", "--help").stdout
-
-
-def test_depth_reference_and_several_roots_on_the_command_line(tiny_jacquard, tmp_path):
-    """``--depth-reference`` lists and checks its choices; a missing second ``--root`` is exit code 1 naming it, with
-    nothing written."""
-    bad = _run("train", "--root", str(tiny_jacquard), "--out", str(tmp_path / "a"), "--depth-reference", "median")
-    assert bad.returncode == 2 and "'median' is not one of 'mean', 'table'" in bad.stderr
+def test_a_missing_second_root_is_a_clear_error(tiny_jacquard, tmp_path):
+    """A missing second ``--root`` is exit code 1 naming it, with nothing written."""
     missing = tmp_path / "nope"
     out = tmp_path / "b"
     res = _run("train", "--dataset", "jacquard", "--root", str(tiny_jacquard), "--root", str(missing), "--out",
                str(out), "--epochs", "1", "--batches-per-epoch", "1", "--size", "64")
     assert res.returncode == 1 and str(missing) in res.stderr and "Traceback" not in res.stderr
     assert not any(out.glob("*.pt"))
+
+
+def test_eval_refuses_a_table_depth_reference_checkpoint(tiny_jacquard, tmp_path):
+    """``gflab eval --weights`` of a checkpoint from the removed ``--depth-reference table`` experiment: exit code 1,
+    one line naming the file and the experiment, no traceback."""
+    from gflab.grasp.checkpoint import save_checkpoint
+    from gflab.grasp.registry import create_model
+
+    weights = save_checkpoint(tmp_path / "table.pt", create_model("graspformer_test"),
+                              {"model": "graspformer_test", "in_chans": 4, "width_norm": 100.0, "size": 64,
+                               "input_norm": "gflab-v2:depth-inpaint-minus-support-plane-clip1,rgb-div255-minus-mean"})
+    res = _run("eval", "--weights", str(weights), "--dataset", "jacquard", "--root", str(tiny_jacquard))
+    assert res.returncode == 1 and "Traceback" not in res.stderr
+    assert f"{weights}: made with the table depth reference, removed from gflab" in res.stderr

@@ -124,7 +124,16 @@ def test_gflab_eval_cli_known_answer(known_answer_root: Path, fixed_model_checkp
     assert (payload["correct"], payload["n"], payload["skipped_no_ground_truth"]) == (N_CORRECT, N_COUNTED, 1)
     assert payload["accuracy"] == N_CORRECT / N_COUNTED
     text = " ".join(r.output.split())
-    assert re.search(rf"accuracy {100 * N_CORRECT / N_COUNTED:.2f} % \({N_CORRECT}/{N_COUNTED}\)", text), text
+    assert re.search(rf"accuracy {100 * N_CORRECT / N_COUNTED:.2f} % \({N_CORRECT}/{N_COUNTED}; 95 % Wilson", text), text
+    # per-image results and provenance, so that two evaluations pair image by image in `gflab bench compare`
+    from gflab.bench.compare import compare_runs
+    from gflab.stats import wilson_interval
+
+    assert len(payload["items"]) == N_COUNTED and sum(it["correct"] for it in payload["items"]) == N_CORRECT
+    assert payload["wilson95"] == list(wilson_interval(N_CORRECT, N_COUNTED)) and payload["schema"] == 3
+    assert payload["command"].startswith("gflab eval --dataset jacquard") and payload["provenance"]["weights_sha256"]
+    same = compare_runs(payload, payload)
+    assert same["benchmark"] == "eval" and same["n"] == N_COUNTED and same["a_only"] == same["b_only"] == 0
 
 
 def test_gflab_eval_cli_test_split_is_make_datasets(known_answer_root: Path, fixed_model_checkpoint: Path,
@@ -283,3 +292,28 @@ def test_eval_rebuilds_the_split_of_several_training_roots(known_answer_root: Pa
     payload = json.loads(out.read_text())
     n_gt = sum(bool(test.base[i].grasps) for i in test.indices)
     assert (payload["n"], payload["seed"], payload["split_kind"], payload["root"]) == (n_gt, 3, "image", f"{a}+{b}")
+
+
+#: The shipped weights' top-1 grasps on the tiny boxes (2 objects × 2 views; x, y px, angle deg, width, jaw px,
+#: quality) and whether each is correct, as evaluated before ``TrainConfig`` held a ``DatasetConfig``.
+SHIPPED_ON_TINY_BOXES = {
+    "0_obj00": (True, [37.731, 32.243, -38.445, 7.525, 3.763, 0.891]),
+    "1_obj00": (False, [39.22, 29.159, -10.728, 8.142, 4.071, 0.868]),
+    "0_obj01": (True, [44.586, 27.854, -50.848, 8.027, 4.013, 0.935]),
+    "1_obj01": (True, [24.181, 39.714, 81.087, 8.033, 4.017, 0.999]),
+}
+
+
+def test_shipped_weights_evaluate_as_recorded(tmp_path: Path) -> None:
+    """``gflab eval`` of the shipped checkpoint (its config recorded with the earlier, flat training fields) gives
+    the per-image results recorded before the training config changed shape."""
+    from gflab.eval import evaluate_cli
+    from tests.conftest import write_tiny_jacquard
+
+    root = write_tiny_jacquard(tmp_path / "tiny", n_objects=2, n_views=2)
+    res = evaluate_cli(weights=None, dataset="jacquard", root=[root], split="all", json_out=tmp_path / "r.json")
+    got = {it["image"]: (it["correct"], it["pred"]) for it in res["items"]}
+    assert set(got) == set(SHIPPED_ON_TINY_BOXES)
+    for image, (correct, pred) in SHIPPED_ON_TINY_BOXES.items():
+        assert got[image][0] == correct and got[image][1] == pytest.approx(pred, abs=2e-3), image
+    assert json.loads((tmp_path / "r.json").read_text())["correct"] == 3

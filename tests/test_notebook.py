@@ -130,7 +130,8 @@ def test_notebook_runs_headless(executed):
     assert "GraspFormer:" in alltext and "point cloud:" in alltext
     assert ("random_init.pt" in alltext) != shipped
     assert "plan" in alltext
-    assert any(s in alltext for s in ("replay: SUCCESS", "replay: FAILED", "replay: skipped")), alltext[-2000:]
+    assert shipped, "the shipped weights are part of the package (gflab/weights/)"
+    assert "replay: SUCCESS (ok)" in alltext, alltext[-2000:]  # the known answer: scene01 is lifted by them
     rrd = tmp / "out" / "inspect_scene.rrd"
     assert f"recording: {rrd}" in alltext
     assert rrd.exists() and rrd.read_bytes()[:4] == b"RRF2"  # Rerun's file magic
@@ -148,7 +149,7 @@ def test_notebook_with_candidates_plans_replays_and_plots(tmp_path):
     assert "lifted to 6-DoF poses" in alltext and "no grasp" not in alltext
     assert "T_base_tcp (z = approach" in alltext and "width_m = 0.0" in alltext
     assert "plan for candidate #" in alltext and "duration" in alltext and "retreat" in alltext
-    assert "replay: SUCCESS" in alltext or "replay: FAILED" in alltext
+    assert "replay: SUCCESS (ok)" in alltext  # the oracle's reference grasp of scene01 is lifted
     replay_cell = next(c for c in nb.cells if c.cell_type == "code" and "height_plot" in c.source)
     assert any("application/vnd.jupyter.widget-view+json" in o.get("data", {}) for o in replay_cell.outputs)
     assert (tmp / "out" / "inspect_scene.rrd").read_bytes()[:4] == b"RRF2"
@@ -162,7 +163,7 @@ def oracle_det():
     from gflab.grasp.reference import ReferencePredictor
     from gflab.pipeline import run_detect
 
-    det = run_detect(SCENE, predictor=ReferencePredictor(), top_k=5)
+    det = run_detect(SCENE, predictor=ReferencePredictor(), top_k=5, analytic=False)  # the reference grasps alone
     assert len(det.poses) >= 3
     return det
 

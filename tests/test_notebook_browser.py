@@ -184,25 +184,33 @@ def _kernel_messages(payload: str | bytes) -> list[dict]:
 
 def _wait_looking_at(page, canvas, done, timeout_s: float, untouched_s: float = 60.0) -> str:
     """Wait up to ``timeout_s`` for ``done()``: first ``untouched_s`` as the page is, then with the viewer's
-    ``canvas`` scrolled into view and the mouse moving over it every 5 s, as a user looking at the viewer does.
+    ``canvas`` scrolled into view and the mouse moving over it every 5 s, and the window widened by a pixel and
+    back every 10 s, as a user looking at the viewer does.
     Returns how it ended ("by itself", "after input" or "never"), for the test's report.
 
     The viewer (egui) paints, and so takes in the recordings it was sent, when something asks for a frame; in
     headless chromium under load it was seen to stay on its welcome screen at its first, narrow width for 180 s
     with the recording received (the kernel had sent it 0.2 s after the viewer's ``ready``): not painting. An
-    input event asks for a frame."""
+    input event asks for a frame, and so does a resize. CI saw it once more with the page untouched and the mouse
+    moving (2026-12-18): the resize is the stronger request, since the viewer lays out again."""
     start = time.monotonic()
     step = 0
+    size = page.viewport_size
     while not done():
         waited = time.monotonic() - start
         if waited > timeout_s:
             return "never"
         if waited > untouched_s:
             if step % 10 == 0:
+                page.bring_to_front()
                 canvas.scroll_into_view_if_needed()
                 box = canvas.bounding_box()
                 if box:
                     page.mouse.move(box["x"] + box["width"] * 0.5 + step % 20, box["y"] + box["height"] * 0.5)
+                if size and step % 20 == 10:  # a window resized by a pixel and back: the viewer lays out again
+                    page.set_viewport_size({"width": size["width"] + 1, "height": size["height"]})
+                    page.wait_for_timeout(200)
+                    page.set_viewport_size(size)
             step += 1
         page.wait_for_timeout(500)
     return "by itself" if step == 0 else "after input"

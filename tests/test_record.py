@@ -244,7 +244,7 @@ def test_sim_object_meshes_are_the_collision_shapes() -> None:
     import trimesh
 
     from gflab.sim.objects import SimObject
-    from gflab.sim.reconstruct import box_vertices
+    from gflab.pointcloud.reconstruct import box_vertices
 
     pieces = (box_vertices(np.array([0.0, 0.0, 0.02]), np.array([0.02, 0.01, 0.02])),
               box_vertices(np.array([0.03, 0.0, 0.01]), np.array([0.01, 0.01, 0.01])))

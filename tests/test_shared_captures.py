@@ -25,7 +25,7 @@ def predictor():
 
 @pytest.mark.parametrize("name", CAPTURES)
 def test_top_grasps_lie_on_objects(name, predictor, shared):
-    from gflab.grasp.lift import grasp_heights_above_table
+    from gflab.lift.candidates import grasp_heights_above_table
     from gflab.pipeline import run_detect
 
     d = shared("data", "captures", name)

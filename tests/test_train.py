@@ -14,24 +14,30 @@ from pathlib import Path
 import pytest
 import torch
 
+from gflab.data.factory import DatasetConfig
 from gflab.train import TrainConfig, restore_training_state, train, weights_digest
+
+#: The fields of :class:`DatasetConfig` (``_cfg`` takes them beside TrainConfig's own).
+DATA_FIELDS = ("kind", "root", "depth", "split", "test_fraction", "seed", "val_fraction", "max_val_items", "extra_roots")
 
 
 def _cfg(root: Path, out: Path, **kw) -> TrainConfig:
-    base = dict(model="graspformer_test", dataset="jacquard", root=str(root), out=str(out), epochs=2,
-                batches_per_epoch=6, batch_size=4, lr=2e-3, lr_step=25, split="image", size=64, seed=0,
-                threads=1, max_val_items=4)
+    data = dict(kind="jacquard", root=str(root), split="image", seed=0, max_val_items=4)
+    data.update({k: kw.pop(k) for k in DATA_FIELDS if k in kw})
+    data["extra_roots"] = tuple(data.get("extra_roots", ()))
+    base = dict(model="graspformer_test", out=str(out), epochs=2, batches_per_epoch=6, batch_size=4, lr=2e-3,
+                lr_step=25, size=64, threads=1)
     base.update(kw)
-    return TrainConfig(**base)
+    return TrainConfig(data=DatasetConfig(**data), **base)
 
 
 def _fixed_view_loss(model: torch.nn.Module, cfg: TrainConfig) -> float:
     """Mean map loss of ``model`` on the un-augmented views of the run's training images."""
     from gflab.data.dataset import GraspMapDataset
     from gflab.data.factory import make_dataset
-    from gflab.train import dataset_config, map_loss
+    from gflab.train import map_loss
 
-    splits = make_dataset(dataset_config(cfg))
+    splits = make_dataset(cfg.data)
     ds = GraspMapDataset(splits.train.base, splits.train.indices, size=cfg.size, train=False,
                          width_norm=cfg.width_norm)
     x = torch.stack([ds[k][0] for k in range(len(ds))])
@@ -45,7 +51,7 @@ def _untrained(cfg: TrainConfig) -> torch.nn.Module:
     """The model ``train(cfg)`` starts from (same seed, same builder)."""
     from gflab.grasp.registry import create_model
 
-    torch.manual_seed(cfg.seed)
+    torch.manual_seed(cfg.data.seed)
     return create_model(cfg.model, in_chans=4, **cfg.model_kwargs)
 
 
@@ -58,7 +64,6 @@ def test_training_learns_the_tiny_dataset(tiny_jacquard, tmp_path):
     from gflab.data.factory import make_dataset
     from gflab.eval import evaluate_model
     from gflab.grasp.checkpoint import load_checkpoint
-    from gflab.train import dataset_config
 
     out = tmp_path / "run"
     cfg = _cfg(tiny_jacquard, out, epochs=8, batches_per_epoch=25, lr=3e-3, augment=False)
@@ -76,7 +81,7 @@ def test_training_learns_the_tiny_dataset(tiny_jacquard, tmp_path):
     before, after = _fixed_view_loss(untrained, cfg), _fixed_view_loss(trained, cfg)
     assert after < 0.5 * before, (before, after)
 
-    tr = make_dataset(dataset_config(cfg)).train
+    tr = make_dataset(cfg.data).train
     acc = evaluate_model(trained, ck_cfg, tr.base, tr.indices, progress=False)
     acc0 = evaluate_model(untrained, ck_cfg, tr.base, tr.indices, progress=False)
     assert acc["n"] == acc0["n"] == 10
@@ -158,10 +163,11 @@ def test_torchrun_two_processes_end_with_the_same_weights(tiny_jacquard, tmp_pat
     out = tmp_path / "ddp"
     code = (
         "import os, sys\n"
+        "from gflab.data.factory import DatasetConfig\n"
         "from gflab.train import TrainConfig, train\n"
-        f"res = train(TrainConfig(model='ggcnn_test', dataset='jacquard', root={str(tiny_jacquard)!r}, "
-        f"out={str(out)!r}, epochs=2, batches_per_epoch=3, batch_size=2, split='image', size=64, threads=1, "
-        "max_val_items=2, lr=1e-2))\n"
+        f"data = DatasetConfig(kind='jacquard', root={str(tiny_jacquard)!r}, split='image', max_val_items=2)\n"
+        f"res = train(TrainConfig(model='ggcnn_test', data=data, out={str(out)!r}, epochs=2, batches_per_epoch=3, "
+        "batch_size=2, size=64, threads=1, lr=1e-2))\n"
         f"open(os.path.join({str(tmp_path)!r}, 'digest_' + os.environ['RANK']), 'w').write(res['weights_digest'])\n"
     )
     script = tmp_path / "ddp_train.py"
@@ -221,67 +227,15 @@ def test_mixed_depth_reads_both_depth_images(tiny_jacquard):
 
 def test_mixed_depth_validates_on_stereo(tiny_jacquard, tmp_path):
     from gflab.data.factory import make_dataset
-    from gflab.train import dataset_config, validation_base
+    from gflab.train import validation_base
 
     cfg = _cfg(tiny_jacquard, tmp_path / "m", depth="mixed")
-    splits = make_dataset(dataset_config(cfg))
+    splits = make_dataset(cfg.data)
     vb = validation_base(cfg, splits)
     assert vb.depth_kind == "stereo" and splits.train.base.depth_kind == "mixed"
     assert vb.items == splits.val.base.items  # the validation indices mean the same images
     plain = _cfg(tiny_jacquard, tmp_path / "p")
-    assert validation_base(plain, make_dataset(dataset_config(plain))).depth_kind == "perfect"
-
-
-def test_angle_bin_head_starts_from_a_checkpoint_without_one(tiny_jacquard, tmp_path):
-    """``--angle-bins`` with ``--init`` of a plain checkpoint: with a zero learning rate every shared weight stays the
-    checkpoint's and only the new head is fresh; the saved checkpoint rebuilds with a K-channel "bins" output, its
-    training learns the bins (their loss falls), and a model without the option refuses it clearly."""
-    from gflab.errors import GflabError
-    from gflab.grasp.checkpoint import load_checkpoint
-
-    first = train(_cfg(tiny_jacquard, tmp_path / "a", epochs=1, batches_per_epoch=3))
-    plain, _ = load_checkpoint(first["last"])
-    res = train(_cfg(tiny_jacquard, tmp_path / "b", epochs=1, batches_per_epoch=2, lr=0.0, init=str(first["last"]),
-                     model_kwargs={"angle_bins": 6}))
-    binned, cfg = load_checkpoint(res["last"])
-    assert cfg["model_kwargs"] == {"angle_bins": 6}
-    shared = plain.state_dict()
-    own = binned.state_dict()
-    assert sorted(set(own) - set(shared)) == ["heads.bins.bias", "heads.bins.weight"]
-    assert all(torch.equal(own[k], shared[k]) for k in shared)
-    with torch.no_grad():
-        assert binned(torch.zeros(1, 4, 64, 64))["bins"].shape == (1, 6, 64, 64)
-
-    learnt = train(_cfg(tiny_jacquard, tmp_path / "c", epochs=3, model_kwargs={"angle_bins": 6}))
-    rows = list(csv.DictReader(open(Path(learnt["last"]).parent / "metrics.csv")))
-    assert float(rows[-1]["train_bins"]) < float(rows[0]["train_bins"])
-    with pytest.raises(GflabError, match="does not take"):
-        train(_cfg(tiny_jacquard, tmp_path / "d", model="ggcnn_test", model_kwargs={"angle_bins": 6}))
-
-
-def test_depth_reference_is_trained_validated_and_stored(tiny_jacquard, tmp_path, monkeypatch):
-    """``--depth-reference table``: every input of the run (training batches and the validation that picks
-    best.pt) is prepared with the table reference, the checkpoint records it and a predictor built from it follows
-    it; an unknown reference fails before anything is written."""
-    import gflab.grasp.preprocess as pre
-    from gflab.errors import GflabError
-    from gflab.grasp.predictor import GraspPredictor
-
-    seen: list[str] = []
-    real = pre.normalize_rgbd
-
-    def recording(rgb, depth, norm=pre.INPUT_NORM):
-        seen.append(norm)
-        return real(rgb, depth, norm)
-
-    monkeypatch.setattr(pre, "normalize_rgbd", recording)
-    res = train(_cfg(tiny_jacquard, tmp_path / "t", epochs=1, batches_per_epoch=2, depth_reference="table"))
-    assert len(seen) >= 2 * 4 + 1 and set(seen) == {pre.INPUT_NORM_TABLE}
-    pred = GraspPredictor.from_checkpoint(res["best"])
-    assert pred.config["input_norm"] == pred.input_norm == pre.INPUT_NORM_TABLE
-    with pytest.raises(GflabError, match="depth reference"):
-        train(_cfg(tiny_jacquard, tmp_path / "u", depth_reference="median"))
-    assert not (tmp_path / "u").exists()
+    assert validation_base(plain, make_dataset(plain.data)).depth_kind == "perfect"
 
 
 def test_training_on_two_roots_records_both(tiny_jacquard, tmp_path):
@@ -305,48 +259,39 @@ def test_training_on_two_roots_records_both(tiny_jacquard, tmp_path):
     assert f"({n_train} train /" in config["dataset"]["description"] and str(extra) in config["dataset"]["description"]
 
 
-def test_positive_weight_weighs_grasp_pixels_in_the_angle_and_width_losses():
-    """Known answers: an error on grasp pixels only costs 1 + λ times more in cos/sin/width, an error on the
-    background the same, and the quality loss never changes."""
+def test_map_loss_known_answer():
+    """The sum over the four maps of the mean smooth-L1 (β = 1): an error of 0.5 on every quality pixel costs
+    0.5 · 0.5² = 0.125, an error of 2 on a quarter of the width map (2 − 0.5) / 4 = 0.375."""
     from gflab.train import map_loss
 
     target = {k: torch.zeros(2, 1, 8, 8) for k in ("quality", "cos", "sin", "width")}
-    target["quality"][:, :, 2:4, 2:4] = 1.0
-    on_grasp = {k: v.clone() for k, v in target.items()}
-    on_bg = {k: v.clone() for k, v in target.items()}
-    for k in ("cos", "sin", "width"):
-        on_grasp[k][:, :, 2:4, 2:4] += 0.5
-        on_bg[k][:, :, 5:7, 5:7] += 0.5
-    for pred in (on_grasp, on_bg):
-        _, plain = map_loss(pred, target)
-        _, weighted = map_loss(pred, target, positive_weight=4.0)
-        factor = 5.0 if pred is on_grasp else 1.0
-        for k in ("cos", "sin", "width"):
-            assert weighted[k] == pytest.approx(factor * plain[k], rel=1e-6) and plain[k] > 0
-        assert weighted["quality"] == plain["quality"] == 0.0
+    pred = {k: v.clone() for k, v in target.items()}
+    pred["quality"] += 0.5
+    pred["width"][:, :, :4, :4] = 2.0
+    total, parts = map_loss(pred, target)
+    assert parts == pytest.approx({"quality": 0.125, "cos": 0.0, "sin": 0.0, "width": 0.375})
+    assert float(total) == pytest.approx(0.5)
 
 
-def test_negative_weight_weighs_unlabelled_object_pixels_in_the_quality_loss(tiny_jacquard):
-    """Known answers: quality predicted on an object pixel without a grasp costs 1 + μ times more, on the table or
-    on a grasp pixel the same; the dataset's "object" target is the view's mask."""
-    from gflab.data.dataset import GraspMapDataset
-    from gflab.data.factory import DatasetConfig, make_dataset
-    from gflab.train import map_loss
+def test_shipped_checkpoint_records_read_as_the_config_training_writes():
+    """The shipped weights were recorded before ``TrainConfig`` held a ``DatasetConfig`` (flat ``train`` fields): they
+    still load, their ``dataset`` record and their flat fields describe one ``DatasetConfig``, a training config
+    holding it writes that same record again, and ``gflab eval`` rebuilds the split from it."""
+    from dataclasses import asdict, replace
 
-    target = {k: torch.zeros(1, 1, 8, 8) for k in ("quality", "cos", "sin", "width", "object")}
-    target["object"][:, :, 1:5, 1:5] = 1.0
-    target["quality"][:, :, 2:4, 2:4] = 1.0
-    for where, factor in (((slice(1, 2), slice(1, 5)), 4.0), ((slice(6, 8), slice(6, 8)), 1.0),
-                          ((slice(2, 4), slice(2, 4)), 1.0)):
-        pred = {k: v.clone() for k, v in target.items()}
-        pred["quality"][(0, 0, *where)] += 0.5
-        _, plain = map_loss(pred, target)
-        _, weighted = map_loss(pred, target, negative_weight=3.0)
-        assert weighted["quality"] == pytest.approx(factor * plain["quality"], rel=1e-6) and plain["quality"] > 0
-    with pytest.raises(ValueError, match="object-mask"):
-        map_loss(pred, {k: v for k, v in target.items() if k != "object"}, negative_weight=1.0)
-    splits = make_dataset(DatasetConfig(kind="jacquard", root=str(tiny_jacquard), split="image"))
-    ds = GraspMapDataset(splits.train.base, splits.train.indices, size=64, width_norm=100.0, object_mask=True)
-    _, y, _ = ds[0]
-    view = ds.sample(0)
-    assert torch.equal(y["object"][0] > 0, torch.from_numpy(view.mask)) and view.mask.any()
+    from gflab.eval import split_config
+    from gflab.grasp.checkpoint import load_checkpoint
+    from gflab.train import model_config
+    from gflab.weights import default_weights
+
+    _, config = load_checkpoint(default_weights())
+    flat = config["train"]
+    assert "data" not in flat and flat["dataset"] == "synth"  # the earlier, flat record
+    data = DatasetConfig.from_record(config["dataset"])
+    assert data == DatasetConfig(kind=flat["dataset"], **{k: flat[k] for k in DATA_FIELDS[1:] if k in flat})
+    assert data == DatasetConfig(kind="synth", root="data/synth_ws", depth="mixed", split="object", seed=0)
+    cfg = TrainConfig(model=flat["model"], data=data, size=flat["size"], width_norm=flat["width_norm"])
+    again = model_config(cfg, config["dataset"]["description"])
+    assert again["dataset"] == dict(config["dataset"], extra_roots=[])  # the earlier record lacked the empty list
+    assert again["train"]["data"] == asdict(data) and again["input_norm"] == config["input_norm"]
+    assert split_config(config, "synth", Path("data/synth_ws"), depth="stereo") == replace(data, depth="stereo")

@@ -5,7 +5,9 @@
 - :mod:`gflab.bench.sim` – the full ``gflab grasp`` chain on fresh synthetic scenes, simulated success rate.
 - :mod:`gflab.bench.ablation` – DCM variants and HIGSA vs MSA under one training budget.
 - :mod:`gflab.bench.synth` – throughput of the synthetic grasp-data generator.
-- :mod:`gflab.bench.report` – machine info, console and atomic JSON shared by all of them.
+- :mod:`gflab.bench.compare` – paired comparisons of two runs and decision gates.
+
+What they share (machine info, provenance, console, JSON with its schema) is :mod:`gflab.report`.
 
 Nothing heavy is imported here.
 """

@@ -50,7 +50,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from gflab.bench.report import machine_info, report_console, utc_now, write_report
+from gflab.report import machine_info, report_console, utc_now, write_report
 from gflab.errors import DatasetError, GflabError
 
 
@@ -147,22 +147,22 @@ def run_variant(variant: Variant, data_root: Path, run_dir: Path, *, model: str 
 
     ``val``: the validation :class:`gflab.data.factory.Subset` (default: the one training carves from ``train/``).
     """
-    from gflab.data.factory import make_dataset
+    from gflab.data.factory import DatasetConfig, make_dataset
     from gflab.eval import evaluate_model
     from gflab.grasp.checkpoint import load_checkpoint
-    from gflab.train import TrainConfig, dataset_config, train
+    from gflab.train import TrainConfig, train
 
     epochs = 2 if budget_batches >= 2 else 1
-    cfg = TrainConfig(model=model, dataset="synth", root=str(data_root), out=str(run_dir), epochs=epochs,
+    data = DatasetConfig(kind="synth", root=str(data_root), depth=depth, seed=seed, max_val_items=0)
+    cfg = TrainConfig(model=model, data=data, out=str(run_dir), epochs=epochs,
                       batches_per_epoch=-(-budget_batches // epochs), batch_size=batch_size, lr=lr, lr_step=1,
-                      size=size, depth=depth, seed=seed, threads=threads, max_val_items=0,
-                      model_kwargs=dict(variant.model_kwargs))
+                      size=size, threads=threads, model_kwargs=dict(variant.model_kwargs))
     t0 = time.perf_counter()
     res = train(cfg)
     train_s = time.perf_counter() - t0
     net, config = load_checkpoint(res["last"])
     if val is None:
-        val = make_dataset(replace(dataset_config(cfg), max_val_items=300)).val
+        val = make_dataset(replace(cfg.data, max_val_items=300)).val
     t1 = time.perf_counter()
     ev = evaluate_model(net, config, val.base, val.indices, progress=False)
     row = {"name": variant.name, "description": variant.description, "model_kwargs": dict(variant.model_kwargs)}

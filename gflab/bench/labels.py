@@ -31,12 +31,13 @@ from typing import Any
 
 import numpy as np
 
-from gflab.bench.report import machine_info, report_console, utc_now, write_report
+from gflab.report import machine_info, report_console, utc_now, write_report
 from gflab.errors import DatasetError, GflabError, PlanningError
+from gflab.types import GraspPose
 from gflab.sim.judge import physics_preset
 
 
-def label_pose(center: np.ndarray, axis: np.ndarray, width: float) -> "GraspPose":
+def label_pose(center: np.ndarray, axis: np.ndarray, width: float) -> GraspPose:
     """The 6-DoF grasp of a top-down reference label (base frame, z up): closing along the horizontal part of
     ``axis`` (3,) through the contact midpoint ``center`` (3,) m, approach straight down, the pad tips where the
     labels put them (:class:`gflab.data.synth.labels.LabelGripper` ``tip_below_contact`` under the contacts), so the

@@ -34,7 +34,7 @@ from typing import Any, Callable, Iterator, Sequence
 import torch
 from torch import nn
 
-from gflab.bench.report import machine_info, write_report
+from gflab.report import machine_info, write_report
 from gflab.grasp.attention import HIGSA, MSA
 from gflab.grasp.registry import create_model, list_models
 

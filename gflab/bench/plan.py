@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gflab.bench.report import machine_info, write_report
+from gflab.report import machine_info, write_report
 from gflab.errors import PlanningError
 
 

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from gflab.bench.report import machine_info, report_console, utc_now, write_report
+from gflab.report import machine_info, report_console, utc_now, write_report
 
 
 def match_clusters(labels: np.ndarray, mask: np.ndarray, min_pixels: int = 200) -> dict[str, int]:

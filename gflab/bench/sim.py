@@ -1,7 +1,9 @@
 """Simulated grasp trials: `gflab bench sim`.
 
 N fresh synthetic tabletop captures (:func:`gflab.data.synth.captures.make_capture_scene`, objects from the
-``test`` split = never seen in training, unless ``--objects train``), the whole ``gflab grasp`` chain on each
+``test`` split = never seen in training, unless ``--objects train``; ``--kind standard``: ``--n-objects`` objects apart
+on the table, ``--kind dense``: 8–20 objects touching, stacks of two, totes and small tables, the count drawn by each
+scene's seed), the whole ``gflab grasp`` chain on each
 (:func:`gflab.pipeline.run_grasp`: cloud → detector → 6-DoF lift → RM65-B plan → SAPIEN replay → outputs), and the
 simulated success rate — the reproducible counterpart of the paper's 141/150 real RM65-B grasps.
 
@@ -11,12 +13,14 @@ one of the stream, so every trial is a grasp attempt; such replacements are coun
 
 Every trial ends in exactly one class (:data:`CLASSES`):
 
-- ``success`` — the replay lifted the target and it stayed between the fingers (``ReplayResult.success``);
+- ``success`` — the replay's judge saw a pinch: closed on the target, lifted, held between the pads
+  (``ReplayResult.success``, :mod:`gflab.sim.judge`);
 - ``no grasp found`` — detection/lifting gave no 6-DoF candidate (:class:`~gflab.errors.NoGraspError`);
 - ``unreachable`` / ``collision`` — every candidate failed planning; the class is the most common planning
   reason over the attempts (``reach`` and ``ik`` → unreachable, ``collision`` → collision; ties go to the
   best-ranked candidate's reason);
-- ``slipped`` / ``not lifted`` / ``missed`` / ``wrong object`` / ``unstable`` — the replay's own reason
+- ``off centre`` / ``hooked`` / ``resting on the fingers`` / ``slipped`` / ``not lifted`` / ``missed`` / ``wrong object`` /
+  ``unstable`` — the replay's own reason
   (:func:`gflab.sim.replay.replay_plan`);
 - ``error`` — any other exception raised by the chain (type and message in ``reason``); a bug, not a grasp outcome.
 
@@ -25,8 +29,13 @@ JSON (``--json PATH``, written atomically)::
     {"n", "success", "success_rate", "classes": {class: count, ...},   # counts add up to n
      "scenes": [{"seed", "scene", "success", "class", "reason", "wall_s", "gen_s", "lift_height_m",
                  "chosen_rank", "n_candidates", "attempts", "object_id", "timings_s"}, ...],
-     "wall_s": {"mean", "median", "total"}, "objects", "n_objects", "noise", "seed", "weights",
-     "predictor", "regenerated", "machine", "date", "command"}
+     "wall_s": {"mean", "median", "total"}, "objects", "kind", "n_objects" (null for dense), "noise", "seed", "weights",
+     "verify": {"k", "trials"} or null, "predictor", "regenerated", "machine", "date", "seed_set", "provenance",
+     "command", "schema"}
+
+Development and reporting sets: trial-set seeds below :data:`REPORTING_SEEDS_FROM` (1000) are for choosing;
+seeds from 1000 up are reporting sets, run once per adopted change (n ≥ 200) and never used to choose.
+``gflab bench compare A.json B.json`` pairs two runs scene by scene (:mod:`gflab.bench.compare`).
 
 ``wall_s`` is the chain's wall time per scene (capture loading to written outputs); ``gen_s`` the scene generation.
 """
@@ -36,15 +45,19 @@ from __future__ import annotations
 import math
 import os
 import shutil
+import sys
 import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
-from gflab.bench.report import machine_info, report_console, utc_now, write_report
+from gflab.stats import wilson_interval
+from gflab.report import machine_info, provenance, report_console, utc_now, write_report
+from gflab.data.synth.captures import CAPTURE_KINDS, DENSE_OBJECTS, make_capture_scene
+from gflab.data.synth.objects import TEST_HALVES, user_objects
 from gflab.errors import DatasetError, GflabError, NoFeasiblePlanError, NoGraspError
 from gflab.sim.judge import REPLAY_FAILURES, physics_preset
 from gflab.types import PlanAttempt
@@ -91,6 +104,17 @@ class SceneTrial:
         return d
 
 
+#: Trial-set seeds from this one up are the reporting sets: used once per adopted change, never to choose. Below it
+#: are the development sets (choose rules and weights on these).
+REPORTING_SEEDS_FROM = 1000
+
+
+def seed_set(seed: int) -> str:
+    """``"reporting"`` for a trial-set seed of the reporting range (:data:`REPORTING_SEEDS_FROM` up), else
+    ``"development"``."""
+    return "reporting" if seed >= REPORTING_SEEDS_FROM else "development"
+
+
 def scene_seeds(seed: int, n: int) -> list[int]:
     """``n`` distinct scene seeds derived from ``seed`` (numpy SeedSequence), never one of :data:`SAMPLE_SEEDS`."""
     out: list[int] = []
@@ -119,7 +143,8 @@ def planning_class(attempts: "list[PlanAttempt] | tuple[PlanAttempt, ...]") -> s
 
 
 def run_trial(scene_dir: Path, out_dir: Path, seed: int, predictor, top_k: int = 8, gen_s: float = 0.0,
-              physics: str = "nominal", compare_reconstruction: bool = False) -> SceneTrial:
+              physics: str = "nominal", compare_reconstruction: bool = False, verify: int = 0,
+              verify_trials: int = 3, analytic: bool = True) -> SceneTrial:
     """Run the ``gflab grasp`` chain on one capture folder and classify the outcome.
 
     Never raises for a failed trial: an unexpected exception in the chain is returned as class ``error`` with the
@@ -130,7 +155,8 @@ def run_trial(scene_dir: Path, out_dir: Path, seed: int, predictor, top_k: int =
     name = Path(scene_dir).name
     try:
         run = run_grasp(scene_dir, out=out_dir, predictor=predictor, top_k=top_k, sim=True, verbose=False,
-                        replay_config=physics_preset(physics))
+                        replay_config=physics_preset(physics), verify=verify, verify_trials=verify_trials,
+                        analytic=analytic)
     except NoFeasiblePlanError as e:
         why = ", ".join(f"#{a.rank} {a.reason}" for a in e.attempts)
         return SceneTrial(seed, name, False, planning_class(e.attempts), f"planning failed: {why}",
@@ -157,9 +183,11 @@ def run_trial(scene_dir: Path, out_dir: Path, seed: int, predictor, top_k: int =
 
 
 def run_sim_bench(n: int = 10, objects: str = "test", seed: int = 0, weights: str | Path | None = None,
-                  keep: str | Path | None = None, predictor=None, n_objects: int = 3, noise: bool = True,
+                  keep: str | Path | None = None, predictor=None, n_objects: int | None = None, noise: bool = True,
                   top_k: int = 8, progress: bool | None = None, max_regenerate: int | None = None,
-                  physics: str = "nominal", compare_reconstruction: bool = False) -> dict[str, Any]:
+                  physics: str = "nominal", compare_reconstruction: bool = False,
+                  overwrite: bool = False, verify: int = 0, verify_trials: int = 3,
+                  kind: str = "standard", analytic: bool | None = None) -> dict[str, Any]:
     """Generate ``n`` synthetic captures and run the full grasp chain on each; returns the JSON document.
 
     Args:
@@ -169,34 +197,38 @@ def run_sim_bench(n: int = 10, objects: str = "test", seed: int = 0, weights: st
         keep: folder to keep the scenes (``KEEP/scenes/``) and runs (``KEEP/runs/``) in; default a temporary folder
             removed at the end.
         predictor: any :class:`gflab.grasp.protocol.Predictor` (e.g. :class:`gflab.grasp.reference.ReferencePredictor`).
-        n_objects: objects per scene (1..8). noise: D435i-like depth noise in the captures. top_k: as ``gflab grasp``.
+        n_objects: objects per scene of the standard kind (1..8, default 3); refused for ``dense``.
+        noise: D435i-like depth noise in the captures. top_k: as ``gflab grasp``.
+        kind: ``standard`` or ``dense`` (:data:`gflab.data.synth.captures.CAPTURE_KINDS`); dense scenes draw their
+            own count.
         progress: rich progress bar on stderr (default: when stderr is a terminal).
         max_regenerate: how many seeds may be replaced because no layout was found (default n).
+        verify, verify_trials: as ``gflab grasp --verify`` (:mod:`gflab.verify`): in the scene rebuilt from each
+            synthetic capture, never its true meshes, which judge the executed grasp.
+        analytic: also the analytic candidates (:func:`gflab.pipeline.run_detect`); None = on, but off for a
+            :class:`~gflab.grasp.reference.ReferencePredictor` (the oracle measures the reference grasps alone).
 
     Raises:
         GflabError: bad options or a missing checkpoint (before any scene is generated).
     """
-    import sys
-
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    from gflab.data.synth.captures import make_capture_scene
-
     if n < 1:
         raise GflabError(f"--n {n}: need at least one scene")
-    pool, split = None, objects
-    if objects not in ("test", "train"):
-        from gflab.data.synth.objects import user_objects
+    from contextlib import ExitStack
 
-        if not Path(objects).is_dir():
-            raise GflabError(f"--objects {objects!r}: use test (unseen objects), train, or a folder of mesh files")
-        try:
-            pool, split = user_objects(objects), "user"
-        except DatasetError as e:
-            raise GflabError(f"--objects {objects}: {e}") from e
-    if not 1 <= n_objects <= 8:
-        raise GflabError(f"--n-objects {n_objects}: use 1..8")
+    from gflab.fileio import check_output_dir, kept_dir
+
+    if keep is not None:  # a non-empty --keep is refused unless overwrite (then emptied), before any compute
+        check_output_dir(keep, overwrite)
+    pool, split = _object_pool(objects)
+    if kind not in CAPTURE_KINDS:
+        raise GflabError(f"--kind {kind!r}: use {' or '.join(CAPTURE_KINDS)}")
+    if kind == "dense" and n_objects is not None:
+        raise GflabError(f"--n-objects {n_objects}: a dense scene draws its own count ({DENSE_OBJECTS[0]}-"
+                         f"{DENSE_OBJECTS[1]} objects); leave --n-objects out with --kind dense")
+    if kind == "standard":
+        n_objects = 3 if n_objects is None else n_objects
+        if not 1 <= n_objects <= 8:
+            raise GflabError(f"--n-objects {n_objects}: use 1..8")
     if predictor is None:
         from gflab.pipeline import load_predictor, resolve_weights
 
@@ -205,59 +237,32 @@ def run_sim_bench(n: int = 10, objects: str = "test", seed: int = 0, weights: st
         wdesc, pdesc = str(wpath), "GraspPredictor"
     else:
         wdesc, pdesc = None, type(predictor).__name__
+    if analytic is None:
+        analytic = pdesc != "ReferencePredictor"
     if progress is None:
         progress = sys.stderr.isatty() and os.environ.get("GFLAB_NO_PROGRESS") is None
     max_regenerate = n if max_regenerate is None else max_regenerate
 
+    started = time.perf_counter()
+    keeping = ExitStack()
+    if keep is not None:
+        keeping.enter_context(kept_dir(keep, overwrite))  # locked while the benchmark fills it
     root = Path(keep) if keep is not None else Path(tempfile.mkdtemp(prefix="gflab-bench-sim-"))
     root.mkdir(parents=True, exist_ok=True)
-    seeds = scene_seeds(seed, n + max_regenerate)
-    trials: list[SceneTrial] = []
-    regenerated: list[dict[str, Any]] = []
-    con = Console(stderr=True, highlight=False)
     try:
-        with Progress(TextColumn("[bold]bench sim"), BarColumn(), MofNCompleteColumn(),
-                      TextColumn("{task.fields[stage]}"), TextColumn("[green]{task.fields[ok]} ok"),
-                      TimeElapsedColumn(), console=con, disable=not progress) as prog:
-            task = prog.add_task("sim", total=n, stage="", ok=0)
-            it = iter(seeds)
-            while len(trials) < n:
-                s = next(it, None)
-                if s is None:
-                    raise GflabError(f"bench sim: {len(regenerated)} scene seeds had no valid layout; "
-                                     f"stopped after {len(trials)} of {n} trials")
-                name = f"sim-{split}-{len(trials):03d}-s{s}"
-                prog.update(task, stage=f"generating {name}")
-                t0 = time.perf_counter()
-                try:
-                    scene_dir = make_capture_scene(root / "scenes" / name, s, split=split, n_objects=n_objects,
-                                                   noise=noise, pool=pool)
-                except DatasetError as e:
-                    regenerated.append({"seed": s, "error": str(e)})
-                    continue
-                gen_s = time.perf_counter() - t0
-                prog.update(task, stage=f"grasping {name}")
-                tr = run_trial(scene_dir, root / "runs" / name, s, predictor, top_k=top_k, gen_s=gen_s, physics=physics,
-                               compare_reconstruction=compare_reconstruction)
-                trials.append(tr)
-                if not progress:
-                    con.print(f"[dim]{len(trials)}/{n}[/] {name}: "
-                              f"{'[green]success' if tr.success else '[red]' + tr.cls}[/] ({tr.reason}) "
-                              f"[dim]{tr.wall_s:.1f} s[/]")
-                prog.update(task, advance=1, ok=sum(t.success for t in trials))
+        trials, regenerated = _run_trials(
+            root, scene_seeds(seed, n + max_regenerate), n, split, progress,
+            lambda s, d: make_capture_scene(d, s, split=split, n_objects=n_objects, noise=noise, pool=pool,
+                                            kind=kind),
+            lambda d, out, s, gen_s: run_trial(d, out, s, predictor, top_k=top_k, gen_s=gen_s, physics=physics,
+                                               compare_reconstruction=compare_reconstruction, verify=verify,
+                                               verify_trials=verify_trials, analytic=analytic))
     finally:
+        keeping.close()
         if keep is None:
             shutil.rmtree(root, ignore_errors=True)
 
     classes = {c: sum(t.cls == c for t in trials) for c in CLASSES}
-    recon = None
-    checked = [t.reconstruction for t in trials if t.reconstruction is not None]
-    if compare_reconstruction:
-        errs = [c["surface_error_m"] for c in checked if c["surface_error_m"] is not None]
-        recon = {"n": len(checked), "agreement": round(sum(c["agree"] for c in checked) / max(len(checked), 1), 4),
-                 "success_true": sum(c["success_true"] for c in checked),
-                 "success_reconstructed": sum(c["success_reconstructed"] for c in checked),
-                 "surface_error_m": round(float(np.mean(errs)), 4) if errs else None}
     walls = np.array([t.wall_s for t in trials])
     n_ok = classes["success"]
     return {
@@ -265,16 +270,85 @@ def run_sim_bench(n: int = 10, objects: str = "test", seed: int = 0, weights: st
         "scenes": [t.to_json() for t in trials],
         "wall_s": {"mean": round(float(walls.mean()), 3), "median": round(float(np.median(walls)), 3),
                    "total": round(float(walls.sum()), 3)},
-        "objects": objects, "n_objects": n_objects, "noise": noise, "seed": seed, "top_k": top_k, "physics": physics,
-        "reconstruction": recon,
+        "objects": objects, "kind": kind, "n_objects": n_objects, "noise": noise, "seed": seed, "top_k": top_k,
+        "physics": physics,
+        "verify": {"k": verify, "trials": verify_trials} if verify else None, "analytic": analytic,
+        "reconstruction": _reconstruction_summary(trials) if compare_reconstruction else None,
         "weights": wdesc, "predictor": pdesc, "regenerated": regenerated,
         "kept": None if keep is None else str(Path(keep).resolve()),
-        "machine": machine_info(), "date": utc_now(),
+        "machine": machine_info(), "date": utc_now(), "seed_set": seed_set(seed),
+        "provenance": provenance(wdesc, physics, started),
         "command": f"gflab bench sim --n {n} --objects {objects} --seed {seed}"
-                   + ("" if n_objects == 3 else f" --n-objects {n_objects}")
+                   + (" --kind dense" if kind == "dense" else "" if n_objects == 3 else f" --n-objects {n_objects}")
                    + ("" if noise else " --no-noise") + (" --oracle" if pdesc == "ReferencePredictor" else "")
-                   + f" --physics {physics}" + (" --compare-reconstruction" if compare_reconstruction else ""),
+                   + f" --physics {physics}" + (" --compare-reconstruction" if compare_reconstruction else "")
+                   + (f" --verify {verify} --verify-trials {verify_trials}" if verify else "")
+                   + ("" if analytic or pdesc == "ReferencePredictor" else " --no-analytic"),
     }
+
+
+def _object_pool(objects: str) -> tuple[list[str] | None, str]:
+    """(object ids to draw from, split label): the generator's split for ``test``/``train`` (None: its own list), or
+    the meshes of a folder (label ``user``)."""
+    if objects in ("test", "train", *TEST_HALVES):
+        return None, objects
+    if not Path(objects).is_dir():
+        raise GflabError(f"--objects {objects!r}: use test (unseen objects; test-dev and test-report are its "
+                         "halves), train, or a folder of mesh files")
+    try:
+        return user_objects(objects), "user"
+    except DatasetError as e:
+        raise GflabError(f"--objects {objects}: {e}") from e
+
+
+def _run_trials(root: Path, seeds: list[int], n: int, split: str, progress: bool,
+                make_scene: Callable[[int, Path], Path],
+                run_one: Callable[[Path, Path, int, float], SceneTrial]) -> tuple[list[SceneTrial], list[dict]]:
+    """Make scenes from ``seeds`` in order until ``n`` trials ran (a seed without a valid layout is replaced by the
+    next one and listed); returns (trials, the replaced seeds with their errors)."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    trials: list[SceneTrial] = []
+    regenerated: list[dict[str, Any]] = []
+    con = Console(stderr=True, highlight=False)
+    with Progress(TextColumn("[bold]bench sim"), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("{task.fields[stage]}"), TextColumn("[green]{task.fields[ok]} ok"),
+                  TimeElapsedColumn(), console=con, disable=not progress) as prog:
+        task = prog.add_task("sim", total=n, stage="", ok=0)
+        it = iter(seeds)
+        while len(trials) < n:
+            s = next(it, None)
+            if s is None:
+                raise GflabError(f"bench sim: {len(regenerated)} scene seeds had no valid layout; "
+                                 f"stopped after {len(trials)} of {n} trials")
+            name = f"sim-{split}-{len(trials):03d}-s{s}"
+            prog.update(task, stage=f"generating {name}")
+            t0 = time.perf_counter()
+            try:
+                scene_dir = make_scene(s, root / "scenes" / name)
+            except DatasetError as e:
+                regenerated.append({"seed": s, "error": str(e)})
+                continue
+            prog.update(task, stage=f"grasping {name}")
+            tr = run_one(scene_dir, root / "runs" / name, s, time.perf_counter() - t0)
+            trials.append(tr)
+            if not progress:
+                con.print(f"[dim]{len(trials)}/{n}[/] {name}: "
+                          f"{'[green]success' if tr.success else '[red]' + tr.cls}[/] ({tr.reason}) "
+                          f"[dim]{tr.wall_s:.1f} s[/]")
+            prog.update(task, advance=1, ok=sum(t.success for t in trials))
+    return trials, regenerated
+
+
+def _reconstruction_summary(trials: list[SceneTrial]) -> dict[str, Any]:
+    """Agreement of the verdicts in the true and the rebuilt scene, and the visible-surface error (m)."""
+    checked = [t.reconstruction for t in trials if t.reconstruction is not None]
+    errs = [c["surface_error_m"] for c in checked if c["surface_error_m"] is not None]
+    return {"n": len(checked), "agreement": round(sum(c["agree"] for c in checked) / max(len(checked), 1), 4),
+            "success_true": sum(c["success_true"] for c in checked),
+            "success_reconstructed": sum(c["success_reconstructed"] for c in checked),
+            "surface_error_m": round(float(np.mean(errs)), 4) if errs else None}
 
 
 def print_sim_tables(doc: dict[str, Any], console=None) -> None:
@@ -282,7 +356,8 @@ def print_sim_tables(doc: dict[str, Any], console=None) -> None:
     from rich.table import Table
 
     con = console or report_console()
-    tab = Table(title=f"gflab bench sim — {doc['n']} scenes, {doc['objects']} objects ({doc['predictor']})")
+    dense = "dense " if doc.get("kind") == "dense" else ""
+    tab = Table(title=f"gflab bench sim — {doc['n']} {dense}scenes, {doc['objects']} objects ({doc['predictor']})")
     for c, j in (("#", "right"), ("scene seed", "right"), ("result", "left"), ("reason", "left"),
                  ("rank", "right"), ("lift cm", "right"), ("wall s", "right")):
         tab.add_column(c, justify=j)
@@ -307,7 +382,9 @@ def print_sim_tables(doc: dict[str, Any], console=None) -> None:
                   f"(true meshes {rc['success_true']} lifted, rebuilt from the cloud {rc['success_reconstructed']})"
                   f"{err}")
     w = doc["wall_s"]
-    con.print(f"[bold]success {doc['success']}/{doc['n']} = {100 * doc['success_rate']:.1f} %[/]  "
+    lo, hi = wilson_interval(doc["success"], doc["n"])
+    con.print(f"[bold]success {doc['success']}/{doc['n']} = {100 * doc['success_rate']:.1f} %[/] "
+              f"(95 % Wilson {100 * lo:.1f}–{100 * hi:.1f} %, {doc.get('seed_set', 'development')} seeds)  "
               f"wall per scene: mean {w['mean']:.1f} s, median {w['median']:.1f} s, total {w['total']:.0f} s  "
               f"(weights: {doc['weights'] or doc['predictor']})")
 
@@ -319,13 +396,16 @@ def _reference():
 
 
 def run_sim_bench_cli(n: int, objects: str, seed: int, json_out: Path | None, weights: Path | None,
-                      keep: Path | None, n_objects: int = 3, noise: bool = True, oracle: bool = False,
-                      top_k: int = 8, physics: str = "nominal", compare_reconstruction: bool = False
-                      ) -> dict[str, Any]:
-    """`gflab bench sim`: run, print the tables, optionally write the JSON."""
+                      keep: Path | None, n_objects: int | None = None, noise: bool = True, oracle: bool = False,
+                      top_k: int = 8, physics: str = "nominal", compare_reconstruction: bool = False,
+                      overwrite: bool = False, verify: int = 0, verify_trials: int = 3,
+                      kind: str = "standard", analytic: bool | None = None) -> dict[str, Any]:
+    """`gflab bench sim`: run, print the tables, optionally write the JSON (``overwrite``: replace a non-empty
+    --keep)."""
     doc = run_sim_bench(n=n, objects=objects, seed=seed, weights=weights, keep=keep, n_objects=n_objects,
                         noise=noise, top_k=top_k, predictor=_reference() if oracle else None, physics=physics,
-                        compare_reconstruction=compare_reconstruction)
+                        compare_reconstruction=compare_reconstruction, overwrite=overwrite, verify=verify,
+                        verify_trials=verify_trials, kind=kind, analytic=analytic)
     con = report_console()
     print_sim_tables(doc, con)
     if json_out is not None:

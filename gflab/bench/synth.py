@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from gflab.bench.report import machine_info, report_console, utc_now, write_report
+from gflab.report import machine_info, report_console, utc_now, write_report
 
 
 def run_synth_bench(n: int = 60, json_path: Path | None = None) -> dict[str, Any]:

@@ -30,6 +30,8 @@ import torch
 
 from gflab.data.augment import augment as augment_sample
 from gflab.data.common import GraspSample, crop_resize_sample, invert_affine, transform_grasp, transform_points
+from gflab.grasp.maps import encode_grasps
+from gflab.grasp.preprocess import normalize_rgbd
 from gflab.types import Grasp2D
 
 ViewMode = Literal["crop", "pad"]
@@ -96,18 +98,15 @@ def view_sample(sample: GraspSample, size: int, view: ViewMode = "crop") -> tupl
     return out, ViewTransform(M, sample.shape, (size, size))
 
 
-def eval_view(sample: GraspSample, size: int = 224, view: ViewMode = "crop", norm: str | None = None
+def eval_view(sample: GraspSample, size: int = 224, view: ViewMode = "crop"
               ) -> tuple[np.ndarray, list[Grasp2D], ViewTransform]:
     """Model input for evaluation: (x 4×size×size float32, ground-truth grasps in view pixels, transform).
 
     Deterministic and independent of the labels; ``transform.to_original(g)`` maps a predicted grasp back to
-    the original image (evaluate there, or in view pixels against the returned grasps). ``norm``: the
-    checkpoint's input normalisation (default :data:`gflab.grasp.preprocess.INPUT_NORM`).
+    the original image (evaluate there, or in view pixels against the returned grasps).
     """
-    from gflab.grasp.preprocess import normalize_rgbd
-
     v, T = view_sample(sample, size, view)
-    return normalize_rgbd(v.rgb, v.depth, norm), v.grasps, T
+    return normalize_rgbd(v.rgb, v.depth), v.grasps, T
 
 
 def _worker_seed() -> int:
@@ -133,25 +132,17 @@ class GraspMapDataset(torch.utils.data.Dataset):
         augment: augment in training mode (default True); ignored when ``train`` is False.
         view: "crop" or "pad" (see :func:`view_box`).
         rotate, zoom, crop, flip: augmentation settings (see :func:`gflab.data.augment.sample_params`).
-        angle_bins: K > 0 adds the angle-bin target "bins" (K×size×size) for models with an angle-bin head.
-        input_norm: the input normalisation (:data:`gflab.grasp.preprocess.INPUT_NORMS`; default ``INPUT_NORM``).
-        object_mask: add the target "object" (1×size×size, 1 on the object mask, all 0 for a sample without one),
-            for the negative weight of :func:`gflab.train.map_loss`.
 
     Items:
-        x: float32 tensor 4×size×size (depth, r, g, b) from ``normalize_rgbd`` with ``input_norm``;
-        y: dict "quality", "cos", "sin", "width" of float32 tensors 1×size×size from ``encode_grasps`` (and
-            "bins", K×size×size, with ``angle_bins``);
+        x: float32 tensor 4×size×size (depth, r, g, b) from ``normalize_rgbd``;
+        y: dict "quality", "cos", "sin", "width" of float32 tensors 1×size×size from ``encode_grasps``;
         idx: the BASE dataset index of the item (int).
     """
 
     def __init__(self, base: GraspDatasetLike, indices: Sequence[int] | np.ndarray | None = None, *,
                  size: int = 224, train: bool = False, width_norm: float, seed: int = 0,
                  augment: bool = True, view: ViewMode = "crop", rotate: bool = True,
-                 zoom: tuple[float, float] | None = (0.8, 1.2), crop: float = 0.1, flip: bool = True,
-                 angle_bins: int = 0, input_norm: str | None = None, object_mask: bool = False) -> None:
-        from gflab.grasp.preprocess import known_input_norm
-
+                 zoom: tuple[float, float] | None = (0.8, 1.2), crop: float = 0.1, flip: bool = True) -> None:
         if width_norm <= 0:
             raise ValueError(f"width_norm must be positive, got {width_norm}")
         self.base = base
@@ -161,9 +152,6 @@ class GraspMapDataset(torch.utils.data.Dataset):
         self.size = int(size)
         self.train = bool(train)
         self.width_norm = float(width_norm)
-        self.angle_bins = int(angle_bins)
-        self.input_norm = known_input_norm(input_norm)
-        self.object_mask = bool(object_mask)
         self.seed = int(seed)
         self.augment = bool(augment) and self.train
         self.view: ViewMode = view
@@ -197,15 +185,8 @@ class GraspMapDataset(torch.utils.data.Dataset):
                               base_scale=self.size / self.work_size, **self.aug_kwargs)
 
     def __getitem__(self, k: int) -> tuple[torch.Tensor, dict[str, torch.Tensor], int]:
-        from gflab.grasp.maps import encode_grasps
-        from gflab.grasp.preprocess import normalize_rgbd
-
         v = self.sample(k)
-        x = normalize_rgbd(v.rgb, v.depth, self.input_norm)
-        maps = encode_grasps(v.grasps, (self.size, self.size), self.width_norm, angle_bins=self.angle_bins)
-        y = {key: torch.from_numpy(np.ascontiguousarray(m if m.ndim == 3 else m[None], dtype=np.float32))
-             for key, m in maps.items()}  # every target C×size×size (C = 1, or K angle bins)
-        if self.object_mask:
-            obj = np.zeros((1, self.size, self.size), np.float32) if v.mask is None else v.mask[None].astype(np.float32)
-            y["object"] = torch.from_numpy(np.ascontiguousarray(obj))
+        x = normalize_rgbd(v.rgb, v.depth)
+        maps = encode_grasps(v.grasps, (self.size, self.size), self.width_norm)
+        y = {key: torch.from_numpy(np.ascontiguousarray(m[None], dtype=np.float32)) for key, m in maps.items()}
         return torch.from_numpy(x), y, int(self.indices[k])

@@ -19,22 +19,30 @@ Split protocol (seeded and deterministic, :mod:`gflab.data.splits`):
   ``gflab synth data/extra/train --split train``) adds training scenes only; otherwise all roots are pooled whole.
   One root reads exactly as before (no prefix).
 
-Only numpy at import time: the dataset classes are imported when a dataset is opened.
+Only numpy at import time (the dataset readers are numpy and OpenCV; torch loads with :mod:`gflab.data.dataset`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
+from gflab.data.concat import ConcatGraspDataset, root_labels
+from gflab.data.cornell import CornellDataset
+from gflab.data.jacquard import JacquardDataset
+from gflab.data.splits import image_split, object_split, validation_split
 from gflab.errors import DatasetError, GflabError
 
 if TYPE_CHECKING:  # pragma: no cover
     from gflab.data.dataset import GraspDatasetLike
 
 DatasetKind = Literal["jacquard", "cornell", "synth"]
-DepthKind = Literal["perfect", "stereo", "mixed"]
+#: One depth image of a Jacquard-layout view.
+ImageDepthKind = Literal["perfect", "stereo"]
+#: What training reads ("mixed": either at random per read).
+DepthKind = Literal[ImageDepthKind, "mixed"]
 SplitKind = Literal["object", "image"]
 SubsetName = Literal["train", "val", "test", "all"]
 
@@ -70,6 +78,17 @@ class DatasetConfig:
     def roots(self) -> tuple[str, ...]:
         """``root`` and the ``extra_roots``, in order."""
         return (str(self.root), *(str(r) for r in self.extra_roots))
+
+    @classmethod
+    def from_record(cls, record: Mapping[str, Any]) -> "DatasetConfig":
+        """The config a checkpoint's ``"dataset"`` record describes (:func:`gflab.train.model_config` writes it;
+        checkpoints of every gflab version hold these keys). Keys that are not fields (``description``) are
+        ignored, absent ones take their defaults."""
+        names = {f.name for f in fields(cls)}
+        kw = {k: v for k, v in record.items() if k in names}
+        if "extra_roots" in kw:
+            kw["extra_roots"] = tuple(str(r) for r in kw["extra_roots"])
+        return cls(**kw)
 
 
 @dataclass(frozen=True)
@@ -135,12 +154,8 @@ def open_dataset(kind: str, root: str | Path, depth: str = "perfect") -> "GraspD
     if not root.exists():
         raise DatasetError(f"{root}: dataset root does not exist")
     if kind in ("jacquard", "synth"):
-        from gflab.data.jacquard import JacquardDataset
-
         return JacquardDataset(root, depth=depth)
     if kind == "cornell":
-        from gflab.data.cornell import CornellDataset
-
         zmap = root / "z.txt"  # Cornell's own image -> object map, shipped at the top of the archive
         return CornellDataset(root, object_map=zmap if zmap.is_file() else None)
     raise GflabError(f"unknown dataset {kind!r}; use jacquard, cornell or synth")
@@ -158,8 +173,6 @@ def open_roots(kind: str, roots: tuple[str | Path, ...], depth: str = "perfect")
     """One base dataset of one root (:func:`open_dataset`), or of several (ids prefixed by the roots' names)."""
     if len(roots) == 1:
         return open_dataset(kind, roots[0], depth)
-    from gflab.data.concat import ConcatGraspDataset, root_labels
-
     return ConcatGraspDataset([open_dataset(kind, r, depth) for r in roots], root_labels(roots))
 
 
@@ -189,16 +202,12 @@ def synth_imagewise_test(base: "GraspDatasetLike", test_fraction: float = 0.1, s
     Its images show training objects in scenes never trained on; training never uses them. (The object-wise test
     split is the separate ``test/`` root, whose objects never appear in ``train/``.)
     """
-    from gflab.data.splits import object_split
-
     _, te = object_split(base.object_ids, test_fraction=test_fraction, seed=seed)
     return [int(i) for i in te]
 
 
 def holdout_split(base: "GraspDatasetLike", split: str, test_fraction: float, seed: int) -> tuple[list[int], list[int]]:
     """(train, test) indices of a base dataset, held out image-wise or object-wise (seeded)."""
-    from gflab.data.splits import image_split, object_split
-
     if split == "image":
         tr, te = image_split(len(base), test_fraction=test_fraction, seed=seed)
     elif split == "object":
@@ -216,8 +225,6 @@ def make_dataset(cfg: DatasetConfig) -> DatasetSplits:
     """
     if cfg.split not in ("object", "image"):
         raise GflabError(f"unknown split {cfg.split!r}; use object or image")
-    from gflab.data.splits import validation_split
-
     layouts = synth_layouts(cfg.kind, cfg.roots)
     if layouts is not None:
         base = open_roots(cfg.kind, layouts[0], cfg.depth)

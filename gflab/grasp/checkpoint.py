@@ -18,7 +18,9 @@ final name.
 from __future__ import annotations
 
 import json
+import math
 import os
+import pickle
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +28,8 @@ import torch
 from torch import nn
 
 from gflab.errors import CheckpointError
+from gflab.fileio import atomic_path
+from gflab.grasp.preprocess import check_input_norm
 from gflab.grasp.registry import UnknownModelError, create_model
 
 FORMAT = "gflab-checkpoint"
@@ -61,8 +65,6 @@ def save_checkpoint(path: str | Path, model: nn.Module, config: dict, extra: dic
         state[k] = v.clone()
     payload = {"format": FORMAT, "version": VERSION, "config": config, "state_dict": state,
                "dtype": "float16" if half else "float32", "extra": extra}
-    from gflab.fileio import atomic_path
-
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         torch.save(payload, fh)
         fh.flush()
@@ -73,15 +75,23 @@ def save_checkpoint(path: str | Path, model: nn.Module, config: dict, extra: dic
 def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict[str, Any]:
     """Read and validate a checkpoint file; returns the payload dict with a float32 ``state_dict``.
 
-    Raises: CheckpointError (missing, unreadable/truncated, not a gflab checkpoint, unsupported version).
+    Raises: CheckpointError (missing, unreadable/truncated, not a gflab checkpoint, unsupported version, or trained
+        with an input normalisation this gflab does not prepare: :func:`gflab.grasp.preprocess.check_input_norm`).
     """
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"{path}: checkpoint file not found")
     try:
         payload = torch.load(path, map_location=map_location, weights_only=True)
-    except Exception as exc:  # truncated zip, pickle errors, disallowed globals ...
-        raise CheckpointError(f"{path}: cannot read checkpoint (truncated or corrupt?): {exc}") from exc
+    except pickle.UnpicklingError as exc:
+        if "GLOBAL" not in str(exc):  # not a refused Python object: garbage or a truncated legacy pickle
+            raise CheckpointError(f"{path}: cannot read checkpoint (truncated or corrupt: not a file written by "
+                                  "torch.save)") from None
+        # a pickle of Python objects: refused, never executed
+        raise CheckpointError(f"{path}: not a gflab checkpoint (it holds Python objects that a safe load refuses"
+                              f"{_refused_global(exc)})") from None
+    except Exception as exc:  # truncated zip, other read errors
+        raise CheckpointError(f"{path}: cannot read checkpoint (truncated or corrupt?): {_first_line(exc)}") from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(f"{path}: not a gflab checkpoint (no 'format': '{FORMAT}' entry)")
     if payload.get("version") != VERSION:
@@ -89,9 +99,60 @@ def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     config, state = payload.get("config"), payload.get("state_dict")
     if not isinstance(config, dict) or "model" not in config or not isinstance(state, dict):
         raise CheckpointError(f"{path}: checkpoint lacks a config with 'model' or a state_dict")
+    try:
+        check_input_norm(config)
+    except ValueError as exc:
+        raise CheckpointError(f"{path}: {exc}") from None
+    _check_config(config, path)
     payload["state_dict"] = {k: (v.float() if torch.is_tensor(v) and v.is_floating_point() else v)
                              for k, v in state.items()}
+    bad = [k for k, v in payload["state_dict"].items()
+           if torch.is_tensor(v) and v.is_floating_point() and not bool(torch.isfinite(v).all())]
+    if bad:
+        raise CheckpointError(f"{path}: weights are not finite ({len(bad)} tensor(s) hold NaN or inf, e.g. "
+                              f"{bad[0]!r}: a diverged training run?)")
     return payload
+
+
+#: Input channels a gflab model can take (4 = depth + RGB, 1 = depth, 3 = RGB; :mod:`gflab.grasp.predictor`).
+IN_CHANS = (1, 3, 4)
+#: Model input sides a checkpoint may declare (pixels; a multiple of 32, the encoder's coarsest stride).
+SIZE_RANGE = (32, 2048)
+
+
+def _check_config(config: dict, path: Path) -> None:
+    """The config entries detection relies on: ``in_chans`` in :data:`IN_CHANS`, ``size`` a multiple of 32 within
+    :data:`SIZE_RANGE`, ``width_norm`` a positive number, ``model_kwargs`` an object (each optional)."""
+    def refuse(why: str) -> None:
+        raise CheckpointError(f"{path}: not a gflab checkpoint ({why})")
+
+    c = config.get("in_chans", 4)
+    if isinstance(c, bool) or not isinstance(c, int) or c not in IN_CHANS:
+        refuse(f"in_chans {c!r}; gflab models take {', '.join(map(str, IN_CHANS))} input channels")
+    size = config.get("size", 224)
+    lo, hi = SIZE_RANGE
+    sides = size if isinstance(size, list) and len(size) == 2 else [size]  # a side, or [height, width]
+    if any(isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi or v % 32 for v in sides):
+        refuse(f"size {size!r}; the model input side must be a multiple of 32 from {lo} to {hi} px")
+    w = config.get("width_norm", 150.0)
+    if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w <= 0:
+        refuse(f"width_norm {w!r}; it must be a positive number of pixels")
+    if not isinstance(config.get("model_kwargs") or {}, dict):
+        refuse("model_kwargs is not an object")
+
+
+def _first_line(exc: BaseException) -> str:
+    """The first non-empty line of an exception's message (at most 200 characters)."""
+    return next((ln.strip() for ln in str(exc).splitlines() if ln.strip()), type(exc).__name__)[:200]
+
+
+def _refused_global(exc: BaseException) -> str:
+    """The Python object a refused pickle names (for the one-line message; torch's hint to load it unsafely is not
+    repeated)."""
+    import re
+
+    m = re.search(r"Unsupported global: GLOBAL ([\w.]+)", str(exc)) or re.search(r"GLOBAL ([\w.]+)", str(exc))
+    return f": {m.group(1)}" if m else ""
 
 
 def load_state_into(model: nn.Module, state_dict: dict, path: str | Path) -> None:

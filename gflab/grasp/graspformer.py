@@ -190,11 +190,8 @@ class GraspFormer(nn.Module):
             ``up_dims`` (default (D/4, D/8)). hf_chans: channels of H_f at full resolution (default dims[0]/2).
         attn: "higsa" | "msa". per_head_proj: see module docstring point 5.
         dcm_norm, dcm_relative, dcm_skip, dcm_reduce: DCM options (point 11).
-        angle_bins: K > 0 adds a fifth 1×1 head "bins" of K channels, one quality map per opening-angle bin
-            (ours, not the paper's; see :mod:`gflab.grasp.maps`).
 
-    forward: B×in_chans×H×W (H, W divisible by 32) → {"quality","cos","sin","width"}: B×1×H×W each
-        (and "bins": B×K×H×W with ``angle_bins``).
+    forward: B×in_chans×H×W (H, W divisible by 32) → {"quality","cos","sin","width"}: B×1×H×W each.
     """
 
     def __init__(self, in_chans: int = 4, dims: Sequence[int] = (32, 64, 128, 256),
@@ -202,10 +199,8 @@ class GraspFormer(nn.Module):
                  mlp_ratio: float = 4.0, decoder_dim: int = 256, up_dims: Sequence[int] | None = None,
                  hf_chans: int | None = None, attn: str = "higsa", per_head_proj: bool = True,
                  dcm_norm: str = "l2", dcm_relative: bool = True, dcm_skip: bool = True,
-                 dcm_reduce: str = "mean", angle_bins: int = 0) -> None:
+                 dcm_reduce: str = "mean") -> None:
         super().__init__()
-        if angle_bins < 0:
-            raise ValueError(f"GraspFormer: angle_bins must be 0 (none) or positive, got {angle_bins}")
         dims, heads, depths = tuple(dims), tuple(heads), tuple(depths)
         if not (len(dims) == len(heads) == len(depths) == 4):
             raise ValueError("GraspFormer: dims, heads and depths need 4 entries (scales 1/4..1/32)")
@@ -251,8 +246,6 @@ class GraspFormer(nn.Module):
         self.up2 = nn.Sequential(nn.ConvTranspose2d(up_dims[0], up_dims[1], 4, stride=2, padding=1), nn.GELU())
         self.up2_dcm = dcm(up_dims[1])
         self.heads = nn.ModuleDict({k: nn.Conv2d(up_dims[1], 1, 1) for k in OUTPUT_KEYS})
-        if angle_bins:
-            self.heads["bins"] = nn.Conv2d(up_dims[1], int(angle_bins), 1)
 
     def forward_features(self, x: torch.Tensor) -> list[torch.Tensor]:
         """Encoder: B×C_in×H×W → four feature maps B×C_s×H/2^(s+1)×W/2^(s+1), s = 1..4."""

@@ -18,15 +18,6 @@ peaks are local maxima of the smoothed quality above ``threshold``, greedily sup
 of a better peak, ranked by quality and cut at ``top_k``. The decoded jaw size is half the opening width (the
 field's convention; maps do not predict it).
 
-Angle bins (optional, ``angle_bins = K > 0``): a fifth target ``bins`` of K×H×W maps, map k being 1 where some
-rectangle whose angle lies nearest bin centre k·π/K marks its grasp region — the union over rectangles, so a
-pixel where two directions are feasible (a cylinder's end, a box's perpendicular faces) keeps both instead of the
-last drawn. A model with such a head is decoded with the same peaks (from ``quality``) but its angle comes from
-the bins at the peak: the best bin, refined by the doubled-angle mean of it and its two neighbours weighted by
-their (positive) values. The cos/sin targets hold one direction per pixel (the last rectangle drawn); the bins hold
-every direction. Measured (``docs/RESULTS.md``, 2026-12-16): on the shipped network's features a 12-bin head picks
-the angle as well as cos/sin, not better.
-
 Pure numpy/scipy/OpenCV; no torch.
 """
 
@@ -42,48 +33,6 @@ DEFAULT_WIDTH_NORM = 100.0
 """Default width normaliser in pixels of a 224×224 model input (opening widths above it are clipped)."""
 
 MAP_KEYS = ("quality", "cos", "sin", "width")
-BINS_KEY = "bins"
-"""Key of the optional K×H×W angle-bin target/output (see the module docstring)."""
-
-
-def angle_bin(angle: float, bins: int) -> int:
-    """Index of the bin (centres k·π/K, k = 0..K−1) nearest to an opening angle (rad, any value; mod π)."""
-    if bins <= 0:
-        raise ValueError(f"angle bins must be positive, got {bins}")
-    step = math.pi / bins
-    return int(round((angle % math.pi) / step)) % bins
-
-
-def bin_centres(bins: int) -> np.ndarray:
-    """The K bin-centre angles k·π/K (rad), shape (K,)."""
-    return np.arange(int(bins), dtype=np.float64) * (math.pi / int(bins))
-
-
-def angle_from_bins(values: np.ndarray) -> np.ndarray:
-    """Opening angle (rad, in [-π/2, π/2]) from bin values, best bin refined with its two neighbours.
-
-    Args:
-        values: (K,) or (K, ...) bin values (e.g. the bins at a pixel, or whole K×H×W maps).
-
-    Returns: an angle per trailing position (scalar array for (K,)): ½·atan2 of the doubled-angle vectors of the
-        best bin and its neighbours, weighted by their values clipped at 0 (the best bin alone when all are ≤ 0).
-    """
-    v = np.asarray(values, np.float64)
-    K = v.shape[0]
-    if K < 1:
-        raise ValueError("angle_from_bins needs at least one bin")
-    best = np.argmax(v, axis=0)
-    theta = bin_centres(K)
-    num_c = np.zeros(v.shape[1:])
-    num_s = np.zeros(v.shape[1:])
-    for off in (-1, 0, 1) if K >= 3 else (0,):
-        k = (best + off) % K
-        w = np.clip(np.take_along_axis(v, k[None], axis=0)[0], 0.0, None)
-        if off == 0:
-            w = np.maximum(w, 1e-9)
-        num_c += w * np.cos(2.0 * theta[k])
-        num_s += w * np.sin(2.0 * theta[k])
-    return 0.5 * np.arctan2(num_s, num_c)
 
 
 def grasp_region(grasp: Grasp2D) -> Grasp2D:
@@ -91,18 +40,17 @@ def grasp_region(grasp: Grasp2D) -> Grasp2D:
     return Grasp2D(grasp.center, grasp.angle, grasp.width / 3.0, grasp.jaw, grasp.quality)
 
 
-def encode_grasps(grasps: list[Grasp2D], shape: tuple[int, int], width_norm: float = DEFAULT_WIDTH_NORM,
-                  angle_bins: int = 0) -> dict[str, np.ndarray]:
-    """Rasterise ground-truth grasps into the four target maps (and the angle bins when asked).
+def encode_grasps(grasps: list[Grasp2D], shape: tuple[int, int], width_norm: float = DEFAULT_WIDTH_NORM
+                  ) -> dict[str, np.ndarray]:
+    """Rasterise ground-truth grasps into the four target maps.
 
     Args:
         grasps: ground-truth rectangles in the pixels of the target image.
         shape: (H, W) of the maps.
         width_norm: width normaliser, pixels (the same value must be used by :func:`decode_maps`).
-        angle_bins: K > 0 adds "bins", (K, H, W) float32: the union of the grasp regions per nearest bin.
 
     Returns:
-        dict with "quality", "cos", "sin", "width", each (H, W) float32 (and "bins" when ``angle_bins``).
+        dict with "quality", "cos", "sin", "width", each (H, W) float32.
     """
     import cv2
 
@@ -113,9 +61,6 @@ def encode_grasps(grasps: list[Grasp2D], shape: tuple[int, int], width_norm: flo
     c = np.zeros((H, W), np.float32)
     s = np.zeros((H, W), np.float32)
     w = np.zeros((H, W), np.float32)
-    if angle_bins < 0:
-        raise ValueError(f"angle_bins must be 0 (none) or positive, got {angle_bins}")
-    b = np.zeros((int(angle_bins), H, W), np.float32) if angle_bins else None
     for g in grasps:
         region = grasp_region(g)
         poly = np.round(region.corners()).astype(np.int32).reshape(-1, 1, 2)
@@ -130,12 +75,7 @@ def encode_grasps(grasps: list[Grasp2D], shape: tuple[int, int], width_norm: flo
         c[m] = math.cos(2.0 * g.angle)
         s[m] = math.sin(2.0 * g.angle)
         w[m] = min(max(g.width / width_norm, 0.0), 1.0)
-        if b is not None:
-            b[angle_bin(g.angle, int(angle_bins))][m] = 1.0
-    out = {"quality": q, "cos": c, "sin": s, "width": w}
-    if b is not None:
-        out[BINS_KEY] = b
-    return out
+    return {"quality": q, "cos": c, "sin": s, "width": w}
 
 
 def maps_to_angle(cos2: np.ndarray, sin2: np.ndarray) -> np.ndarray:
@@ -143,30 +83,19 @@ def maps_to_angle(cos2: np.ndarray, sin2: np.ndarray) -> np.ndarray:
     return 0.5 * np.arctan2(sin2, cos2)
 
 
-def smooth_maps(quality: np.ndarray, cos2: np.ndarray, sin2: np.ndarray, width: np.ndarray, sigma: float = 2.0,
-                bins: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Smoothed (quality, angle rad, width normalised) maps used for peak picking (all H×W float32).
-
-    With ``bins`` (K×H×W angle-bin maps) the angle comes from the smoothed bins (:func:`angle_from_bins`) instead
-    of cos/sin.
-    """
+def smooth_maps(quality: np.ndarray, cos2: np.ndarray, sin2: np.ndarray, width: np.ndarray, sigma: float = 2.0
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Smoothed (quality, angle rad, width normalised) maps used for peak picking (all H×W float32)."""
     from scipy.ndimage import gaussian_filter
 
     quality = np.asarray(quality, np.float32)
-    q = gaussian_filter(quality, sigma) if sigma > 0 else quality
-    w = gaussian_filter(np.asarray(width, np.float32), 1.0) if sigma > 0 else np.asarray(width)
-    if bins is not None:
-        bins = np.asarray(bins, np.float32)
-        if bins.ndim != 3 or bins.shape[1:] != quality.shape:
-            raise ValueError(f"angle bins must be K×{quality.shape[0]}×{quality.shape[1]}, got {bins.shape}")
-        if sigma > 0:
-            bins = gaussian_filter(bins, (0.0, sigma, sigma))
-        return q, angle_from_bins(bins).astype(np.float32), w
     if sigma > 0:
+        q = gaussian_filter(quality, sigma)
         c = gaussian_filter(np.asarray(cos2, np.float32), sigma)
         s = gaussian_filter(np.asarray(sin2, np.float32), sigma)
+        w = gaussian_filter(np.asarray(width, np.float32), 1.0)
     else:
-        c, s = np.asarray(cos2), np.asarray(sin2)
+        q, c, s, w = quality, np.asarray(cos2), np.asarray(sin2), np.asarray(width)
     return q, maps_to_angle(c, s).astype(np.float32), w
 
 
@@ -197,7 +126,7 @@ def find_peaks(q: np.ndarray, min_distance: int = 5, threshold: float = 0.1, top
 
 def decode_maps(quality: np.ndarray, cos2: np.ndarray, sin2: np.ndarray, width: np.ndarray,
                 width_norm: float = DEFAULT_WIDTH_NORM, top_k: int = 5, threshold: float = 0.1,
-                min_distance: int = 5, sigma: float = 2.0, bins: np.ndarray | None = None) -> list[Grasp2D]:
+                min_distance: int = 5, sigma: float = 2.0) -> list[Grasp2D]:
     """Decode predicted maps (H×W each, model-input pixels) into ranked grasps.
 
     Args:
@@ -207,12 +136,11 @@ def decode_maps(quality: np.ndarray, cos2: np.ndarray, sin2: np.ndarray, width: 
         threshold: minimum smoothed quality of a peak (use 0 for "always return the best pixel").
         min_distance: minimum distance between two returned peaks, pixels.
         sigma: Gaussian smoothing of quality and angle maps, pixels (0 = none).
-        bins: optional K×H×W angle-bin maps of a model with an angle-bin head; the angle then comes from them.
 
     Returns:
         grasps sorted by quality (best first), centres at pixel centres of the model input; jaw = width / 2.
     """
-    q, ang, w = smooth_maps(quality, cos2, sin2, width, sigma, bins=bins)
+    q, ang, w = smooth_maps(quality, cos2, sin2, width, sigma)
     peaks = find_peaks(q, min_distance=min_distance, threshold=threshold, top_k=top_k)
     if not peaks and threshold <= 0:
         r, col = np.unravel_index(int(np.argmax(q)), q.shape)

@@ -73,8 +73,3 @@ def grasp_matches(pred: Grasp2D, ground_truth: Iterable[Grasp2D], angle_threshol
                 grasp_iou(pred, gt, mode) > iou_threshold:
             return True
     return False
-
-
-def max_iou(pred: Grasp2D, ground_truth: Iterable[Grasp2D], mode: IoUMode = "polygon") -> float:
-    """Best IoU of ``pred`` against the ground truth, ignoring angles (a diagnostic)."""
-    return max((grasp_iou(pred, gt, mode) for gt in ground_truth), default=0.0)

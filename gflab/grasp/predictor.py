@@ -43,7 +43,9 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from gflab.grasp.maps import BINS_KEY
+from gflab.errors import CheckpointError
+from gflab.grasp.maps import DEFAULT_WIDTH_NORM, MAP_KEYS, decode_maps, maps_to_angle
+from gflab.grasp.preprocess import check_input_norm, prepare_input
 from gflab.types import Capture, Grasp2D
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -52,7 +54,6 @@ if TYPE_CHECKING:  # pragma: no cover
     from gflab.pointcloud.scene import SceneCloud
 
 Policy = Literal["workspace", "center", "full", "tiles"]
-MAP_KEYS = ("quality", "cos", "sin", "width")
 
 
 @dataclass(frozen=True)
@@ -176,7 +177,7 @@ def square_crop(roi: tuple[int, int, int, int] | None, shape: tuple[int, int], p
     return x0, y0, side
 
 
-def model_input(rgb: np.ndarray, depth: np.ndarray, transform: ImageTransform, norm: str | None = None) -> np.ndarray:
+def model_input(rgb: np.ndarray, depth: np.ndarray, transform: ImageTransform) -> np.ndarray:
     """The 4×h×w float32 (D, R, G, B) network input of the crop that ``transform`` describes.
 
     Exactly the dataset path (:func:`gflab.grasp.preprocess.prepare_input`, which
@@ -185,12 +186,9 @@ def model_input(rgb: np.ndarray, depth: np.ndarray, transform: ImageTransform, n
 
     Args:
         rgb: H×W×3 uint8 RGB. depth: H×W metres (0/NaN = invalid). transform: from :meth:`GraspPredictor.crop_for`.
-        norm: the checkpoint's input normalisation (default :data:`gflab.grasp.preprocess.INPUT_NORM`).
     """
-    from gflab.grasp.preprocess import prepare_input
-
     x0, y0, x1, y1 = transform.crop_box
-    return prepare_input(rgb, depth, (x0, y0, x1 - x0, y1 - y0), transform.model_size, norm=norm)
+    return prepare_input(rgb, depth, (x0, y0, x1 - x0, y1 - y0), transform.model_size)
 
 
 def _as_float32(m: Any) -> np.ndarray:
@@ -201,11 +199,7 @@ def _as_float32(m: Any) -> np.ndarray:
 
 def outputs_to_maps(out: Any) -> dict[str, np.ndarray]:
     """One image's model output (dict of 1×1×h×w, or a 1×4×h×w tensor / 4-sequence in MAP_KEYS order) → 4 h×w
-    numpy maps, plus "bins" (K×h×w) when the output dict has an angle-bin map (1×K×h×w)."""
-    bins = None
-    if isinstance(out, dict) and BINS_KEY in out:
-        b = _as_float32(out[BINS_KEY])
-        bins = b.reshape(b.shape[-3:])
+    numpy maps."""
     if isinstance(out, dict):
         missing = [k for k in MAP_KEYS if k not in out]
         if missing:
@@ -221,8 +215,6 @@ def outputs_to_maps(out: Any) -> dict[str, np.ndarray]:
     for k, m in zip(MAP_KEYS, maps):
         a = _as_float32(m)
         res[k] = a.reshape(a.shape[-2:])
-    if bins is not None:
-        res[BINS_KEY] = bins
     return res
 
 
@@ -232,8 +224,8 @@ class GraspPredictor:
     Args:
         model: a gflab grasp network (B×C×h×w → dict of four B×1×h×w maps, see :mod:`gflab.grasp.registry`).
         config: the checkpoint's config: ``"width_norm"`` (px of the model input, required by decoding),
-            ``"size"`` (model input side for the crop policies, default 224), ``"input_norm"`` (one of
-            :data:`gflab.grasp.preprocess.INPUT_NORMS`; absent = ``INPUT_NORM``), ``"in_chans"`` (4 = D,R,G,B;
+            ``"size"`` (model input side for the crop policies, default 224), ``"input_norm"`` (must equal
+            :data:`gflab.grasp.preprocess.INPUT_NORM` when present), ``"in_chans"`` (4 = D,R,G,B;
             1 = depth; 3 = RGB; default 4).
         device: torch device for inference.
         policy: default crop/resize policy (see the module docstring).
@@ -245,13 +237,9 @@ class GraspPredictor:
     def __init__(self, model: "torch.nn.Module", config: dict | None = None, device: str = "cpu",
                  policy: Policy = "workspace", pad: float = 0.15, min_side_frac: float = 0.5,
                  tile_m: float = 0.35) -> None:
-        from gflab.errors import CheckpointError
-        from gflab.grasp.maps import DEFAULT_WIDTH_NORM
-        from gflab.grasp.preprocess import input_norm_of
-
         cfg = dict(config or {})
         try:
-            self.input_norm = input_norm_of(cfg)
+            check_input_norm(cfg)
         except ValueError as exc:
             raise CheckpointError(str(exc)) from None
         self.width_norm = float(cfg.get("width_norm", DEFAULT_WIDTH_NORM))
@@ -349,7 +337,7 @@ class GraspPredictor:
             raise ValueError("the 'tiles' policy needs a capture (intrinsics): use set_capture")
         self._tiles = []
         tf = self.crop_for(depth.shape, roi, policy)
-        x = self._channels(model_input(rgb, depth, tf, self.input_norm))
+        x = self._channels(model_input(rgb, depth, tf))
         self.input = x
         with torch.inference_mode():
             out = self.model(torch.from_numpy(np.ascontiguousarray(x))[None].to(self.device))
@@ -401,7 +389,7 @@ class GraspPredictor:
         """Run the network on every tile in one batch; keeps per-tile maps for :meth:`predict`."""
         import torch
 
-        xs = [self._channels(model_input(rgb, depth, tf, self.input_norm)) for tf in tfs]
+        xs = [self._channels(model_input(rgb, depth, tf)) for tf in tfs]
         batch = torch.from_numpy(np.ascontiguousarray(np.stack(xs))).to(self.device)
         with torch.inference_mode():
             out = self.model(batch)
@@ -455,20 +443,16 @@ class GraspPredictor:
     def _predict_single(self, top_k: int = 5, threshold: float = 0.1, min_distance: int = 5, sigma: float = 2.0
                         ) -> PredictionResult:
         """:meth:`predict` on the current single crop (its maps and transform)."""
-        from gflab.grasp.maps import angle_from_bins, decode_maps, maps_to_angle
-
         if self._maps is None or self._transform is None:
             raise RuntimeError("call set_image or set_capture before predict")
         m, tf = self._maps, self._transform
         # decode a few extra peaks so that dropping those in the padding still leaves top_k
-        bins = m.get(BINS_KEY)
         model_grasps = decode_maps(m["quality"], m["cos"], m["sin"], m["width"], width_norm=self.width_norm,
                                    top_k=int(top_k) * 2 + 2, threshold=float(threshold),
-                                   min_distance=int(min_distance), sigma=float(sigma), bins=bins)
+                                   min_distance=int(min_distance), sigma=float(sigma))
         keep = [g for g in model_grasps if bool(tf.contains_original(tf.to_original_points(g.center)))]
         keep = keep[:int(top_k)]
-        maps = {k: v for k, v in m.items() if k != BINS_KEY}  # every returned map is h×w
-        maps["angle"] = (angle_from_bins(bins) if bins is not None
-                         else maps_to_angle(m["cos"], m["sin"])).astype(np.float32)
+        maps = dict(m)
+        maps["angle"] = maps_to_angle(m["cos"], m["sin"]).astype(np.float32)
         maps["width_px"] = (np.clip(m["width"], 0.0, None) * self.width_norm / tf.scale).astype(np.float32)
         return PredictionResult([tf.to_original(g) for g in keep], maps, tf, keep)

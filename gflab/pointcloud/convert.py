@@ -18,7 +18,6 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from gflab.geometry import transform_points
 from gflab.types import Capture
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -175,8 +174,3 @@ def crop_workspace(pcd: "o3d.geometry.PointCloud", min_bound: np.ndarray, max_bo
     return pcd.crop(box)
 
 
-def points_to_frame(points_camera: np.ndarray, T_base_camera: np.ndarray | None) -> np.ndarray:
-    """Camera-frame points (N, 3) in the base frame (``T_base_camera @ p``); unchanged when the transform is None."""
-    if T_base_camera is None:
-        return np.asarray(points_camera, float)
-    return transform_points(np.asarray(T_base_camera, float), points_camera)

@@ -168,12 +168,113 @@ def segment_table_plane(points: np.ndarray, distance_threshold: float = 0.01, ra
             n2 = -n2
         n, d = n2, float(-n2 @ c)
         inl = np.nonzero(np.abs(P @ n + d) <= distance_threshold)[0]
+    return plane_of(P, n, d, distance_threshold, hull_cell, camera_location)
+
+
+def plane_of(points: np.ndarray, normal: np.ndarray, offset: float, distance_threshold: float = 0.01,
+             hull_cell: float = 0.02, camera_location: np.ndarray | None = None) -> TablePlane:
+    """The :class:`TablePlane` ``normal · p + offset = 0`` of the cloud ``points`` (N, 3): its inliers within
+    ``distance_threshold``, the normal turned towards ``camera_location`` (default: the origin), and the hull of the
+    largest connected inlier region (``hull_cell`` grid)."""
+    P = np.asarray(points, np.float64).reshape(-1, 3)
+    n, d = np.asarray(normal, float), float(offset)
     cam = np.zeros(3) if camera_location is None else np.asarray(camera_location, float)
     if n @ cam + d < 0:
         n, d = -n, -d
+    inl = np.nonzero(np.abs(P @ n + d) <= distance_threshold)[0]
     Q = P[inl]
-    origin = Q.mean(axis=0)
+    origin = Q.mean(axis=0) if len(Q) else -d * n
     origin = origin - (origin @ n + d) * n
     axes = _plane_basis(n)
     hull = _table_hull((Q - origin) @ axes.T, hull_cell)
-    return TablePlane(n, d, inl, float(len(inl) / len(P)), origin, axes, hull)
+    return TablePlane(n, d, inl, float(len(inl) / max(len(P), 1)), origin, axes, hull)
+
+
+WORKING_RANGE_M = 1.5
+"""Objects farther than this from the camera (camera frame, the median of their points' distances) are out of a
+tabletop rig's working range and do not make a plane the support: the detector was trained on views from 0.4 to
+0.9 m (:func:`gflab.data.synth.scene.workspace_camera`), and a Kinect on a stand sees a table 1.0-1.4 m away."""
+
+PARALLEL_DEG = 10.0
+"""A plane within this angle of the largest one, nearer the camera, may be chosen over it (a table over a floor, a
+shelf, a tote's floor); a plane at another angle only when the largest supports no object (a wall behind a table)."""
+
+
+def supported_objects(points: np.ndarray, plane: TablePlane, min_height: float = 0.01, max_height: float = 0.40,
+                      cell: float = 0.01, min_points: int = 30, margin: float = 0.02,
+                      working_range_m: float = WORKING_RANGE_M) -> int:
+    """How many objects stand on ``plane``: connected groups (8-connected ``cell`` grid over their feet) of the
+    points (camera frame) between ``min_height`` and ``max_height`` above it whose feet lie inside its hull (grown
+    by ``margin``), with at least ``min_points`` points, within ``working_range_m`` of the camera, and which do not
+    rise beyond ``max_height`` (a group under something taller — a table's side or legs over the floor, a shelf —
+    is furniture, not an object on it)."""
+    from scipy import ndimage
+
+    P = np.asarray(points, float).reshape(-1, 3)
+    H = plane.height(P)
+    up = (H > min_height) & plane.contains(P, margin)
+    if not up.any():
+        return 0
+    uv = plane.to_plane_coords(P[up])
+    h = H[up]
+    lo = uv.min(axis=0)
+    ij = np.floor((uv - lo) / cell).astype(np.int64)
+    shape = ij.max(axis=0) + 1
+    band = h < max_height
+    grid = np.zeros(shape, bool)
+    grid[ij[band, 0], ij[band, 1]] = True
+    tall = np.zeros(shape, bool)
+    tall[ij[~band, 0], ij[~band, 1]] = True
+    lab, n = ndimage.label(grid, structure=np.ones((3, 3), bool))
+    if n == 0:
+        return 0
+    group = lab[ij[band, 0], ij[band, 1]]
+    counts = np.bincount(group, minlength=n + 1)
+    reaches_up = np.zeros(n + 1, bool)
+    reaches_up[np.unique(lab[ndimage.binary_dilation(tall, np.ones((3, 3), bool)) & (lab > 0)])] = True
+    dist = np.linalg.norm(P[up][band], axis=1)
+    near = np.zeros(n + 1, bool)
+    for k in np.nonzero((counts >= min_points) & ~reaches_up)[0]:
+        near[k] = k > 0 and float(np.median(dist[group == k])) <= working_range_m
+    return int(near.sum())
+
+
+def segment_support_plane(points: np.ndarray, distance_threshold: float = 0.01, num_iterations: int = 1000,
+                          seed: int | None = 0, max_planes: int = 3, min_fraction: float = 0.05,
+                          min_height: float = 0.01, max_height: float = 0.40, min_points: int = 30
+                          ) -> tuple[TablePlane | None, list[tuple[TablePlane, int]]]:
+    """The support plane: among the dominant planes of the cloud (up to ``max_planes``, found one after another by
+    :func:`segment_table_plane` on the points no earlier plane explains, each holding at least ``min_fraction`` of
+    the cloud), the one that the most objects stand on (:func:`supported_objects`); ties go to the larger plane.
+    Only planes parallel to the largest (within :data:`PARALLEL_DEG`) and nearer the camera compete with it, unless
+    it supports no object: then any plane does. A small table in a room, where the floor around it is the larger
+    plane, is chosen for the objects on it; a wall behind a table, larger in view, supports nothing; a floor with only
+    furniture on it supports none (the largest plane is kept).
+
+    Returns:
+        (the chosen plane or None when the cloud has too few points, [(each dominant plane, its object count)]).
+    """
+    P = np.asarray(points, np.float64).reshape(-1, 3)
+    first = segment_table_plane(P, distance_threshold, 3, num_iterations, seed=seed)
+    if first is None:
+        return None, []
+    planes = [first]
+    free = np.ones(len(P), bool)
+    free[first.inliers] = False
+    while len(planes) < max_planes and free.sum() >= max(min_fraction * len(P), 3):
+        idx = np.nonzero(free)[0]
+        pl = segment_table_plane(P[idx], distance_threshold, 3, num_iterations, seed=seed)
+        if pl is None or len(pl.inliers) < min_fraction * len(P):
+            break
+        free[idx[pl.inliers]] = False
+        planes.append(plane_of(P, pl.normal, pl.offset, distance_threshold))
+    scored = [(pl, supported_objects(P, pl, min_height, max_height, min_points=min_points)) for pl in planes]
+    cos_par = np.cos(np.radians(PARALLEL_DEG))
+
+    def competes(i: int) -> bool:
+        pl = scored[i][0]
+        return (i == 0 or scored[0][1] == 0
+                or (float(pl.normal @ first.normal) >= cos_par and pl.offset < first.offset))
+
+    best = max((i for i in range(len(scored)) if competes(i)), key=lambda i: (scored[i][1], -i))
+    return scored[best][0], scored

@@ -19,19 +19,21 @@ from gflab.types import CameraIntrinsics, Capture
 @dataclass(frozen=True)
 class BoxSpec:
     """A box standing on the table: ``size`` (x, y, z) metres, centre ``xy`` on the table, ``yaw`` rad about z,
-    RGB ``color`` (uint8)."""
+    RGB ``color`` (uint8), its bottom at height ``z0`` metres (0: on the table; the top of another box to stack it
+    on that box, or a tote's floor)."""
 
     size: tuple[float, float, float]
     xy: tuple[float, float]
     yaw: float = 0.0
     color: tuple[int, int, int] = (200, 60, 40)
+    z0: float = 0.0
 
     @property
     def T_world_box(self) -> np.ndarray:
-        """4×4 pose of the box centre (world = base frame; the box bottom lies on z = 0)."""
+        """4×4 pose of the box centre (world = base frame; the box bottom lies on z = ``z0``)."""
         c, s = np.cos(self.yaw), np.sin(self.yaw)
         R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        return make_T(R, (self.xy[0], self.xy[1], self.size[2] / 2.0))
+        return make_T(R, (self.xy[0], self.xy[1], self.z0 + self.size[2] / 2.0))
 
 
 def _box_mesh(size: Sequence[float], T_world_box: np.ndarray):
@@ -74,7 +76,8 @@ def render_depth(meshes: Sequence, T_world_camera: np.ndarray, K: CameraIntrinsi
 def box_table_capture(boxes: Sequence[BoxSpec], T_base_camera: np.ndarray, K: CameraIntrinsics,
                       table_size: tuple[float, float] = (1.2, 1.2), table_color: tuple[int, int, int] = (150, 120, 90),
                       depth_noise: float = 0.0, hole_fraction: float = 0.0, seed: int = 0,
-                      depth_scale: float = 1000.0) -> Capture:
+                      depth_scale: float = 1000.0,
+                      furniture: Sequence[tuple[Sequence[float], np.ndarray]] = ()) -> Capture:
     """A synthetic capture of boxes on a table (top at z = 0 of the base frame).
 
     Args:
@@ -84,15 +87,19 @@ def box_table_capture(boxes: Sequence[BoxSpec], T_base_camera: np.ndarray, K: Ca
         depth_noise: std of additive Gaussian depth noise, metres.
         hole_fraction: fraction of pixels set invalid (0), uniformly at random.
         depth_scale: raw units per metre the depth is quantised to (as a saved ``depth.png``).
+        furniture: more static boxes, each ``(size (3,), T_world_box 4×4)`` (the box's centre): a floor, a table's
+            body, a wall, a bin's walls. They are drawn in ``table_color`` darkened and are not in ``scene``.
 
     Returns:
         the capture, with ``scene = {"boxes": [...]}`` and ``T_base_camera`` set.
     """
     meshes = [_box_mesh((table_size[0], table_size[1], 0.05), make_T(p=(0.0, 0.0, -0.025)))]
     meshes += [_box_mesh(b.size, b.T_world_box) for b in boxes]
+    meshes += [_box_mesh(size, T) for size, T in furniture]
     depth, ids = render_depth(meshes, np.asarray(T_base_camera, float), K)
     rng = np.random.default_rng(seed)
-    colors = np.array([table_color] + [b.color for b in boxes], np.uint8)
+    dark = tuple(int(c * 0.6) for c in table_color)
+    colors = np.array([table_color] + [b.color for b in boxes] + [dark] * len(furniture), np.uint8)
     color = np.zeros((K.height, K.width, 3), np.uint8)
     color[ids >= 0] = colors[ids[ids >= 0]]
     if depth_noise > 0:

@@ -5,7 +5,9 @@
 1. RGB-D → coloured point cloud (colour kept, depth truncated at ``depth_trunc``), one point per valid pixel;
 2. optional workspace crop (axis-aligned box in the camera or base frame);
 3. voxel downsampling (``voxel_size``) and normals (oriented towards the camera);
-4. RANSAC table plane (refined by least squares, normal towards the camera);
+4. the support plane: RANSAC planes (refined by least squares, normal towards the camera), up to three found one
+   after another, and of those the one the most objects stand on (:func:`gflab.pointcloud.plane.segment_support_plane`:
+   a small table in a room, not the floor around it);
 5. DBSCAN object clusters in a height band above the table (see :mod:`gflab.pointcloud.clusters`);
 6. the per-pixel object label image (cluster id or -1).
 
@@ -91,14 +93,6 @@ class SceneCloud:
     T_base_camera: np.ndarray | None = None
     config: SceneCloudConfig = field(default_factory=SceneCloudConfig)
 
-    @property
-    def points_base(self) -> np.ndarray:
-        """(N, 3) points in the base frame (requires ``T_base_camera``)."""
-        if self.T_base_camera is None:
-            raise ValueError("this scene has no T_base_camera")
-        from gflab.geometry import transform_points
-
-        return transform_points(self.T_base_camera, self.points)
 
     @property
     def plane_base(self) -> TablePlane | None:
@@ -107,9 +101,6 @@ class SceneCloud:
             raise ValueError("this scene has no T_base_camera")
         return None if self.plane is None else self.plane.transformed(self.T_base_camera)
 
-    def object_mask(self, cluster_id: int | None = None) -> np.ndarray:
-        """H×W bool: pixels of one cluster, or of any object when ``cluster_id`` is None."""
-        return self.labels >= 0 if cluster_id is None else self.labels == int(cluster_id)
 
     def to_open3d(self, frame: Literal["camera", "base"] = "camera") -> "o3d.geometry.PointCloud":
         """The downsampled cloud as an Open3D point cloud (with colours and normals) in the given frame."""
@@ -134,7 +125,7 @@ def build_scene_cloud(capture: Capture, config: SceneCloudConfig | None = None, 
     from gflab.geometry import transform_points
     from gflab.pointcloud.clusters import cluster_objects, label_image
     from gflab.pointcloud.convert import crop_indices, estimate_normals, pixel_pointcloud, to_open3d, voxel_downsample
-    from gflab.pointcloud.plane import segment_table_plane
+    from gflab.pointcloud.plane import segment_support_plane
 
     cfg = config or SceneCloudConfig()
     if overrides:
@@ -162,7 +153,9 @@ def build_scene_cloud(capture: Capture, config: SceneCloudConfig | None = None, 
     colors = np.asarray(pcd.colors).copy()
     normals = np.asarray(pcd.normals).copy() if pcd.has_normals() else np.zeros_like(points)
 
-    plane = segment_table_plane(points, cfg.plane_distance, 3, cfg.plane_iterations, seed=cfg.seed)
+    plane, _ = segment_support_plane(points, cfg.plane_distance, cfg.plane_iterations, seed=cfg.seed,
+                                     min_height=cfg.min_height, max_height=cfg.max_height,
+                                     min_points=cfg.min_cluster_points)
     labels = np.full((H, W), -1, np.int32)
     clusters: list[ObjectCluster] = []
     if plane is not None:

@@ -96,26 +96,33 @@ class PlanningScene:
     @classmethod
     def from_geometry(cls, geometry: "SceneGeometry", target_point: np.ndarray | None = None,
                       target_radius_m: float = 0.03) -> "PlanningScene":
-        """The table plane and the objects of a captured scene (base frame).
+        """The table plane, the objects and the container walls of a captured scene (base frame).
 
         Each object's proxy is the convex hull of its visible points and their projections onto the table (the
-        camera sees the top and one side; the object is taken to stand on the table): conservative for what the arm
-        must avoid. The target — the object whose bounding box lies within ``target_radius_m`` of ``target_point``
-        (3,), the grasp's tcp — is instead its height-map reconstruction
-        (:func:`gflab.sim.reconstruct.scene_object_boxes` of the visible points, on the grid its neighbours share —
+        camera sees the top and one side; the object is taken to stand on the table), or, for an object standing on
+        another (:func:`gflab.pointcloud.reconstruct.stack_supports`, level tables only), onto the top of the one
+        below: conservative for what the arm must avoid. The target — the object whose bounding box lies within
+        ``target_radius_m`` of ``target_point`` (3,), the grasp's tcp — is instead its height-map reconstruction
+        (:func:`gflab.pointcloud.reconstruct.scene_object_boxes` of the visible points, on the grid its neighbours share —
         the very boxes the replay of a real capture simulates), and the fingers are checked against it on the
-        approach (``fingers_avoid_target``).
+        approach (``fingers_avoid_target``). The walls the wall filter left out of the objects (a tote's or a bin's
+        sides, :func:`gflab.pointcloud.reconstruct.scene_walls`) are obstacles ``wall_<k>``, one box per straight
+        piece, never a target.
         """
         from gflab.errors import GflabError
-        from gflab.sim.reconstruct import box_vertices, scene_object_boxes
+        from gflab.pointcloud.reconstruct import box_vertices, scene_object_boxes, scene_walls, stack_supports
 
         n = np.array([0.0, 0.0, 1.0]) if geometry.table_normal is None else np.asarray(geometry.table_normal, float)
         offset = geometry.table_offset
+        level = abs(float(n[2])) >= 0.996
+        points = [np.asarray(p, float).reshape(-1, 3) for p in geometry.object_points]
+        supports = stack_supports(points, table_z=offset) if level and points else [(offset, None)] * len(points)
         obstacles = []
-        for name, pts in zip(geometry.object_names, geometry.object_points):
-            pts = np.asarray(pts, float)
-            foot = pts - ((pts @ n) - offset)[:, None] * n[None, :]
+        for name, pts, (base, _) in zip(geometry.object_names, points, supports):
+            foot = pts - ((pts @ n) - base)[:, None] * n[None, :]
             obstacles.append(Obstacle(name, np.concatenate([pts, foot])))
+        walls = [Obstacle(w.name, w.vertices()) for w in scene_walls(geometry)] if geometry.table_normal is not None \
+            else []
         target = None
         if obstacles and target_point is not None:
             p = np.asarray(target_point, float).reshape(3)
@@ -124,17 +131,17 @@ class PlanningScene:
             k = int(np.argmin(d))
             if d[k] < target_radius_m:
                 target = obstacles[k].name
-        if target is None or abs(float(n[2])) < 0.996:  # no target, or a table that is not level in the base frame
-            return cls(table_normal=n, table_offset=offset, obstacles=obstacles, target=target)
+        if target is None or not level:  # no target, or a table that is not level in the base frame
+            return cls(table_normal=n, table_offset=offset, obstacles=obstacles + walls, target=target)
         k = geometry.object_names.index(target)
         try:
             # the replay's own model of it: what the camera saw, on the grid its neighbours share
-            boxes = scene_object_boxes([np.asarray(p, float) for p in geometry.object_points], table_z=offset)[k]
+            boxes = scene_object_boxes(points, table_z=offset, supports=supports)[k]
         except GflabError:  # too few points above the table for a height map: keep its hull
-            return cls(table_normal=n, table_offset=offset, obstacles=obstacles, target=target)
+            return cls(table_normal=n, table_offset=offset, obstacles=obstacles + walls, target=target)
         pieces = [Obstacle(f"{target}#{j}", box_vertices(c, h), group=target) for j, (c, h) in enumerate(boxes)]
         others = [o for o in obstacles if o.name != target]
-        return cls(table_normal=n, table_offset=offset, obstacles=others + pieces, target=target,
+        return cls(table_normal=n, table_offset=offset, obstacles=others + walls + pieces, target=target,
                    fingers_avoid_target=True)
 
 
@@ -283,10 +290,6 @@ class CollisionChecker:
         """The current mode."""
         return self._mode
 
-    @property
-    def n_pairs(self) -> int:
-        """Number of collision pairs in the model (self + environment)."""
-        return len(self.geom_model.collisionPairs)
 
     # --- queries ---------------------------------------------------------------------------------
     def collides(self, q: np.ndarray, opening_m: float = 0.0) -> bool:

@@ -55,11 +55,6 @@ class Segment:
         q, qd, qdd = evaluate(self.traj, t)
         return q[:, :6], qd[:, :6], qdd[:, :6]
 
-    @property
-    def q_end(self) -> np.ndarray:
-        """(6,) configuration at the end."""
-        return self.sample(np.array([self.duration]))[0][0]
-
 
 def evaluate(traj, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(q, qd, qdd), each (len(t), D), of a TOPP-RA ``ParametrizeConstAccel`` trajectory at times t.

@@ -21,15 +21,16 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 
 from gflab.errors import CaptureError, GflabError
-from gflab.sim.materials import NOMINAL_DENSITY, OBJECT_FRICTION
-from gflab.sim.reconstruct import MIN_OBJECT_HEIGHT_M
+from gflab.geometry import make_T
+from gflab.materials import NOMINAL_DENSITY, OBJECT_FRICTION
+from gflab.pointcloud.reconstruct import MIN_OBJECT_HEIGHT_M
 
 if TYPE_CHECKING:  # pragma: no cover
     from gflab.types import SceneGeometry
 
 log = logging.getLogger(__name__)
 
-#: Density (kg/m³) and friction of objects without their own: :mod:`gflab.sim.materials`.
+#: Density (kg/m³) and friction of objects without their own: :mod:`gflab.materials`.
 DEFAULT_DENSITY = NOMINAL_DENSITY
 DEFAULT_FRICTION = OBJECT_FRICTION
 
@@ -150,6 +151,11 @@ def objects_from_scene_json(capture_dir: str | Path, *, density: float = DEFAULT
     plane is the table top. ``mass_kg`` (alias ``mass``) is optional (else ``density``);
     ``target``/``is_target`` marks the object to grasp.
 
+    A dense scene's ``support.static_boxes`` (``{"name", "center", "half_extents"}``, base frame, m) that rise above
+    the table plane (a tote's walls) follow the objects as static bodies ``support_<k>`` (``meta["static"]``); the
+    boxes at or below it (a tote's floor, a small table's top, legs and the floor under it) are the simulator's
+    table.
+
     Raises:
         CaptureError: missing/invalid scene.json, mesh or pose (the message names the file).
     """
@@ -193,6 +199,27 @@ def objects_from_scene_json(capture_dir: str | Path, *, density: float = DEFAULT
             mass=float(mass) if mass is not None else None, friction=friction,
             is_target=bool(_get(rec, "target", "is_target", default=False)), scale=scale,  # type: ignore[arg-type]
         ))
+    return out + _support_walls(scene.get("support"), path)
+
+
+def _support_walls(support: Any, path: Path) -> list[SimObject]:
+    """The static boxes of a scene.json ``support`` that rise above the table plane, as static bodies."""
+    if not isinstance(support, dict):
+        return []
+    out: list[SimObject] = []
+    for k, b in enumerate(support.get("static_boxes") or []):
+        try:
+            c, h = np.asarray(b["center"], float).reshape(3), np.asarray(b["half_extents"], float).reshape(3)
+        except (KeyError, TypeError, ValueError):
+            raise CaptureError(f"{path}: support.static_boxes[{k}] needs 'center' and 'half_extents' (3 numbers each)")
+        if not (np.all(np.isfinite(c)) and np.all(h > 0)):
+            raise CaptureError(f"{path}: support.static_boxes[{k}] is not a finite box with positive extents")
+        if c[2] + h[2] <= 1e-3:
+            continue  # at or below the table plane: the simulator's table stands for it
+        corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float) * h
+        out.append(SimObject(name=f"support_{k}", T_base_object=make_T(p=c), vertices=corners, collision="hull",
+                             meta={"source": "support", "what": str(b.get("name", "")), "static": True,
+                                   "color": (0.55, 0.55, 0.6)}))
     return out
 
 
@@ -203,24 +230,28 @@ def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float 
                           camera: np.ndarray | None = None) -> list[SimObject]:
     """Objects reconstructed from point-cloud clusters (real captures), standing on the table ``z = table_z``.
 
-    ``method="heightmap"`` (default, :mod:`gflab.sim.reconstruct`): a height map of each cluster extruded down to the
-    table, one box per run of similar columns — concavities the camera saw are kept (a bowl stays open); the mass is
-    the reconstruction's volume × the nominal density within its bounds (:mod:`gflab.sim.materials`) (``density``
+    ``method="heightmap"`` (default, :mod:`gflab.pointcloud.reconstruct`): a height map of each cluster extruded down to the
+    table, one box per run of similar columns — concavities the camera saw are kept (a bowl stays open); an object
+    standing on another (:func:`gflab.pointcloud.reconstruct.stack_supports`) is extruded down to the top of the one
+    below instead, which reaches up under it, so a tower is several bodies and the top one can be lifted off (its
+    ``meta["stands_on"]`` names the one below); the mass is
+    the reconstruction's volume × the nominal density within its bounds (:mod:`gflab.materials`) (``density``
     overrides the density, unbounded). ``method="hull"``: the convex hull of the points and their projections onto
     the table (solid; the earlier behaviour), mass from ``density`` (default :data:`DEFAULT_DENSITY`).
 
     With ``camera`` (3,) (the camera's position, base frame) the height map also covers the space just behind the
     visible surface (:func:`gflab.pointcloud.occlusion.hidden_points`), as the gripper check does. The height maps
-    share one grid and no two objects overlap (:func:`gflab.sim.reconstruct.scene_object_boxes`).
+    share one grid and no two objects overlap (:func:`gflab.pointcloud.reconstruct.scene_object_boxes`).
 
-    The object frame is axis-aligned with the base frame, origin at the cluster's centroid in xy and on the table.
+    The object frame is axis-aligned with the base frame, origin at the cluster's centroid in xy and on the table (on
+    the object below, for a stacked one).
 
     Raises:
         GflabError: a cluster with fewer than 3 finite points above the table or no extent in xy.
     """
     from scipy.spatial import ConvexHull, QhullError
 
-    from gflab.sim.reconstruct import box_vertices, reconstructed_mass, scene_object_boxes
+    from gflab.pointcloud.reconstruct import box_vertices, reconstructed_mass, scene_object_boxes, stack_supports
 
     clean: list[np.ndarray] = []
     all_names = [names[i] if names is not None else f"cluster_{i}" for i in range(len(cluster_points_base))]
@@ -230,15 +261,17 @@ def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float 
         if len(p) < 3:
             raise GflabError(f"cluster {name!r}: needs at least 3 finite points, got {len(p)}")
         clean.append(p)
-    scene_boxes = scene_object_boxes(clean, table_z, camera=camera, min_height_m=min_height, names=all_names) if (
-        method == "heightmap") else None
+    supports = stack_supports(clean, table_z) if method == "heightmap" else None
+    scene_boxes = scene_object_boxes(clean, table_z, camera=camera, min_height_m=min_height, names=all_names,
+                                     supports=supports) if method == "heightmap" else None
     out: list[SimObject] = []
     for i, (name, p) in enumerate(zip(all_names, clean)):
         n_pts = int(len(p))
-        if scene_boxes is not None:
+        if scene_boxes is not None and supports is not None:
             boxes = scene_boxes[i]
+            base_z, under = supports[i]
             allv = np.concatenate([box_vertices(c, h) for c, h in boxes])
-            origin = np.array([allv[:, 0].mean(), allv[:, 1].mean(), table_z])
+            origin = np.array([allv[:, 0].mean(), allv[:, 1].mean(), base_z])
             pieces = tuple(box_vertices(c, h) - origin for c, h in boxes)
             mass = reconstructed_mass(boxes) if density is None else None
             T = np.eye(4)
@@ -246,7 +279,8 @@ def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float 
             out.append(SimObject(name=name, T_base_object=T, vertices=allv - origin, pieces=pieces, mass=mass,
                                  density=density or DEFAULT_DENSITY, friction=friction,
                                  meta={"source": "cluster", "reconstruction": "heightmap", "n_points": n_pts,
-                                       "n_boxes": len(boxes)}))
+                                       "n_boxes": len(boxes),
+                                       "stands_on": None if under is None else all_names[under]}))
             continue
         p[:, 2] = np.maximum(p[:, 2], table_z)
         if p[:, 2].max() - table_z < min_height:
@@ -287,18 +321,72 @@ def objects_for_replay(geometry: "SceneGeometry", capture_dir: str | Path | None
     A synthetic capture with a calibrated ``T_base_camera`` has true meshes in ``scene.json`` (base frame, table at
     z = 0): those are used. Otherwise each object cluster of ``geometry`` (base frame) is rebuilt by
     :func:`objects_from_clusters` (height map of what the camera saw, on one grid for the whole scene so that no two
-    objects overlap) on the table plane at :func:`table_height`, where the simulator's table goes too. The space
+    objects overlap, stacked objects one on the other) on the table plane at :func:`table_height`, where the
+    simulator's table goes too, and the container walls the wall filter left out of the objects are added as static
+    bodies (:func:`wall_objects`), after the objects, without the wall pieces that would overlap an object (PhysX
+    would push the object out of them). The space
     just behind the visible surface is not added: on synthetic development scenes (``gflab bench sim --n 30 --seed 1
     --compare-reconstruction``) the replay rebuilt without it agreed with the true meshes as often (89.7 % against
     89.3 %) and the planner, which checks the fingers against the same boxes, kept one more good grasp (26 against 25
     of 30 lifted with the true meshes).
     """
-    if calibrated and capture_dir is not None and (Path(capture_dir) / "scene.json").exists():
+    if has_true_meshes(capture_dir, calibrated):
         return ReplayScene(objects_from_scene_json(capture_dir), "scene.json", 0.0)
     z = table_height(geometry)
-    return ReplayScene(objects_from_clusters(list(geometry.object_points), table_z=z,
-                                             names=list(geometry.object_names)),
-                       "clusters", z)
+    objects = objects_from_clusters(list(geometry.object_points), table_z=z, names=list(geometry.object_names))
+    return ReplayScene(objects + _clear_of(wall_objects(geometry), objects), "clusters", z)
+
+
+def has_true_meshes(capture_dir: str | Path | None, calibrated: bool) -> bool:
+    """Whether :func:`objects_for_replay` replays in a capture's true meshes (a calibrated synthetic capture with a
+    ``scene.json``) rather than in the objects rebuilt from its cloud."""
+    return bool(calibrated and capture_dir is not None and (Path(capture_dir) / "scene.json").exists())
+
+
+def _aabbs(obj: SimObject) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Base-frame axis-aligned boxes (lo (3,), hi (3,)) of an object's collision pieces (its hull without pieces)."""
+    from gflab.geometry import transform_points
+
+    parts = obj.pieces if obj.pieces is not None else [obj.hull()[0]]
+    out = []
+    for pv in parts:
+        P = transform_points(np.asarray(obj.T_base_object, float), np.asarray(pv, float))
+        out.append((P.min(axis=0), P.max(axis=0)))
+    return out
+
+
+def _clear_of(walls: list[SimObject], objects: list[SimObject], tol: float = 1e-4) -> list[SimObject]:
+    """The ``walls`` whose box overlaps no collision piece of ``objects`` by more than ``tol`` on every axis."""
+    pieces = [b for o in objects for b in _aabbs(o)]
+    kept = []
+    for w in walls:
+        (wlo, whi), = _aabbs(w)
+        if not any(np.all(np.minimum(whi, hi) - np.maximum(wlo, lo) > tol) for lo, hi in pieces):
+            kept.append(w)
+    return kept
+
+
+def wall_objects(geometry: "SceneGeometry") -> list[SimObject]:
+    """The container walls of a captured scene (:func:`gflab.pointcloud.reconstruct.scene_walls`: what the wall filter
+    left out of the objects) as bodies of the replay, one per straight piece, named ``wall_<k>``: boxes from the table
+    up, ``meta["static"]`` True: the simulator makes them static bodies (``mass`` :data:`WALL_MASS_KG` is only
+    recorded), the perturbed trials leave them where they were seen, and the replay never takes one for its target
+    (:func:`gflab.sim.replay.pick_target`). They are obstacles, never graspable: no grasp candidate is made on them
+    (they are not objects of the detection). None on a table that is not level (see :func:`table_height`)."""
+    from gflab.pointcloud.reconstruct import WALL_MASS_KG, scene_walls
+
+    n = geometry.table_normal
+    if n is None or float(np.asarray(n)[2]) < np.cos(np.radians(5.0)):
+        return []  # the simulator's table is level: walls of a tilted one would not stand on it
+    out = []
+    for w in scene_walls(geometry):
+        v = w.vertices()
+        origin = np.array([v[:, 0].mean(), v[:, 1].mean(), v[:, 2].min()])
+        T = np.eye(4)
+        T[:3, 3] = origin
+        out.append(SimObject(name=w.name, T_base_object=T, vertices=v - origin, mass=WALL_MASS_KG,
+                             collision="hull", meta={"source": "wall", "static": True, "color": (0.55, 0.55, 0.6)}))
+    return out
 
 
 def table_height(geometry: "SceneGeometry") -> float:

@@ -26,7 +26,7 @@ import numpy as np
 
 from gflab.errors import GflabError
 from gflab.geometry import T_to_pq_wxyz, look_at, make_T
-from gflab.sim.materials import ROBOT_FRICTION, TABLE_FRICTION
+from gflab.materials import ROBOT_FRICTION, TABLE_FRICTION
 from gflab.sim.objects import SimObject
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -60,6 +60,7 @@ class SimRobot:
         tcp_link: the tool centre point link (z = approach, x = closing direction).
         render_urdf_path: URDF with visuals for rendered replays (defaults to ``urdf_path``).
         stroke_m: full opening (m) at the gripper's upper limit, or None to read it from the URDF.
+        pad_width_m: the finger pads' width across the jaw (tcp y), m (the judge's pad band).
     """
 
     urdf_path: str
@@ -70,6 +71,7 @@ class SimRobot:
     tcp_link: str
     render_urdf_path: str | None = None
     stroke_m: float | None = None
+    pad_width_m: float = 0.018
 
     @classmethod
     def from_spec(cls, spec: "RobotSpec") -> "SimRobot":
@@ -77,7 +79,8 @@ class SimRobot:
         g = spec.gripper
         return cls(urdf_path=str(spec.urdf_path(visual=False)), arm_joints=tuple(spec.arm_joints),
                    gripper_joint=g.joint, follower_joint=g.mimic_joint, finger_links=g.finger_links,
-                   tcp_link=spec.tcp_link, render_urdf_path=str(spec.urdf_path(visual=True)), stroke_m=g.stroke_m)
+                   tcp_link=spec.tcp_link, render_urdf_path=str(spec.urdf_path(visual=True)), stroke_m=g.stroke_m,
+                   pad_width_m=float(g.pad_size_m[1]))
 
     @classmethod
     def default(cls) -> "SimRobot":
@@ -349,15 +352,35 @@ def convex_pieces(obj: SimObject) -> list[np.ndarray]:
 def _object_shapes(obj: SimObject, material: Any) -> tuple[list[Any], float]:
     """PhysX convex shapes of an object and their total volume (m³)."""
     import sapien
-    import trimesh
 
     shapes, volume = [], 0.0
     for pv in convex_pieces(obj):
         shape = sapien.physx.PhysxCollisionShapeConvexMesh(
             vertices=pv.astype(np.float32), scale=np.ones(3, np.float32), material=material)
         shapes.append(shape)
-        volume += float(trimesh.convex.convex_hull(pv).volume)
+        volume += _piece_volume(pv)
     return shapes, volume
+
+
+def _piece_volume(pv: np.ndarray) -> float:
+    """Volume (m³) of one convex piece (V, 3): closed-form for the 8 corners of an axis-aligned box (the pieces of a
+    rebuilt object, hundreds per scene), else its convex hull's."""
+    import trimesh
+
+    pv = np.asarray(pv, float)
+    if _is_box(pv):
+        return float(np.prod(pv.max(axis=0) - pv.min(axis=0)))
+    return float(trimesh.convex.convex_hull(pv).volume)
+
+
+def _is_box(pv: np.ndarray) -> bool:
+    """Whether the points (V, 3) are exactly the 8 corners of an axis-aligned box, each once."""
+    pv = np.asarray(pv, float)
+    if pv.shape != (8, 3):
+        return False
+    lo, hi = pv.min(axis=0), pv.max(axis=0)
+    codes = (pv > (lo + hi) / 2) @ np.array([4, 2, 1])
+    return bool(((pv == lo) | (pv == hi)).all() and np.bincount(codes, minlength=8).max() == 1 and (hi > lo).all())
 
 
 def _object_visual(obj: SimObject) -> Any:
@@ -365,7 +388,9 @@ def _object_visual(obj: SimObject) -> Any:
     import trimesh
 
     if obj.pieces is not None:  # a reconstruction: draw its pieces, not their hull
-        mesh = trimesh.util.concatenate([trimesh.convex.convex_hull(pc) for pc in obj.pieces])
+        mesh = trimesh.util.concatenate([
+            trimesh.creation.box(bounds=np.stack([pc.min(axis=0), pc.max(axis=0)])) if _is_box(pc)
+            else trimesh.convex.convex_hull(pc) for pc in obj.pieces])
     else:
         v, f = obj.load_mesh()
         if f is None:
@@ -415,13 +440,51 @@ def build_scene(objects: list[SimObject], robot: SimRobot, q0: np.ndarray, gripp
         systems.append(sapien.render.RenderSystem())
     scene = sapien.Scene(systems)
     scene.set_timestep(timestep)
-
     table_mat = sapien.physx.PhysxMaterial(TABLE_FRICTION, TABLE_FRICTION, 0.0)
     scene.add_ground(altitude=table_z, render=render, material=table_mat)
+    rb = _load_robot(scene, robot, render, robot_friction, grip_force_n, arm_stiffness, arm_damping)
+    _set_initial_configuration(rb, robot, q0, gripper_open0)
+    links = list(rb.art.get_links())
+    by_name = {lk.name: lk for lk in links}
+    for n in (*robot.finger_links, robot.tcp_link):
+        if n not in by_name:
+            raise GflabError(f"{rb.urdf}: link {n!r} not found (links: {sorted(by_name)})")
+    bodies = _add_objects(scene, objects, set(by_name), render)
+    camera = None
+    if render:
+        camera = _add_camera(scene, camera_target, camera_pose, camera_fovy, camera_shader, image_size)
+    return SimScene(
+        scene=scene, robot=rb.art, arm_joints=rb.arm, gripper_joint=rb.grip, follower_joint=rb.follower,
+        joint_names=rb.joint_names, link_names=[lk.name for lk in links], links=links,
+        finger_links=[by_name[n] for n in robot.finger_links], tcp_link=by_name[robot.tcp_link],
+        objects=list(objects), object_bodies=bodies, grip_force_n=rb.grip_force_n, gripper_upper=rb.upper,
+        camera=camera, info={"urdf": str(rb.urdf), "object_masses_kg": [float(getattr(b, "mass", 0.0)) for b in bodies]},
+    )
 
-    # --- robot ---------------------------------------------------------------------------------------
-    urdf = robot.render_urdf_path if (render and robot.render_urdf_path) else robot.urdf_path
-    if not Path(urdf).is_file():
+
+@dataclass
+class _LoadedRobot:
+    """The robot articulation of a scene and its driven joints."""
+
+    art: Any
+    urdf: Path
+    arm: list[Any]
+    grip: Any
+    follower: Any
+    joint_names: list[str]
+    grip_force_n: float
+    upper: float
+
+
+def _load_robot(scene: Any, robot: SimRobot, render: bool, robot_friction: float, grip_force_n: float | None,
+                arm_stiffness: float, arm_damping: float) -> _LoadedRobot:
+    """Load the robot URDF (fixed root at the base origin) and set its drives: the arm's PD drives with the URDF's
+    efforts as force limits, the gripper leader's drive (``grip_force_n``, else the URDF effort, else
+    :data:`DEFAULT_GRIP_FORCE`), the mimic follower undriven."""
+    import sapien
+
+    urdf = Path(robot.render_urdf_path if (render and robot.render_urdf_path) else robot.urdf_path)
+    if not urdf.is_file():
         raise GflabError(f"{urdf}: robot URDF not found")
     loader = scene.create_urdf_loader()
     loader.fix_root_link = True
@@ -441,41 +504,44 @@ def build_scene(objects: list[SimObject], robot: SimRobot, q0: np.ndarray, gripp
         force = eff if np.isfinite(eff) and eff > 0 else 1e6
         j.set_drive_properties(arm_stiffness, arm_damping, force_limit=force, mode="force")
     grip = active[robot.gripper_joint]
-    glim = limits.get(robot.gripper_joint, {})
-    eff = glim.get("effort", float("nan"))
+    eff = limits.get(robot.gripper_joint, {}).get("effort", float("nan"))
     force = float(grip_force_n) if grip_force_n is not None else (eff if np.isfinite(eff) and eff > 0
                                                                   else DEFAULT_GRIP_FORCE)
     grip.set_drive_properties(GRIPPER_STIFFNESS, GRIPPER_DAMPING, force_limit=force, mode="force")
     follower = active.get(robot.follower_joint) if robot.follower_joint else None
     if follower is not None:
         follower.set_drive_properties(0.0, 0.0, force_limit=0.0, mode="force")  # moved by the mimic tendon
-    upper = float(grip.get_limits()[0][1])
+    return _LoadedRobot(art=art, urdf=urdf, arm=arm, grip=grip, follower=follower,
+                        joint_names=[j.name for j in art.get_active_joints()], grip_force_n=force,
+                        upper=float(grip.get_limits()[0][1]))
 
-    joint_names = [j.name for j in art.get_active_joints()]
-    qpos = np.zeros(len(joint_names))
+
+def _set_initial_configuration(rb: _LoadedRobot, robot: SimRobot, q0: np.ndarray, gripper_open0: float) -> None:
+    """Put the robot at ``q0`` (6,) rad with each finger at half of ``gripper_open0`` m, at rest, drives on target."""
+    names = rb.joint_names
+    qpos = np.zeros(len(names))
     for n, v in zip(robot.arm_joints, np.asarray(q0, float)):
-        qpos[joint_names.index(n)] = v
-    half = float(np.clip(gripper_open0 / 2.0, 0.0, upper))
-    qpos[joint_names.index(robot.gripper_joint)] = half
-    if follower is not None:
-        qpos[joint_names.index(follower.name)] = half
-    art.set_qpos(qpos.astype(np.float32))
-    art.set_qvel(np.zeros(len(joint_names), np.float32))
-    for n, j in zip(robot.arm_joints, arm):
-        j.set_drive_target(float(qpos[joint_names.index(n)]))
-    grip.set_drive_target(half)
+        qpos[names.index(n)] = v
+    half = float(np.clip(gripper_open0 / 2.0, 0.0, rb.upper))
+    qpos[names.index(robot.gripper_joint)] = half
+    if rb.follower is not None:
+        qpos[names.index(rb.follower.name)] = half
+    rb.art.set_qpos(qpos.astype(np.float32))
+    rb.art.set_qvel(np.zeros(len(names), np.float32))
+    for n, j in zip(robot.arm_joints, rb.arm):
+        j.set_drive_target(float(qpos[names.index(n)]))
+    rb.grip.set_drive_target(half)
 
-    links = list(art.get_links())
-    by_name = {lk.name: lk for lk in links}
-    for n in (*robot.finger_links, robot.tcp_link):
-        if n not in by_name:
-            raise GflabError(f"{urdf}: link {n!r} not found (links: {sorted(by_name)})")
 
-    # --- objects -------------------------------------------------------------------------------------
+def _add_objects(scene: Any, objects: list[SimObject], link_names: set[str], render: bool) -> list[Any]:
+    """Add each object as a dynamic body (convex pieces, its friction, its mass or density), or as a static one when
+    ``meta["static"]`` (a bin wall: an obstacle nothing moves); returns the bodies."""
+    import sapien
+
     names = [o.name for o in objects]
     if len(set(names)) != len(names):
         raise GflabError(f"object names must be unique, got {names}")
-    clash = set(names) & set(by_name)
+    clash = set(names) & link_names
     if clash:
         raise GflabError(f"object names {sorted(clash)} clash with robot link names")
     bodies = []
@@ -483,9 +549,11 @@ def build_scene(objects: list[SimObject], robot: SimRobot, q0: np.ndarray, gripp
         mat = sapien.physx.PhysxMaterial(obj.friction, obj.friction, 0.0)
         shapes, volume = _object_shapes(obj, mat)
         density = obj.mass / volume if obj.mass is not None else obj.density
-        comp = sapien.physx.PhysxRigidDynamicComponent()
+        static = bool(obj.meta.get("static"))
+        comp = sapien.physx.PhysxRigidStaticComponent() if static else sapien.physx.PhysxRigidDynamicComponent()
         for s in shapes:
-            s.set_density(density)
+            if not static:
+                s.set_density(density)
             comp.attach(s)
         ent = sapien.Entity()
         ent.name = obj.name
@@ -495,31 +563,29 @@ def build_scene(objects: list[SimObject], robot: SimRobot, q0: np.ndarray, gripp
         ent.set_pose(_pose(obj.T_base_object))
         scene.add_entity(ent)
         bodies.append(comp)
+    return bodies
 
-    camera = None
-    if render:
-        scene.set_ambient_light([0.4, 0.4, 0.4])
-        scene.add_directional_light([0.3, 0.2, -1.0], [0.7, 0.7, 0.7])
-        target = np.asarray(camera_target if camera_target is not None else [0.3, 0.0, 0.05], float)
-        target = target + np.array([0.0, 0.0, 0.12])  # frame the gripper and the object, not the floor
-        T_cv = look_at(target + np.array([0.30, -0.45, 0.22]), target) if camera_pose is None else np.asarray(
-            camera_pose, float)
-        # SAPIEN cameras: x forward, y left, z up  <-  OpenCV: z forward, x right, y down.
-        R_cv_sapien = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
-        w, h = image_size
-        # the shader directory is process-wide: use the fast "trivial" shader for this camera only
-        previous_shader = sapien.render.get_camera_shader_dir()
-        sapien.render.set_camera_shader_dir(camera_shader)
-        try:
-            camera = scene.add_camera("replay_cam", int(w), int(h), float(camera_fovy), 0.01, 5.0)
-        finally:
-            sapien.render.set_camera_shader_dir(previous_shader)
-        camera.entity.set_pose(_pose(T_cv @ make_T(R_cv_sapien)))
 
-    return SimScene(
-        scene=scene, robot=art, arm_joints=arm, gripper_joint=grip, follower_joint=follower,
-        joint_names=joint_names, link_names=[lk.name for lk in links], links=links,
-        finger_links=[by_name[n] for n in robot.finger_links], tcp_link=by_name[robot.tcp_link],
-        objects=list(objects), object_bodies=bodies, grip_force_n=force, gripper_upper=upper,
-        camera=camera, info={"urdf": str(urdf), "object_masses_kg": [float(b.mass) for b in bodies]},
-    )
+def _add_camera(scene: Any, camera_target: np.ndarray | None, camera_pose: np.ndarray | None, camera_fovy: float,
+                camera_shader: str, image_size: tuple[int, int]) -> Any:
+    """Lights and one camera: at ``camera_pose`` (4×4 OpenCV ``T_base_camera``), else looking at ``camera_target``
+    from the front right; the shader is set for this camera only (SAPIEN's shader directory is process-wide)."""
+    import sapien
+
+    scene.set_ambient_light([0.4, 0.4, 0.4])
+    scene.add_directional_light([0.3, 0.2, -1.0], [0.7, 0.7, 0.7])
+    target = np.asarray(camera_target if camera_target is not None else [0.3, 0.0, 0.05], float)
+    target = target + np.array([0.0, 0.0, 0.12])  # frame the gripper and the object, not the floor
+    T_cv = look_at(target + np.array([0.30, -0.45, 0.22]), target) if camera_pose is None else np.asarray(
+        camera_pose, float)
+    # SAPIEN cameras: x forward, y left, z up  <-  OpenCV: z forward, x right, y down.
+    R_cv_sapien = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
+    w, h = image_size
+    previous_shader = sapien.render.get_camera_shader_dir()
+    sapien.render.set_camera_shader_dir(camera_shader)
+    try:
+        camera = scene.add_camera("replay_cam", int(w), int(h), float(camera_fovy), 0.01, 5.0)
+    finally:
+        sapien.render.set_camera_shader_dir(previous_shader)
+    camera.entity.set_pose(_pose(T_cv @ make_T(R_cv_sapien)))
+    return camera

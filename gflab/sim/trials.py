@@ -51,17 +51,18 @@ def _perturbed_objects(objects: list[SimObject], rng: np.random.Generator, p: Pe
 
 def perturbed_trials(plan: GraspPlan, objects: list[SimObject], n: int, seed: int = 0,
                      config: ReplayConfig = ReplayConfig(), perturbation: Perturbation = Perturbation(),
-                     table_z: float = 0.0, render: bool = False) -> list[ReplayResult]:
-    """``n`` replays of ``plan``: the deterministic one first (rendered when ``render``), then ``n - 1`` perturbed."""
+                     table_z: float = 0.0, render: bool = False, nominal: bool = True) -> list[ReplayResult]:
+    """``n`` replays of ``plan``: the deterministic one first (rendered when ``render``), then ``n - 1`` perturbed;
+    with ``nominal=False``, ``n`` perturbed ones (the same as the first ``n`` perturbed ones after a nominal)."""
     from gflab.sim.replay import replay_plan
 
     if n < 1:
         from gflab.errors import GflabError
 
         raise GflabError(f"--trials {n}: need at least one trial")
-    results = [replay_plan(plan, objects, config=config, seed=seed, table_z=table_z, render=render)]
+    results = [replay_plan(plan, objects, config=config, seed=seed, table_z=table_z, render=render)] if nominal else []
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x7A1]))
-    for k in range(1, n):
+    for k in range(1, n + (0 if nominal else 1)):
         objs = _perturbed_objects(objects, rng, perturbation, config.object_friction)
         fr = float(rng.uniform(*perturbation.friction_scale))
         cfg = replace(config, pose_noise_m=perturbation.pose_std_m, robot_friction=config.robot_friction * fr,

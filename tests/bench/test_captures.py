@@ -22,9 +22,13 @@ def test_bench_captures_json_with_perturbed_trials(tmp_path):
     assert doc["n"] == 1 and doc["completed"] == 1 and doc["trials"] == 3 and doc["seed"] == 4
     (row,) = doc["captures"]
     assert row["name"] == "scene01" and row["completed"] and row["error"] is None
-    assert 0.0 < row["top"]["width_m"] <= row["top"]["stroke_m"] and row["top"]["collision_free"]
+    assert 0.0 < row["top"]["object_width_m"] <= row["top"]["stroke_m"] and row["top"]["collision_free"]
+    assert row["top"]["com_share"] <= 0.15 and row["top"]["perturbation_share"] == 1.0  # through the centre of mass
     sim = row["sim"]
-    assert sim["trials"] == 3 and 0 <= sim["successes"] <= 3
+    # the known answer: scene01 is lifted by the shipped weights, exactly and in the three perturbed trials of seed 4
+    assert row["outcome"] == "executed" and sim["success"] and sim["reason"] == "ok"
+    assert sim["trials"] == 3 and sim["successes"] == 3 and sim["trial_successes"] == [True, True, True]
+    assert len(row["content_sha256"]) == 64 and doc["schema"] == 3 and doc["provenance"]["weights_sha256"]
     assert sim["success_rate"] == round(sim["successes"] / 3, 4) == doc["trial_success_rate"]
     assert doc["lifted"] == int(sim["success"])
     assert "perturbed trials" in r.stdout

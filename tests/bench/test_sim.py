@@ -42,6 +42,9 @@ def test_json_classes_add_up(cli_run):
         assert doc["classes"][c] == sum(s["class"] == c for s in doc["scenes"])
     assert doc["success"] == doc["classes"]["success"] == sum(s["success"] for s in doc["scenes"])
     assert doc["success_rate"] == pytest.approx(doc["success"] / doc["n"])
+    # the known answer: the reference grasps of both scenes of trial set 3 are lifted with a pinch
+    assert [(s["class"], s["reason"]) for s in doc["scenes"]] == [("success", "ok")] * 2
+    assert doc["seed_set"] == "development" and doc["provenance"]["physics"] == "nominal"
     for s in doc["scenes"]:
         assert s["class"] in CLASSES and s["class"] != "error", s
         assert s["success"] == (s["class"] == "success")
@@ -57,6 +60,42 @@ def test_reference_grasps_lift_in_sim(cli_run):
     assert doc["success"] == doc["n"] == 2, doc["scenes"]
     for s in doc["scenes"]:
         assert s["lift_height_m"] >= 0.05 and s["chosen_rank"] >= 1 and s["reason"] == "ok"
+
+
+def test_standard_runs_keep_their_command(cli_run):
+    doc, _, _ = cli_run
+    assert doc["kind"] == "standard" and doc["n_objects"] == 3
+    assert doc["command"] == "gflab bench sim --n 2 --objects test --seed 3 --oracle --physics nominal"
+
+
+def test_dense_kind_refuses_a_count(tmp_path):
+    keep = tmp_path / "keep"
+    with pytest.raises(GflabError, match="draws its own count"):
+        run_sim_bench(n=1, kind="dense", n_objects=4, predictor=ReferencePredictor(), keep=keep)
+    assert not (keep / "scenes").exists()
+    r = CliRunner().invoke(app, ["bench", "sim", "--n", "1", "--kind", "dense", "--n-objects", "4", "--oracle",
+                                 "--keep", str(keep)])
+    assert isinstance(r.exception, GflabError) and "draws its own count" in str(r.exception), r.output
+    assert not (keep / "scenes").exists()
+
+
+def test_dense_runs_record_their_kind(tmp_path, monkeypatch):
+    """--kind dense generates dense captures (8-20 objects on a support) and says so in the JSON (kind, no count) and
+    its command (--kind dense); the chain is stubbed here (its outcomes on dense scenes are the benchmark's)."""
+    import gflab.bench.sim as B
+
+    seen = []
+
+    def fake_trial(scene_dir, out_dir, seed, predictor, **kw):
+        seen.append(json.loads((Path(scene_dir) / "scene.json").read_text()))
+        return B.SceneTrial(seed, Path(scene_dir).name, False, "no grasp found", "stub", 0.01, kw["gen_s"])
+
+    monkeypatch.setattr(B, "run_trial", fake_trial)
+    doc = run_sim_bench(n=1, kind="dense", seed=3, predictor=ReferencePredictor(), keep=tmp_path / "keep")
+    assert doc["kind"] == "dense" and doc["n_objects"] is None and doc["n"] == 1
+    assert doc["command"] == "gflab bench sim --n 1 --objects test --seed 3 --kind dense --oracle --physics nominal"
+    assert len(seen) == 1 and seen[0]["scene_kind"] == "dense" and 8 <= len(seen[0]["objects"]) <= 20
+    assert seen[0]["support"]["kind"] in ("table", "tote", "small table")
 
 
 def test_table_printed(cli_run):
@@ -106,8 +145,12 @@ def test_far_robot_is_unreachable(cli_run, tmp_path):
 def test_no_candidate_is_no_grasp_found(cli_run, tmp_path):
     doc, _, keep = cli_run
     s = doc["scenes"][0]
-    tr = run_trial(keep / "scenes" / s["scene"], tmp_path / "run", s["seed"], ReferencePredictor(per_object=0))
+    tr = run_trial(keep / "scenes" / s["scene"], tmp_path / "run", s["seed"], ReferencePredictor(per_object=0),
+                   analytic=False)
     assert tr.cls == "no grasp found" and not tr.success and tr.n_candidates == 0
+    # the analytic candidates through each object's centre of mass grasp what the detector left out
+    tr = run_trial(keep / "scenes" / s["scene"], tmp_path / "run2", s["seed"], ReferencePredictor(per_object=0))
+    assert tr.n_candidates > 0 and tr.cls != "no grasp found"
 
 
 def test_planning_class_majority_and_ties():
@@ -141,17 +184,21 @@ def test_bad_requests_fail_before_generating(tmp_path):
 
 
 def test_weights_path_runs_the_model(tmp_path):
-    # a random-init tiny checkpoint: any outcome is fine, but it must be one of the classes and be counted
+    # a random-init tiny checkpoint (seeded): its grasps all fall on the table, so the known answer is no grasp
+    import torch
+
     from gflab.grasp.checkpoint import save_checkpoint
     from gflab.grasp.registry import create_model
     from gflab.train import TrainConfig, model_config
 
+    torch.manual_seed(0)
     ck = save_checkpoint(tmp_path / "tiny.pt", create_model("graspformer_test"),
                          model_config(TrainConfig(model="graspformer_test", size=64), "random init"))
-    doc = run_sim_bench(n=1, seed=7, weights=ck)
+    doc = run_sim_bench(n=1, seed=7, weights=ck, analytic=False)  # the detector alone
     assert doc["weights"] == str(ck) and doc["predictor"] == "GraspPredictor"
-    assert sum(doc["classes"].values()) == 1 and doc["scenes"][0]["class"] in CLASSES
-    assert doc["scenes"][0]["class"] != "error", doc["scenes"][0]
+    assert doc["analytic"] is False and doc["command"].endswith(" --no-analytic")
+    assert sum(doc["classes"].values()) == 1 and doc["scenes"][0]["class"] == "no grasp found", doc["scenes"][0]
+    assert "on the table, not on an object" in doc["scenes"][0]["reason"]
 
 
 def test_any_object_set_from_a_folder_of_meshes(tmp_path):
@@ -164,7 +211,7 @@ def test_any_object_set_from_a_folder_of_meshes(tmp_path):
         load_object_mesh(oid, scale=size).export(str(meshes / f"obj{k}.{'stl' if k % 2 else 'obj'}"))
     keep = tmp_path / "keep"
     doc = run_sim_bench(n=1, objects=str(meshes), seed=2, predictor=ReferencePredictor(), keep=keep, n_objects=2)
-    assert doc["n"] == 1 and doc["scenes"][0]["class"] in CLASSES and doc["scenes"][0]["class"] != "error"
+    assert doc["n"] == 1 and doc["scenes"][0]["class"] == "success", doc["scenes"][0]  # the reference grasp lifts
     scene = json.loads(next((keep / "scenes").glob("sim-user-*/scene.json")).read_text())
     assert all(o["id"].startswith("file:") and o["id"].endswith((".obj", ".stl")) for o in scene["objects"])
     with pytest.raises(GflabError, match="no mesh file"):

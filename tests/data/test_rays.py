@@ -62,7 +62,9 @@ def test_embree_renders_and_labels_as_open3d():
                        Lb.scene_grasps(scene, np.random.default_rng(2), rs_world=rs))
     (a, ga), (b, gb) = out["open3d"], out["embree"]
     assert (a.ids > 0).mean() > 0.05  # objects in view
-    np.testing.assert_allclose(a.depth, b.depth, atol=1e-6)
+    # float32 ray casting in two engines: equal to a few micrometres (1.1 µm seen at a triangle edge with open3d-cpu
+    # 0.20 and embreex 4.4), far below any sensor's resolution
+    np.testing.assert_allclose(a.depth, b.depth, atol=5e-6)
     assert (a.ids == b.ids).mean() > 0.999
     # colours: the same but for a few pixels on shadow and triangle edges
     assert (np.abs(a.rgb.astype(int) - b.rgb.astype(int)).max(-1) > 2).mean() < 1e-3
@@ -164,7 +166,7 @@ def test_generator_without_open3d_sapien_or_pybullet(tmp_path):
     for rel in files:
         depth = [[tifffile.imread(root / str(rel).replace("_grasps.txt", f"_{kind}_depth.tiff"))
                   for root in (ref, there)] for kind in ("perfect", "stereo")]
-        np.testing.assert_allclose(depth[0][1], depth[0][0], atol=1e-6)
+        np.testing.assert_allclose(depth[0][1], depth[0][0], atol=5e-6)  # the engines' float32 rounding
         # stereo: the same but for a few pixels where a triangle edge tips the simulated matching
         assert (np.abs(depth[1][1] - depth[1][0]) > 1e-6).mean() < 1e-3
         ga, gb = ((root / rel).read_text().replace(";", " ").split() for root in (ref, there))

@@ -46,13 +46,13 @@ def test_object_split_is_disjoint_and_fixed():
         O.object_split("banana-1")
 
 
-def test_larger_catalogue_keeps_the_standard_ids_and_the_split(tmp_path):
+def test_larger_catalogue_keeps_the_standard_ids_and_the_split():
     kinds = ("rnd", "proc", "home")
     for split in ("train", "test"):
-        std, more = O.list_objects(split, kinds), O.list_objects(split, kinds, more_shapes=True)
+        std, more = O.list_objects(split, kinds), O.list_objects(split, kinds, catalogue="large")
         assert set(std) < set(more)
         assert all((int(i.split("-")[1]) % 10 == 0) == (split == "test") for i in more)
-    new = sorted(set(O.list_objects("all", kinds, more_shapes=True)) - set(O.list_objects("all", kinds)))
+    new = sorted(set(O.list_objects("all", kinds, catalogue="large")) - set(O.list_objects("all", kinds)))
     assert len(new) == 1500 + 900
     assert {O.household_kind(int(i[5:])) for i in new if i.startswith("home")} == set(O.HOME_KINDS)
     for oid in new[::97]:  # a sample of the new shapes: real meshes, normalised, not copies of standard ones
@@ -62,10 +62,36 @@ def test_larger_catalogue_keeps_the_standard_ids_and_the_split(tmp_path):
     assert not np.allclose(sorted(a.extents), sorted(b.extents))
     with pytest.raises(DatasetError, match="proc-2000"):
         O.load_object_mesh("proc-2000")
-    generate_dataset(tmp_path / "ds", n_scenes=3, split="train", seed=5, progress=False, more_shapes=True)
-    man = json.loads((tmp_path / "ds" / "manifest.json").read_text())
-    assert man["options"]["more_shapes"] is True
-    assert man["counts"]["objects_in_split"] == len(O.list_objects("train", kinds, more_shapes=True))
+    with pytest.raises(DatasetError, match="catalogue 'huge'"):
+        O.list_objects("train", kinds, catalogue="huge")
+
+
+def test_catalogue_is_recorded_and_earlier_more_shapes_manifests_resume(tmp_path):
+    """``catalogue="large"`` is recorded in the manifest (``standard`` is not: standard manifests are unchanged);
+    a dataset whose manifest an earlier gflab wrote with ``"more_shapes": true`` resumes as the large catalogue,
+    its manifest's options kept as they were, and refuses the standard catalogue."""
+    kinds = ("rnd", "proc", "home")
+    std = tmp_path / "std"
+    generate_dataset(std, n_scenes=1, split="train", seed=5, progress=False)
+    assert "catalogue" not in json.loads((std / "manifest.json").read_text())["options"]
+    root = tmp_path / "ds"
+    generate_dataset(root, n_scenes=2, split="train", seed=5, progress=False, catalogue="large")
+    man_path = root / "manifest.json"
+    man = json.loads(man_path.read_text())
+    assert man["options"]["catalogue"] == "large"
+    assert man["counts"]["objects_in_split"] == len(O.list_objects("train", kinds, catalogue="large"))
+    earlier = {k: v for k, v in man["options"].items() if k != "catalogue"} | {"more_shapes": True}
+    man_path.write_text(json.dumps(dict(man, options=earlier)))  # as an earlier gflab wrote it
+    first = {f.name: f.read_bytes() for f in (root / scene_id("train", 0)).iterdir()}
+    generate_dataset(root, n_scenes=3, split="train", seed=5, progress=False, catalogue="large")
+    man = json.loads(man_path.read_text())
+    assert man["options"] == earlier and man["counts"]["scenes"] == 3
+    assert man["counts"]["objects_in_split"] == len(O.list_objects("train", kinds, catalogue="large"))
+    assert {f.name: f.read_bytes() for f in (root / scene_id("train", 0)).iterdir()} == first
+    with pytest.raises(DatasetError, match="more_shapes"):
+        generate_dataset(root, n_scenes=3, split="train", seed=5, progress=False)
+    with pytest.raises(DatasetError, match="catalogue 'huge'"):
+        generate_dataset(tmp_path / "bad", n_scenes=1, split="train", seed=5, progress=False, catalogue="huge")
 
 
 def test_every_catalogue_mesh_loads():
@@ -372,3 +398,74 @@ def test_capture_scene_round_trip(tmp_path):
     # deterministic for a seed
     again = make_capture_scene(tmp_path / "cap2", seed=11, split="test", n_objects=3)
     assert (again / "depth.png").read_bytes() == (path / "depth.png").read_bytes()
+
+
+def test_test_objects_split_into_a_development_and_a_reporting_half():
+    """The unseen objects' halves: disjoint, together the test split, by the fixed tens-digit rule; capture scenes of
+    each half draw only its objects."""
+    from gflab.data.synth.objects import list_objects, test_half
+
+    test, dev, rep = (set(list_objects(s)) for s in ("test", "test-dev", "test-report"))
+    assert dev and rep and not dev & rep and dev | rep == test
+    assert test_half("proc-020") == "test-dev" and test_half("proc-030") == "test-report"
+    assert test_half("proc-021") is None and test_half("rnd-110") == "test-report"
+    assert abs(len(dev) - len(rep)) <= len(test) // 10
+    with pytest.raises(DatasetError, match="test-dev, test-report"):
+        list_objects("half")
+
+
+def test_capture_scenes_of_a_test_half_use_its_objects(tmp_path):
+    import json
+
+    from gflab.data.synth.captures import make_capture_scene
+    from gflab.data.synth.objects import test_half
+
+    d = make_capture_scene(tmp_path / "s", 4, split="test-report", n_objects=3)
+    ids = [o["id"] for o in json.loads((d / "scene.json").read_text())["objects"]]
+    assert len(ids) == 3 and all(test_half(i) == "test-report" for i in ids)
+
+
+@pytest.mark.slow
+def test_capture_scenes_hold_every_count_the_cli_offers(tmp_path):
+    """bench sim --n-objects 8 (the largest count the CLI takes) gets a layout: 8 objects in the reach band, each
+    seen by the camera."""
+    import json
+
+    import cv2
+
+    from gflab.data.synth.captures import REACH_BAND, make_capture_scene
+
+    for seed in (100, 102):
+        d = make_capture_scene(tmp_path / f"s{seed}", seed, n_objects=8)
+        objs = json.loads((d / "scene.json").read_text())["objects"]
+        assert len(objs) == 8
+        r = [float(np.hypot(o["T_base_object"][0][3], o["T_base_object"][1][3])) for o in objs]
+        assert all(REACH_BAND[0] <= x <= REACH_BAND[1] for x in r)
+        mask = cv2.imread(str(d / "mask.png"), cv2.IMREAD_UNCHANGED)
+        assert all((mask == k).sum() >= 400 for k in range(1, 9))
+
+
+def test_datasets_of_a_test_half_use_only_its_objects(tmp_path):
+    """``gflab synth --split test-dev`` / ``test-report``: every scene draws only that half's objects."""
+    from gflab.data.synth.objects import test_half
+
+    for half in ("test-dev", "test-report"):
+        out = tmp_path / half
+        generate_dataset(out, n_scenes=3, split=half, seed=5, kind="clutter", progress=False)
+        man = json.loads((out / "manifest.json").read_text())
+        assert man["options"]["split"] == half and man["counts"]["scenes"] == 3
+        assert man["objects_used"] and {test_half(o) for o in man["objects_used"]} == {half}
+        for d in sorted(p for p in out.iterdir() if p.is_dir()):
+            assert d.name.startswith(f"synth-{half}-")
+            assert {test_half(o["id"]) for o in json.loads((d / "scene.json").read_text())["objects"]} == {half}
+
+
+def test_a_capture_scene_never_holds_one_object_twice(tmp_path):
+    """Scene seed 744336725 (development objects, 3 objects; trial set 30 of bench sim) swaps two ungraspable
+    objects at once, and both swaps once drew rnd-620: the scene held it twice (one mesh file for two scales) and its
+    replay stopped on duplicate names. Each swap now draws an object not yet in the scene."""
+    from gflab.data.synth.captures import make_capture_scene
+
+    d = make_capture_scene(tmp_path / "s", 744336725, split="test-dev", n_objects=3)
+    ids = [o["id"] for o in json.loads((d / "scene.json").read_text())["objects"]]
+    assert len(ids) == 3 and len(set(ids)) == 3, ids

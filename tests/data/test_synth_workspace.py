@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from gflab.data.synth import objects as O
-from gflab.data.synth.generate import SynthConfig, build_scene_folder, generate_dataset, read_grasps_txt, scene_id
+from gflab.data.synth.generate import SynthConfig, build_scene_folder, generate_dataset, read_grasps_txt
 
 
 def _files(root: Path) -> dict[str, bytes]:

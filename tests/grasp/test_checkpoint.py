@@ -9,11 +9,12 @@ import torch
 
 from gflab.errors import CheckpointError
 from gflab.grasp.checkpoint import create_model_from_checkpoint, load_checkpoint, read_checkpoint, save_checkpoint
+from gflab.grasp.preprocess import INPUT_NORM
 from gflab.grasp.registry import create_model
 
 CONFIG = {
     "model": "grconvnet_test", "in_chans": 4, "model_kwargs": {"dropout": 0.0},
-    "width_norm": 150.0, "input_norm": {"depth": "subtract mean, clip [-1, 1]", "rgb": "/255 - mean"},
+    "width_norm": 150.0, "input_norm": INPUT_NORM,
     "size": [224, 224], "dataset": {"name": "jacquard", "split": "object", "seed": 0}, "epoch": 3,
     "metrics": {"val_iou_acc": 0.5},
 }
@@ -109,6 +110,33 @@ def test_wrong_model_and_mismatched_weights(tmp_path: Path) -> None:
     unknown = save_checkpoint(tmp_path / "unk.pt", _trained_bn_model(), {**CONFIG, "model": "resnet9000"})
     with pytest.raises(CheckpointError, match="resnet9000"):
         load_checkpoint(unknown)
+
+
+#: The input normalisation recorded by checkpoints of the removed ``--depth-reference table`` experiment.
+TABLE_REFERENCE_NORM = "gflab-v2:depth-inpaint-minus-support-plane-clip1,rgb-div255-minus-mean,order-DRGB"
+
+
+def test_checkpoints_of_the_removed_table_depth_reference_are_refused(tmp_path: Path) -> None:
+    """A checkpoint that records the table depth reference (``gflab-v2``) is refused in one line naming the file and
+    the removed experiment, by every way of opening it; so is an unknown normalisation. Nothing else changes."""
+    from gflab.grasp.predictor import GraspPredictor
+
+    path = save_checkpoint(tmp_path / "table.pt", _trained_bn_model(), {**CONFIG, "input_norm": TABLE_REFERENCE_NORM})
+    opens = (read_checkpoint, load_checkpoint, GraspPredictor.from_checkpoint,
+             lambda p: create_model_from_checkpoint("grconvnet_test", p))
+    for open_ in opens:
+        with pytest.raises(CheckpointError) as info:
+            open_(path)
+        msg = str(info.value)
+        assert msg.startswith(f"{path}: made with the table depth reference, removed from gflab") and "\n" not in msg
+    with pytest.raises(CheckpointError, match="table depth reference"):
+        GraspPredictor(_trained_bn_model(), {**CONFIG, "input_norm": TABLE_REFERENCE_NORM})
+    other = save_checkpoint(tmp_path / "other.pt", _trained_bn_model(), {**CONFIG, "input_norm": "depth-minus-median"})
+    with pytest.raises(CheckpointError, match="other.pt: model was trained with input normalisation 'depth-minus"):
+        load_checkpoint(other)
+    absent = save_checkpoint(tmp_path / "absent.pt", _trained_bn_model(),
+                             {k: v for k, v in CONFIG.items() if k != "input_norm"})
+    assert load_checkpoint(absent)[1]["width_norm"] == 150.0  # older checkpoints without the key: the default
 
 
 def test_config_must_be_json(tmp_path: Path) -> None:

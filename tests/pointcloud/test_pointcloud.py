@@ -147,7 +147,7 @@ def test_imports_stay_light() -> None:
     import subprocess
     import sys
 
-    code = ("import sys, gflab.pointcloud, gflab.capture, gflab.grasp.lift, gflab.grasp.gripper_model, "
+    code = ("import sys, gflab.pointcloud, gflab.capture, gflab.lift.candidates, gflab.lift.gripper_model, "
             "gflab.grasp.predictor; print('open3d' in sys.modules, 'torch' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["False", "False"]

@@ -34,8 +34,8 @@ def test_link_boxes_read_from_the_urdf_equal_the_description():
 
 
 def test_every_stage_uses_the_same_gripper_opening():
-    from gflab.grasp.gripper_model import GripperModel
-    from gflab.grasp.lift import gripper_stroke, pad_length
+    from gflab.lift.gripper_model import GripperModel
+    from gflab.lift.candidates import gripper_stroke, pad_length
     from gflab.data.synth.labels import LabelGripper
     from gflab.sim.scene import SimRobot
 

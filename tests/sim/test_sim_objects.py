@@ -116,3 +116,21 @@ def test_auto_collision_keeps_convex_parts_and_splits_concave_ones():
     pieces = convex_pieces(SimObject("ring", np.eye(4), vertices=ring.vertices, faces=ring.faces))
     assert len(pieces) > 1
     assert sum(trimesh.convex.convex_hull(p).volume for p in pieces) == pytest.approx(ring.volume, rel=0.15)
+
+
+def test_box_piece_volume_is_exact_and_other_pieces_use_their_hull() -> None:
+    """A rebuilt object's box pieces (8 axis-aligned corners) get their closed-form volume, the same as their convex
+    hull's; a turned box or a tetrahedron goes through the hull."""
+    import trimesh
+
+    from gflab.sim.scene import _is_box, _piece_volume
+
+    lo, hi = np.array([0.1, 0.2, 0.0]), np.array([0.13, 0.25, 0.07])
+    box = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    assert _is_box(box) and _piece_volume(box) == pytest.approx(0.03 * 0.05 * 0.07, rel=1e-12)
+    assert _piece_volume(box) == pytest.approx(trimesh.convex.convex_hull(box).volume, rel=1e-12)
+    turned = box @ trimesh.transformations.rotation_matrix(0.3, [0, 0, 1])[:3, :3].T
+    assert not _is_box(turned) and _piece_volume(turned) == pytest.approx(0.03 * 0.05 * 0.07, rel=1e-9)
+    assert not _is_box(box[[0, 0, 2, 3, 4, 5, 6, 7]])  # a repeated corner is no box
+    tet = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
+    assert not _is_box(tet) and _piece_volume(tet) == pytest.approx(1 / 6)

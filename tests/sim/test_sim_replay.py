@@ -10,7 +10,7 @@ import pytest
 from gflab.errors import GflabError
 from gflab.geometry import make_T
 from gflab.sim import ReplayConfig, SimObject, objects_from_clusters, replay_plan, vulkan_available
-from gflab.sim.materials import NOMINAL_DENSITY
+from gflab.materials import NOMINAL_DENSITY
 from tests.sim.sim_plans import cube_vertices, rm65_topdown_plan
 
 CUBE_AT = np.array([0.30, 0.0, 0.02])  # a 4 cm cube resting on the table, 30 cm in front of the base
@@ -41,6 +41,10 @@ def test_centred_grasp_lifts_the_cube(good_result, good_plan):
     assert r.extra["gap_at_close_m"] == pytest.approx(0.04, abs=0.002)
     assert r.finger_gap[0] == pytest.approx(0.06, abs=1e-4)
     assert r.extra["touching_at_end"] == ["finger_left", "finger_right"]
+    # a pinch: the cube's centre between the pads (x), on the closing line (y), below the tcp by the 1 cm offset
+    x, y, z = r.extra["com_in_tcp_at_end_m"]
+    assert abs(x) < 0.002 and abs(y) < 0.002 and z == pytest.approx(0.01, abs=0.004)
+    assert r.extra["gap_at_end_m"] == pytest.approx(0.04, abs=0.002)
     assert r.extra["object_mass_kg"] == pytest.approx(NOMINAL_DENSITY * 0.04**3, rel=1e-3)  # the nominal density
     assert r.extra["tcp_err_at_grasp_m"] < 0.003  # PD + gravity compensation track the plan
     assert len(r.t) == len(r.object_height) == len(r.finger_gap)
@@ -163,6 +167,14 @@ def test_dropped_during_hold_is_slipped(good_plan):
     assert r.extra["max_lift_m"] >= 0.05 and r.lift_height_m < 0.01
 
 
+def test_a_jaw_that_never_closes_misses(good_plan):
+    """The gripper stays open at 6 cm through the whole plan: the cube stays on the table."""
+    tr = good_plan.trajectory
+    r = replay_plan(replace(good_plan, trajectory=replace(tr, gripper=np.full_like(tr.gripper, 0.06))), [cube()])
+    assert not r.success and r.reason == "missed"
+    assert r.extra["gap_at_close_m"] == pytest.approx(0.06, abs=1e-3) and r.lift_height_m < 0.01
+
+
 def test_closing_on_another_object_is_wrong_object():
     target = cube("target", is_target=True)
     other = cube("other", at=CUBE_AT + [0.0, 0.12, 0.0])
@@ -170,3 +182,31 @@ def test_closing_on_another_object_is_wrong_object():
     r = replay_plan(plan, [target, other])
     assert r.object_id == "target" and not r.success and r.reason == "wrong object"
     assert r.extra["gripped_other_at_close"] == ["other"]
+
+
+def test_static_walls_are_never_the_target_and_never_perturbed() -> None:
+    """A wall (``meta["static"]``) right at the grasp point is not the target, the cube beside it is; perturbed
+    trials move the cube and leave the wall where it was seen; a scene of walls only has no target."""
+    from gflab.sim.replay import _trial_objects, pick_target
+
+    wall = SimObject("wall_0", make_T(p=(0.30, 0.0, 0.0)), cube_vertices(0.02), meta={"static": True})
+    cube = SimObject("cube", make_T(p=(0.33, 0.0, 0.0)), cube_vertices(0.03))
+    T_grasp = make_T(p=(0.30, 0.0, 0.02))
+    assert pick_target([wall, cube], T_grasp) == 1
+    moved = _trial_objects([wall, cube], replace(ReplayConfig(), pose_noise_m=0.005), seed=3)
+    assert np.array_equal(moved[0].T_base_object, wall.T_base_object)
+    assert not np.array_equal(moved[1].T_base_object, cube.T_base_object)
+    with pytest.raises(GflabError, match="static"):
+        pick_target([wall], T_grasp)
+
+
+def test_a_static_wall_stays_put_beside_a_lifted_cube(good_plan):
+    """A wall piece (``meta["static"]``, 100 kg recorded) 6 cm beside the cube: the cube is lifted as without it and
+    the wall's recorded pose never changes."""
+    wall = SimObject("wall_0", make_T(p=CUBE_AT + [0.0, 0.06, 0.0]), cube_vertices(0.04), mass=100.0,
+                     meta={"static": True})
+    r = replay_plan(good_plan, [cube(), wall])
+    assert r.success and r.object_id == "cube"
+    names = list(r.frames.object_names)
+    w = r.frames.object_T[:, names.index("wall_0")]
+    assert np.array_equal(w, np.broadcast_to(w[0], w.shape))

@@ -22,6 +22,7 @@ All quantities are in the world frame (z up, table at z = 0), metres.
 from __future__ import annotations
 
 import math
+from typing import Any
 from dataclasses import dataclass
 
 import numpy as np
@@ -124,31 +125,14 @@ def _top_z(rs, xy: np.ndarray, nthreads: int, z0: float = 2.0) -> np.ndarray:
     return np.where(np.isfinite(h["t"]), z0 - h["t"], -np.inf)
 
 
-def antipodal_grasps(scene: TableScene, k: int, rng: np.random.Generator, spec: LabelGripper | None = None,
-                     n_seeds: int = 1500, max_grasps: int = 300, rs_world=None, nthreads: int = 1,
-                     dedupe_xy: float = 0.003, dedupe_deg: float = 10.0) -> Grasps3D:
-    """Antipodal top-down grasps on ``scene.objects[k]`` (see the module docstring for the tests).
-
-    Args:
-        rs_world: the scene's ray scene *with* the table (:func:`~gflab.data.synth.render.build_raycasting_scene`;
-            built if None).
-        n_seeds: surface points sampled as seeds (each gives up to two candidates).
-        max_grasps: keep at most this many (random, seeded subset) after de-duplication.
-        dedupe_xy / dedupe_deg: grasps whose centres fall in the same ``dedupe_xy`` cell and whose
-            angles fall in the same ``dedupe_deg`` bin count once (they give the same image rectangle).
-    """
-    spec = spec or LabelGripper.for_robot()
+def _antipodal_lines(mesh_w: Any, rs_obj: Any, rng: np.random.Generator, spec: LabelGripper, n_seeds: int,
+                     nthreads: int) -> tuple[np.ndarray, ...] | None:
+    """Horizontal closing lines through the object mesh ``mesh_w`` (world frame) whose two contacts are antipodal
+    within the friction cone and whose width the gripper spans: (P (L, 3) seed points, D (L, 3) unit closing
+    directions, s1 (L,), s2 (L,) the contacts' positions along D from P, w (L,) = s2 - s1, m), or None. Seeds are
+    ``n_seeds`` surface points; each gives the outermost contacts along its line and the slab holding it."""
     import trimesh
 
-    from .rays import RayScene
-    from .render import build_raycasting_scene
-
-    obj = scene.objects[k]
-    mesh_w = obj.world_mesh()
-    if rs_world is None:
-        rs_world = build_raycasting_scene(scene)
-    rs_obj = RayScene(rs_world.engine)
-    rs_obj.add_triangles(np.asarray(mesh_w.vertices), np.asarray(mesh_w.faces))
     cos_a = math.cos(spec.cone_half_angle)
     sin_a = math.sin(spec.cone_half_angle)
 
@@ -157,7 +141,7 @@ def antipodal_grasps(scene: TableScene, k: int, rng: np.random.Generator, spec: 
     ok = (np.abs(nrm[:, 2]) <= sin_a) & (pts[:, 2] >= spec.tip_below_contact + spec.table_clearance)
     pts, nrm = pts[ok], nrm[ok]
     if len(pts) == 0:
-        return Grasps3D.empty()
+        return None
     d = -nrm[:, :2] / np.linalg.norm(nrm[:, :2], axis=1, keepdims=True)
     yaw = rng.uniform(-1.0, 1.0, len(pts)) * spec.cone_half_angle  # the whole friction cone
     c, s = np.cos(yaw), np.sin(yaw)
@@ -180,8 +164,37 @@ def antipodal_grasps(scene: TableScene, k: int, rng: np.random.Generator, spec: 
     w = s2 - s1
     valid &= (w > 1e-3) & (w <= spec.max_open - 2 * spec.min_clearance)
     if not valid.any():
+        return None
+    return P[valid], D[valid], s1[valid], s2[valid], w[valid]
+
+
+def antipodal_grasps(scene: TableScene, k: int, rng: np.random.Generator, spec: LabelGripper | None = None,
+                     n_seeds: int = 1500, max_grasps: int = 300, rs_world=None, nthreads: int = 1,
+                     dedupe_xy: float = 0.003, dedupe_deg: float = 10.0) -> Grasps3D:
+    """Antipodal top-down grasps on ``scene.objects[k]`` (see the module docstring for the tests).
+
+    Args:
+        rs_world: the scene's ray scene *with* the table (:func:`~gflab.data.synth.render.build_raycasting_scene`;
+            built if None).
+        n_seeds: surface points sampled as seeds (each gives up to two candidates).
+        max_grasps: keep at most this many (random, seeded subset) after de-duplication.
+        dedupe_xy / dedupe_deg: grasps whose centres fall in the same ``dedupe_xy`` cell and whose
+            angles fall in the same ``dedupe_deg`` bin count once (they give the same image rectangle).
+    """
+    spec = spec or LabelGripper.for_robot()
+    from .rays import RayScene
+    from .render import build_raycasting_scene
+
+    obj = scene.objects[k]
+    mesh_w = obj.world_mesh()
+    if rs_world is None:
+        rs_world = build_raycasting_scene(scene)
+    rs_obj = RayScene(rs_world.engine)
+    rs_obj.add_triangles(np.asarray(mesh_w.vertices), np.asarray(mesh_w.faces))
+    lines = _antipodal_lines(mesh_w, rs_obj, rng, spec, n_seeds, nthreads)
+    if lines is None:
         return Grasps3D.empty()
-    P, D, s1, s2, w = P[valid], D[valid], s1[valid], s2[valid], w[valid]
+    P, D, s1, s2, w = lines
     M = P + D * ((s1 + s2) / 2)[:, None]  # grasp centre at the contact height
     E = np.stack([-D[:, 1], D[:, 0], np.zeros(len(D))], 1)  # across the jaws, horizontal
     zc = M[:, 2]

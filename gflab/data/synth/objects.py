@@ -4,10 +4,10 @@ Object ids:
 
 - ``rnd-NNN`` (NNN = 000..999): pybullet_data's ``random_urdfs/NNN/NNN.obj`` meshes (procedurally
   generated blobs shipped inside the ``pybullet`` wheel).
-- ``proc-NNN`` (NNN = 000..499; up to 1999 in the larger catalogue of ``gflab synth --more-shapes``): procedural
+- ``proc-NNN`` (NNN = 000..499; up to 1999 in the large catalogue, ``gflab synth --catalogue large``): procedural
   shapes made with trimesh from a seed derived from NNN alone (boxes, cylinders, capsules, ellipsoids, spheres,
   L/T/U/cross extrusions, rings, prisms, tori).
-- ``home-NNN`` (NNN = 000..299; up to 1199 in the larger catalogue): procedural members of the families real
+- ``home-NNN`` (NNN = 000..299; up to 1199 in the large catalogue): procedural members of the families real
   tabletops hold (cans, bottles, bowls, plates, mugs with handles, cups, packages, tools with a handle and a
   head), revolved or assembled with trimesh.
 
@@ -24,10 +24,13 @@ import functools
 import math
 import os
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 
 from gflab.errors import DatasetError
+from gflab.fileio import atomic_path
+from gflab.geometry import T_to_pq_wxyz, pq_wxyz_to_T, rot_x, rot_y
 
 N_RANDOM_URDFS = 1000
 N_PROCEDURAL = 500
@@ -39,9 +42,12 @@ PROC_KINDS = ("box", "cylinder", "capsule", "ellipsoid", "sphere", "L", "T", "U"
 HOME_KINDS = ("can", "bottle", "bowl", "plate", "mug", "cup", "package", "tool")
 #: id prefixes of the catalogue, and how many ids each has
 CATALOGUE = {"rnd": N_RANDOM_URDFS, "proc": N_PROCEDURAL, "home": N_HOUSEHOLD}
-#: the catalogue with more procedural and household shapes (``gflab synth --more-shapes``): the same ids and
+#: the catalogue with more procedural and household shapes (``gflab synth --catalogue large``): the same ids and
 #: more, each seeded by its number alone, so the standard ids keep their shapes and split
-CATALOGUE_MORE = {"rnd": N_RANDOM_URDFS, "proc": 2000, "home": 1200}
+CATALOGUE_LARGE = {"rnd": N_RANDOM_URDFS, "proc": 2000, "home": 1200}
+#: Names of the object catalogues a dataset draws from.
+CatalogueName = Literal["standard", "large"]
+CATALOGUES: dict[str, dict[str, int]] = {"standard": CATALOGUE, "large": CATALOGUE_LARGE}
 
 
 #: Environment variable naming a folder laid out as ``pybullet_data`` (``random_urdfs/``, the table textures)
@@ -111,13 +117,32 @@ def object_split(obj_id: str) -> str:
     return "test" if num % 10 == 0 else "train"
 
 
-def list_objects(split: str, kinds: tuple[str, ...] = ("rnd", "proc"), more_shapes: bool = False) -> list[str]:
-    """All object ids of a split (``train`` | ``test`` | ``all``), sorted; ``more_shapes``: of
-    :data:`CATALOGUE_MORE` (a superset: the standard ids and more) instead of :data:`CATALOGUE`."""
+#: The halves of the test objects (none of them trained on): ``test-dev`` to choose rules and weights on,
+#: ``test-report`` for the figures, used once per adopted change. Fixed rule: a test object whose number's tens digit
+#: (``num // 10``) is even is a development object, odd a reporting one (0, 20, 40, ... and 10, 30, 50, ...).
+TEST_HALVES = ("test-dev", "test-report")
+
+
+def test_half(obj_id: str) -> str | None:
+    """``"test-dev"`` or ``"test-report"`` for a test object (see :data:`TEST_HALVES`), None otherwise."""
+    if object_split(obj_id) != "test":
+        return None
+    return TEST_HALVES[(_parse_id(obj_id)[1] // 10) % 2]
+
+
+def list_objects(split: str, kinds: tuple[str, ...] = ("rnd", "proc"), catalogue: CatalogueName = "standard"
+                 ) -> list[str]:
+    """All object ids of a split (``train`` | ``test`` | ``all``, or a half of the test objects: ``test-dev`` |
+    ``test-report``, :data:`TEST_HALVES`) in a catalogue (``standard``: :data:`CATALOGUE`; ``large``:
+    :data:`CATALOGUE_LARGE`, a superset), sorted."""
+    if split in TEST_HALVES:
+        return [i for i in list_objects("test", kinds, catalogue) if test_half(i) == split]
     if split not in ("train", "test", "all"):
-        raise DatasetError(f"unknown object split {split!r}: use train, test or all")
+        raise DatasetError(f"unknown object split {split!r}: use train, test, test-dev, test-report or all")
+    if catalogue not in CATALOGUES:
+        raise DatasetError(f"unknown object catalogue {catalogue!r}: use {' or '.join(CATALOGUES)}")
     ids: list[str] = []
-    for prefix, n in (CATALOGUE_MORE if more_shapes else CATALOGUE).items():
+    for prefix, n in CATALOGUES[catalogue].items():
         if prefix in kinds:
             ids += [f"{prefix}-{i:03d}" for i in range(n)]
     return sorted(i for i in ids if (split == "all" or object_split(i) == split) and i not in BROKEN)
@@ -141,10 +166,10 @@ def _parse_id(obj_id: str) -> tuple[str, int]:
         num = int(num_s)
     except ValueError:
         raise DatasetError(f"bad synthetic object id {obj_id!r}: expected rnd-NNN or proc-NNN") from None
-    if kind in CATALOGUE_MORE and 0 <= num < CATALOGUE_MORE[kind]:
+    if kind in CATALOGUE_LARGE and 0 <= num < CATALOGUE_LARGE[kind]:
         return kind, num
     raise DatasetError(f"bad synthetic object id {obj_id!r}: expected rnd-000..999, "
-                       f"proc-000..{CATALOGUE_MORE['proc'] - 1} or home-000..{CATALOGUE_MORE['home'] - 1}")
+                       f"proc-000..{CATALOGUE_LARGE['proc'] - 1} or home-000..{CATALOGUE_LARGE['home'] - 1}")
 
 
 def procedural_kind(num: int) -> str:
@@ -236,8 +261,6 @@ def physics_check_poses(obj_id: str, Ts: np.ndarray, size: float = 0.04, seconds
         import sapien
     except Exception:  # noqa: BLE001 - physics is an optional refinement
         return np.ones(len(Ts), bool)
-    from gflab.geometry import T_to_pq_wxyz, pq_wxyz_to_T, rot_x, rot_y
-
     verts = np.asarray(_load_normalised(obj_id).vertices * size, np.float32)
     scene = sapien.Scene([sapien.physx.PhysxCpuSystem()])
     dt = 1.0 / 240.0
@@ -325,14 +348,12 @@ def stable_poses(obj_id: str, min_prob: float = 0.02, max_poses: int = 8,
 
 
 def write_pose_table(path: str | Path, ids: list[str] | None = None) -> int:
-    """Save :func:`stable_poses` (defaults, drop test included) of ``ids`` (all ids of the larger catalogue when
+    """Save :func:`stable_poses` (defaults, drop test included) of ``ids`` (all ids of the large catalogue when
     None) to an ``.npz`` (keys ``<id>:T`` (K, 4, 4) and ``<id>:p`` (K,)); ``GFLAB_POSE_TABLE`` reads it back.
 
     Written atomically (:func:`gflab.fileio.atomic_path`). Returns the number of objects.
     """
-    from gflab.fileio import atomic_path
-
-    ids = list_objects("all", kinds=tuple(CATALOGUE), more_shapes=True) if ids is None else ids
+    ids = list_objects("all", kinds=tuple(CATALOGUE), catalogue="large") if ids is None else ids
     arrays: dict[str, np.ndarray] = {}
     for obj_id in ids:
         T, p = stable_poses(obj_id)

@@ -7,6 +7,7 @@ Cameras are OpenCV (x right, y down, z forward); ``T_world_camera`` maps camera 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -275,8 +276,23 @@ def place_object(rng: np.random.Generator, obj_id: str, scale: float, xy: tuple[
     T_rest[:3, 3] *= scale
     yaw = float(rng.uniform(0, 2 * np.pi)) if yaw is None else yaw
     T = make_T(rot_z(yaw), np.array([xy[0], xy[1], 0.0])) @ T_rest
-    return SceneObject(obj_id=obj_id, scale=scale, mesh=objs.load_object_mesh(obj_id, scale), T_world_object=T,
+    return SceneObject(obj_id=obj_id, scale=scale, mesh=object_mesh(obj_id, scale), T_world_object=T,
                        appearance=random_appearance(rng), stable_pose=k)
+
+
+@functools.lru_cache(maxsize=512)
+def _unit_mesh(obj_id: str):
+    return objs.load_object_mesh(obj_id)
+
+
+def object_mesh(obj_id: str, scale: float):
+    """:func:`gflab.data.synth.objects.load_object_mesh` (a fresh mesh, largest extent ``scale`` m, origin at the
+    centre of mass) from a per-process cache of the normalised mesh: a layout tries an object dozens of times, and
+    loading and repairing its mesh each time was most of a crowded layout's time."""
+    mesh = _unit_mesh(obj_id).copy()
+    if scale != 1.0:
+        mesh.apply_scale(scale)
+    return mesh
 
 
 def footprint(obj: SceneObject, pad: float = 0.0):
@@ -296,17 +312,18 @@ def footprint_min_width(obj: SceneObject) -> float:
 def arrange_objects(rng: np.random.Generator, obj_ids: list[str], center: tuple[float, float],
                     half_extent: tuple[float, float], gap: float = 0.006, tries: int = 40,
                     scale_range: tuple[float, float] = (0.035, 0.15),
-                    accept=None) -> list[SceneObject]:
+                    accept=None, scale_ranges: list[tuple[float, float]] | None = None) -> list[SceneObject]:
     """Place objects one by one at random xy inside ``center ± half_extent`` without overlapping footprints.
 
     Every object rests on the table in one of its stable poses, so the result is physically stable and
     free of interpenetration (footprints are at least ``gap`` apart). Objects that do not fit are dropped.
-    ``accept(obj) -> bool`` can veto a placement (e.g. a reachability band).
+    ``accept(obj) -> bool`` can veto a placement (e.g. a reachability band). ``scale_ranges`` (one per object)
+    replaces ``scale_range`` object by object.
     """
     placed: list[SceneObject] = []
     shapes = []
-    for oid in obj_ids:
-        scale = sample_scale(rng, *scale_range, obj_id=oid)
+    for i, oid in enumerate(obj_ids):
+        scale = sample_scale(rng, *(scale_range if scale_ranges is None else scale_ranges[i]), obj_id=oid)
         for _ in range(tries):
             xy = (center[0] + rng.uniform(-half_extent[0], half_extent[0]),
                   center[1] + rng.uniform(-half_extent[1], half_extent[1]))
@@ -339,6 +356,214 @@ def clutter_scene(rng: np.random.Generator, obj_ids: list[str], half_extent: flo
     """2–6 objects scattered around the origin without contact."""
     placed = arrange_objects(rng, obj_ids, (0.0, 0.0), (half_extent, half_extent), scale_range=(0.035, 0.12))
     return make_table_scene(rng, placed)
+
+
+# --- supports: what a dense scene stands on (the table, a tote, a small table) ---------------------------
+
+#: What a dense scene's objects stand on (:class:`Support`).
+SUPPORT_KINDS: tuple[str, ...] = ("table", "tote", "small table")
+#: Height of a small table's top above the floor around it, metres.
+FLOOR_DROP_M = 0.70
+
+
+@dataclass(frozen=True)
+class StaticBox:
+    """An axis-aligned static box of a scene's surroundings (a tote's floor or wall, a table top or leg).
+
+    Attributes:
+        name: what it is (``tote floor``, ``tote wall +x``, ``table top``, ``table leg 1``, ...).
+        center: (3,) centre, world (= base) frame, metres.
+        half: (3,) half extents along the world axes, metres.
+    """
+
+    name: str
+    center: np.ndarray
+    half: np.ndarray
+
+    def mesh(self) -> tuple[np.ndarray, np.ndarray]:
+        """(vertices (8, 3) in the world frame, metres; faces (12, 3)) of the box."""
+        import trimesh
+
+        m = trimesh.creation.box(extents=2.0 * np.asarray(self.half, float))
+        return np.asarray(m.vertices) + np.asarray(self.center, float), np.asarray(m.faces)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"name": self.name, "center": np.round(np.asarray(self.center, float), 5).tolist(),
+                "half_extents": np.round(np.asarray(self.half, float), 5).tolist()}
+
+
+@dataclass
+class Support:
+    """What a dense scene's objects stand on, world (= base) frame, metres; the support's top is z = 0.
+
+    Attributes:
+        kind: one of :data:`SUPPORT_KINDS`: ``table`` (the plane z = 0 everywhere), ``tote`` (a walled bin whose
+            floor's top is z = 0, standing on a table at ``ground_z``) or ``small table`` (a table top at z = 0 of
+            limited extent with the floor :data:`FLOOR_DROP_M` below it at ``ground_z``).
+        region: (x0, y0, x1, y1) the rectangle every object's footprint lies in (inside the tote's walls, on the
+            table top), metres.
+        boxes: the static boxes drawn and written into ``scene.json`` (tote floor and walls; table top and legs).
+        ground_z: height of the plane under it all (the table under the tote, the floor around the small table; 0
+            for ``table``), metres.
+        texture: (T, T, 3) float32 RGB in [0, 1] of the second surface (the tote's plastic, the floor), tiled every
+            ``texture_period`` m; None for ``table``.
+        wall_height: a tote's wall height above its floor, metres (None otherwise).
+    """
+
+    kind: str
+    region: tuple[float, float, float, float]
+    boxes: list[StaticBox] = field(default_factory=list)
+    ground_z: float = 0.0
+    texture: np.ndarray | None = None
+    texture_period: float = 0.5
+    wall_height: float | None = None
+
+    def holds(self, obj: SceneObject) -> bool:
+        """Whether the object's footprint lies inside :attr:`region`."""
+        from shapely.geometry import box
+
+        return bool(footprint(obj).within(box(*self.region)))
+
+    def surfaces(self, plane_half: float = 3.0) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The static surfaces to ray cast, each (vertices (V, 3) world frame m, faces (F, 3)): first the one
+        textured like a table (the plane z = 0; the table under a tote; a small table's top and legs), then, when
+        :attr:`texture` is set, the other one (the tote; the floor)."""
+        h = plane_half
+        quad = (np.array([[-h, -h, self.ground_z], [h, -h, self.ground_z], [h, h, self.ground_z],
+                          [-h, h, self.ground_z]], np.float32), np.array([[0, 1, 2], [0, 2, 3]]))
+        if self.kind == "table":
+            return [quad]
+        meshes = [b.mesh() for b in self.boxes]
+        offsets = np.cumsum([0] + [len(v) for v, _ in meshes[:-1]])
+        boxes = (np.concatenate([v for v, _ in meshes]), np.concatenate([f + o for (_, f), o in zip(meshes, offsets)]))
+        return [quad, boxes] if self.kind == "tote" else [boxes, quad]
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``scene.json`` record: kind, region, ground height, wall height and the static boxes."""
+        out: dict[str, Any] = {"kind": self.kind, "region_xy_m": [round(float(x), 5) for x in self.region],
+                               "ground_z": round(float(self.ground_z), 5)}
+        if self.wall_height is not None:
+            out["wall_height_m"] = round(float(self.wall_height), 5)
+        out["static_boxes"] = [b.to_json() for b in self.boxes]
+        return out
+
+
+def _plastic_texture(rng: np.random.Generator, n: int = 64) -> np.ndarray:
+    """A near-uniform plastic colour (n, n, 3) float32: grey, black or a saturated hue, with faint mottling."""
+    base = _hsv(rng.random(), rng.choice([rng.uniform(0.0, 0.15), rng.uniform(0.5, 0.9)]), rng.uniform(0.12, 0.8))
+    mottle = _value_noise(rng, n, 8)
+    tex = base[None, None, :] * (1.0 + 0.06 * (mottle - mottle.mean()))[..., None]
+    return np.clip(tex, 0, 1).astype(np.float32)
+
+
+def make_support(rng: np.random.Generator, kind: str, center: tuple[float, float] = (0.315, 0.0)) -> Support:
+    """A support of ``kind`` (:data:`SUPPORT_KINDS`) drawn from ``rng`` around the placement centre ``center``
+    (world xy, metres).
+
+    - ``table``: the plane z = 0 (no boxes).
+    - ``tote``: inside 22-26 cm (x) by 34-42 cm (y) centred on ``center``, walls 8-12 cm tall and 5-8 mm thick
+      standing on a 5 mm floor whose top is z = 0 (the table under it at z = -5 mm); footprints stay 3 mm inside.
+    - ``small table``: a top of 50-60 cm (x, its far edge 45-50 cm from the base) by 45-60 cm (y), 3 cm thick,
+      on four 4 cm legs, with the floor :data:`FLOOR_DROP_M` below its top; footprints stay 1 cm inside its edges.
+    """
+    cx, cy = center
+    if kind == "table":
+        return Support("table", (-3.0, -3.0, 3.0, 3.0))
+    if kind == "tote":
+        hx, hy = float(rng.uniform(0.11, 0.13)), float(rng.uniform(0.17, 0.21))
+        wall, t, floor_t = float(rng.uniform(0.08, 0.12)), float(rng.uniform(0.005, 0.008)), 0.005
+        boxes = [StaticBox("tote floor", np.array([cx, cy, -floor_t / 2]), np.array([hx + t, hy + t, floor_t / 2]))]
+        for sx in (1, -1):
+            boxes.append(StaticBox(f"tote wall {'+' if sx > 0 else '-'}x", np.array([cx + sx * (hx + t / 2), cy,
+                                                                                      wall / 2]),
+                                   np.array([t / 2, hy + t, wall / 2])))
+        for sy in (1, -1):
+            boxes.append(StaticBox(f"tote wall {'+' if sy > 0 else '-'}y",
+                                   np.array([cx, cy + sy * (hy + t / 2), wall / 2]), np.array([hx, t / 2, wall / 2])))
+        m = 0.003
+        return Support("tote", (cx - hx + m, cy - hy + m, cx + hx - m, cy + hy - m), boxes, -floor_t,
+                       _plastic_texture(rng), 0.5, wall)
+    if kind == "small table":
+        depth, width = float(rng.uniform(0.50, 0.60)), float(rng.uniform(0.45, 0.60))
+        x1, yc = float(rng.uniform(0.45, 0.50)), cy + float(rng.uniform(-0.03, 0.03))
+        x0, top_t, leg = x1 - depth, 0.03, 0.02
+        boxes = [StaticBox("table top", np.array([(x0 + x1) / 2, yc, -top_t / 2]),
+                           np.array([depth / 2, width / 2, top_t / 2]))]
+        leg_h = (FLOOR_DROP_M - top_t) / 2
+        for i, (lx, ly) in enumerate([(x0 + 0.05, yc - width / 2 + 0.05), (x1 - 0.05, yc - width / 2 + 0.05),
+                                      (x1 - 0.05, yc + width / 2 - 0.05), (x0 + 0.05, yc + width / 2 - 0.05)]):
+            boxes.append(StaticBox(f"table leg {i + 1}", np.array([lx, ly, -top_t - leg_h]),
+                                   np.array([leg, leg, leg_h])))
+        tex, _ = random_plane_texture(rng)
+        m = 0.01
+        return Support("small table", (x0 + m, yc - width / 2 + m, x1 - m, yc + width / 2 - m), boxes,
+                       -FLOOR_DROP_M, tex, float(rng.uniform(0.3, 0.8)))
+    raise ValueError(f"support {kind!r}: use one of {', '.join(SUPPORT_KINDS)}")
+
+
+def flat_top(obj: SceneObject, step: float = 0.0015, tol: float = 0.001,
+             max_tilt_deg: float = 3.0) -> tuple[float, np.ndarray, np.ndarray]:
+    """Where something may rest on an object: its top level and the grid points of that level.
+
+    Rays cast straight down on a ``step`` m grid over the object's footprint box (world xy) meet its mesh at
+    heights ``z``; the top is the highest, and a grid point is *flat* where its surface is within ``tol`` m of the
+    top, faces up within ``max_tilt_deg`` and its four neighbours are flat too.
+
+    Returns:
+        (z_top m, xy (H, W, 2) grid points in the world frame m, flat (H, W) bool).
+    """
+    from scipy import ndimage
+
+    from .rays import RayScene
+
+    v = obj.world_vertices()
+    lo, hi = v[:, :2].min(axis=0), v[:, :2].max(axis=0)
+    X, Y = np.meshgrid(np.arange(lo[0] + step / 2, hi[0], step), np.arange(lo[1] + step / 2, hi[1], step))
+    rs = RayScene()
+    rs.add_triangles(v, np.asarray(obj.mesh.faces))
+    z0 = float(v[:, 2].max()) + 0.01
+    h = rs.cast(np.stack([X, Y, np.full_like(X, z0)], -1), np.array([0.0, 0.0, -1.0]))
+    z = z0 - h["t"]  # -inf where the ray misses
+    if not np.isfinite(z).any():
+        return -np.inf, np.stack([X, Y], -1), np.zeros(X.shape, bool)
+    z_top = float(z[np.isfinite(z)].max())
+    flat = np.isfinite(z) & (z >= z_top - tol) & (np.abs(h["n"][..., 2]) >= math.cos(math.radians(max_tilt_deg)))
+    return z_top, np.stack([X, Y], -1), ndimage.binary_erosion(flat)
+
+
+def stack_object(rng: np.random.Generator, lower: SceneObject, obj_id: str, scale: float,
+                 top: tuple[float, np.ndarray, np.ndarray] | None = None, tries: int = 10) -> SceneObject | None:
+    """``obj_id`` (largest extent ``scale`` m) resting on ``lower``'s flat top in one of its stable poses, or None.
+
+    Each try draws a resting pose and yaw and puts the object's centre of mass over a flat point of the top
+    (:func:`flat_top`, or ``top`` computed before) at least its footprint's radius from the top's edge when there is
+    one (else at one farthest from it); it is kept when every grid point under its footprint is flat, so it rests on a
+    plane as on the table (exactly on top, no physics needed) and its footprint lies inside the lower object's.
+    """
+    import shapely
+    from scipy import ndimage
+    from shapely.geometry import box
+
+    z_top, xy, flat = flat_top(lower) if top is None else top
+    if flat.sum() < 9:
+        return None
+    step = float(np.hypot(*(xy[1, 1] - xy[0, 0]))) / math.sqrt(2.0) if min(flat.shape) > 1 else 0.0
+    clear = ndimage.distance_transform_edt(flat) * step  # metres from each flat point to the nearest other one
+    pts, room = xy[flat], clear[flat]
+    extent = box(xy[..., 0].min(), xy[..., 1].min(), xy[..., 0].max(), xy[..., 1].max())
+    for _ in range(tries):
+        o = place_object(rng, obj_id, scale, (0.0, 0.0))
+        radius = float(np.linalg.norm(o.world_vertices()[:, :2] - o.T_world_object[:2, 3], axis=1).max())
+        fits = room >= radius if (room >= radius).any() else room >= room.max()
+        o.T_world_object[:2, 3] += pts[fits][int(rng.integers(int(fits.sum())))]
+        fp = footprint(o)
+        if not fp.within(extent):
+            continue
+        inside = shapely.contains_xy(fp, xy[..., 0], xy[..., 1])
+        if inside.any() and bool(flat[inside].all()):
+            o.T_world_object[2, 3] += z_top
+            return o
+    return None
 
 
 # --- cameras -------------------------------------------------------------------------------------------

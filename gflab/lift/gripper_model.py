@@ -12,7 +12,7 @@ gripper of the robot declaration (:class:`gflab.robot.spec.GripperSpec`; the RM6
 A grasp collides when more than ``max_points`` scene points (the downsampled :class:`SceneCloud` cloud, camera
 frame) occupy the boxes, or when a box corner is below the table plane. With a table plane and a top-down approach a
 point stands for the column below it down to the table (what stands on a table is supported from below — the same
-assumption as the replay's height-map reconstruction, :mod:`gflab.sim.reconstruct`), so it occupies a box when it lies
+assumption as the replay's height-map reconstruction, :mod:`gflab.pointcloud.reconstruct`), so it occupies a box when it lies
 over the box's footprint and above its lowest face. Points strictly between the fingers (the object being grasped)
 are in no box.
 """

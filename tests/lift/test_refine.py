@@ -1,4 +1,4 @@
-"""Candidates chosen and checked in 3-D (gflab.grasp.refine), on ray-cast scenes with known answers."""
+"""Candidates chosen and checked in 3-D (gflab.lift.refine), on ray-cast scenes with known answers."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gflab.geometry import inv_T, transform_points
-from gflab.grasp.refine import refine_candidates, refine_grasp, refine_grasp_lines
+from gflab.lift.refine import refine_candidates, refine_grasp, refine_grasp_lines
 from gflab.pointcloud import build_scene_cloud
 from gflab.pointcloud.raycast import BoxSpec, box_table_capture, camera_pose
 from gflab.robot.spec import robot_spec
@@ -146,8 +146,9 @@ class FixedPredictor:
 
 
 def test_colliding_only_scene_is_a_clear_error(tmp_path) -> None:
-    """The only graspable box stands between two taller ones 5 mm away on both sides of every closing line that
-    fits: every candidate's gripper collides, so the chain stops with that message (exit 1) and plans nothing."""
+    """The detected box stands between two taller ones 5 mm away on both sides of every closing line that fits:
+    every candidate's gripper collides, so the chain stops with that message (exit 1) and plans nothing (the
+    detector's grasp alone: the analytic candidates would take the tall boxes)."""
     from gflab.capture import save_capture
     from gflab.errors import NoFeasiblePlanError
     from gflab.pipeline import run_grasp
@@ -159,6 +160,10 @@ def test_colliding_only_scene_is_a_clear_error(tmp_path) -> None:
     d = save_capture(cap, tmp_path / "boxed")
     g = image_grasp(target, cap.T_base_camera)
     with pytest.raises(NoFeasiblePlanError, match="gripper collides with the scene at every one") as e:
-        run_grasp(d, out=tmp_path / "run", predictor=FixedPredictor([g]), verbose=False, sim=False)
+        run_grasp(d, out=tmp_path / "run", predictor=FixedPredictor([g]), verbose=False, sim=False, analytic=False)
     assert e.value.attempts and all(a.reason == "gripper collides" for a in e.value.attempts)
+    # the message names the object the candidates were on and the two tall boxes that had none
+    msg = str(e.value)
+    assert "objects tried: cluster_" in msg and msg.count("cluster_") == 3, msg
+    assert "objects without a candidate: cluster_" in msg
     assert not (tmp_path / "run").exists()

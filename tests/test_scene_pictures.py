@@ -14,7 +14,7 @@ def test_render_from_the_capture_camera_lines_up():
     from gflab.pointcloud import build_scene_cloud
     from gflab.pointcloud.raycast import BoxSpec, box_table_capture, camera_pose
     from gflab.sim.objects import objects_from_clusters
-    from gflab.sim.pictures import render_objects
+    from gflab.viz.scene_pictures import render_objects
     from gflab.types import CameraIntrinsics
 
     K = CameraIntrinsics(320, 240, 300.0, 300.0, 159.5, 119.5)

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from gflab.geometry import inv_T, rotation_angle, transform_points
-from gflab.grasp.gripper_model import GripperModel, check_collision, rank_grasps, rank_grasps_with_reports
-from gflab.grasp.lift import (grasp_heights_above_table, gripper_stroke, lift_grasp, lift_grasps, pad_length,
+from gflab.lift.gripper_model import GripperModel, check_collision, rank_grasps, rank_grasps_with_reports
+from gflab.lift.candidates import (grasp_heights_above_table, gripper_stroke, lift_grasp, lift_grasps, pad_length,
                               pose_to_dict, try_lift_grasp)
 from gflab.pointcloud import build_scene_cloud
 from gflab.pointcloud.raycast import BoxSpec, box_table_capture, camera_pose

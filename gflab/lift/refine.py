@@ -1,7 +1,7 @@
 """Grasp candidates chosen and checked in 3-D: every image grasp re-centred on its object's cross-section in the
 point cloud, sized by the measured extent, checked against the gripper's boxes, or rejected with a reason.
 
-For an image grasp lifted by :func:`gflab.grasp.lift.try_lift_grasp` (top-down approach ``-n``, n = table normal):
+For an image grasp lifted by :func:`gflab.lift.candidates.try_lift_grasp` (top-down approach ``-n``, n = table normal):
 
 1. **On an object over the table**: the grasp centre must fall on an object cluster (the label image of the
    :class:`~gflab.pointcloud.scene.SceneCloud`) whose foot lies inside the table's inlier hull — else rejected
@@ -19,21 +19,26 @@ For an image grasp lifted by :func:`gflab.grasp.lift.try_lift_grasp` (top-down a
 4. **Fit**: ``width ≤ stroke − 2·min_clearance_m`` (the declared stroke of :mod:`gflab.robot.spec`) — if no line in
    the window fits, the candidate is rejected ("wider than the stroke").
 5. **Depth**: the tcp (the pads' middle) goes ``min(top / 2, pad / 2)`` below the top, but the pad tips stay
-   ``table_clearance_m`` above the table (as :mod:`gflab.grasp.lift`).
-6. **Free fingers**: the gripper's boxes (:class:`~gflab.grasp.gripper_model.GripperModel`, opened as the planner
+   ``table_clearance_m`` above the table (as :mod:`gflab.lift.candidates`).
+6. **Free fingers**: the gripper's boxes (:class:`~gflab.lift.gripper_model.GripperModel`, opened as the planner
    opens: ``width + open_margin``) must hold at most ``max_points`` cloud points, each point standing for the column
    below it down to the table — the same check as
-   :func:`~gflab.grasp.gripper_model.check_collision`, which gives the final flag.
+   :func:`~gflab.lift.gripper_model.check_collision`, which gives the final flag.
 7. **Choice**: two lines per image grasp, each the fitting line of least
    ``0.1·width + 0.5·|b − b₀| + 0.002·|Δyaw| + 0.02·slope`` (metres, rad; ``b`` the line's offset across the
    closing axis; collision-free lines first), with contact
    faces square to the closing line (a narrow part is not preferred for being narrow: a thin arm of a cross is a
-   worse grasp than its middle). For the **first**, ``b₀`` is the middle of the object's extent across the line (the
-   line through the middle of the object, where pads close on faces square to them rather than on the flank of a
-   round object, and the lift pulls through the centre); for the **second**, the detected line (``b₀ = 0``). The
-   second is kept when it is another line: the planner tries it when the first collides.
+   worse grasp than its middle). For the **first**, ``b₀`` is the object's estimated centre of mass across the line
+   (:func:`gflab.lift.robustness.object_com_foot`; the offsets searched include it and one step to either side,
+   beyond the window: the lift pulls through the centre of mass, and an object held at an end turns about the pads);
+   for the **second**, the detected line (``b₀ = 0``). The second is kept when it is another line: the planner
+   tries it when the first collides.
+8. **Robustness**: each line gets its :class:`~gflab.types.Robustness` (perturbation share, distance to the centre
+   of mass, the object's extent across the line, stroke margin, rank score; :mod:`gflab.lift.robustness`).
 
-Duplicates (tcp within ``dedupe_m`` and closing axes within ``dedupe_deg``) are dropped after the first.
+Duplicates (tcp within ``dedupe_m`` and closing axes within ``dedupe_deg``) are dropped after the first. The
+candidates are ranked collision-free first, then by rank score, spread over places and objects
+(:func:`refine_candidates`).
 """
 
 from __future__ import annotations
@@ -44,11 +49,13 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
-from gflab.geometry import make_T
-from gflab.types import Capture, Grasp2D, GraspPose, RejectedGrasp
+from gflab.geometry import make_T, rotate_about
+from gflab.lift.robustness import (QUALITY_WEIGHT, cluster_com_feet, contact_slope, heights_and_feet,
+                                   object_com_foot, perturbation_share, rank_score)
+from gflab.types import Capture, Grasp2D, GraspPose, RejectedGrasp, Robustness
 
 if TYPE_CHECKING:  # pragma: no cover
-    from gflab.grasp.gripper_model import GripperModel
+    from gflab.lift.gripper_model import GripperModel
     from gflab.pointcloud.scene import SceneCloud
 
 
@@ -72,31 +79,6 @@ class RefineSettings:
     dedupe_deg: float = 10.0
 
 
-def _rotate_about(v: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
-    """Rodrigues rotation of vector ``v`` about unit ``axis`` by ``angle`` rad."""
-    c, s = math.cos(angle), math.sin(angle)
-    return v * c + np.cross(axis, v) * s + axis * float(axis @ v) * (1.0 - c)
-
-
-def _contact_slope(A: np.ndarray, B: np.ndarray, on: np.ndarray, off: float, delta: float,
-                   strip: float = 0.003) -> float:
-    """Largest in-plane slope |Δa / Δb| of the object's two outermost boundaries between the strip on the closing
-    line (``b = off``) and the strips ``delta`` to either side (strips ``±strip`` thick; a side strip without object
-    points is where the object ends and does not count)."""
-    mid = on & (np.abs(B - off) < strip)
-    if mid.sum() < 2:
-        mid = on & (np.abs(B - off) < 2 * strip)
-        if mid.sum() < 2:
-            return math.inf
-    lo, hi = float(A[mid].min()), float(A[mid].max())
-    worst = 0.0
-    for side in (off - delta, off + delta):
-        nb = on & (np.abs(B - side) < strip)
-        if nb.sum() >= 2:
-            worst = max(worst, abs(float(A[nb].min()) - lo) / delta, abs(float(A[nb].max()) - hi) / delta)
-    return worst
-
-
 def _image_grasp(K, T_camera_tcp: np.ndarray, width_m: float, top_cam: np.ndarray, g0: Grasp2D) -> Grasp2D:
     """The refined grasp drawn back in the image: centre at the projection of the top point, jaws at ± width/2."""
     x = T_camera_tcp[:3, 0]
@@ -116,13 +98,16 @@ def refine_grasp(grasp: Grasp2D, capture: Capture, cloud: "SceneCloud", gripper:
 
 
 def refine_grasp_lines(grasp: Grasp2D, capture: Capture, cloud: "SceneCloud", gripper: "GripperModel | None" = None,
-                       settings: RefineSettings = RefineSettings(), behind: np.ndarray | None = None
+                       settings: RefineSettings = RefineSettings(), behind: np.ndarray | None = None,
+                       source: str = "network", coms: Sequence[np.ndarray] | None = None
                        ) -> tuple[list[GraspPose], str]:
     """One image grasp → its refined 6-DoF poses, best first, or ([], reason). See the module docstring: the line
-    centred on the object's extent, then (when it is another line) the line nearest the detected one. ``behind``:
-    the :func:`occupied_behind` points of ``cloud`` when already computed (one call per capture)."""
-    from gflab.grasp.gripper_model import GripperModel, points_in_boxes
-    from gflab.grasp.lift import _object_pixels, try_lift_grasp
+    through the object's estimated centre of mass, then (when it is another line) the line nearest the detected
+    one; each pose carries its :class:`~gflab.types.Robustness`, its cluster id and ``source``. ``behind``: the
+    :func:`occupied_behind` points of ``cloud`` when already computed (one call per capture); ``coms``: its clusters'
+    :func:`~gflab.lift.robustness.cluster_com_feet`, likewise."""
+    from gflab.lift.gripper_model import GripperModel
+    from gflab.lift.candidates import _object_pixels, try_lift_grasp
 
     g = gripper or GripperModel.default()
     s = settings
@@ -156,47 +141,10 @@ def refine_grasp_lines(grasp: Grasp2D, capture: Capture, cloud: "SceneCloud", gr
     Pobst = np.concatenate([Pn, Hid[hid_near]])
     if On.sum() < s.min_points:
         return [], f"grasp at ({u:.0f}, {v:.0f}): too few object points under it"
-    Dn = Pn - foot0[None]
-    z = -n
-    x0 = pose0.T_camera_tcp[:3, 0]
-    pad_y, pad_len = g.pad_size[1], g.pad_size[2]
-    limit = g.stroke - 2 * s.min_clearance_m
-    max_slope = math.tan(math.radians(s.max_contact_angle_deg))
-    # the best line by each rule: [centred on the object's extent across the line, nearest the detected line]
-    best: list[tuple[float, np.ndarray, float, np.ndarray] | None] = [None, None]
-    narrowest = math.inf
-    yaws = np.radians(np.arange(-s.search_deg, s.search_deg + 1e-9, s.step_deg))
-    offsets = np.arange(-s.search_m, s.search_m + 1e-9, s.step_m)
-    for yaw in yaws:
-        x = _rotate_about(x0, n, float(yaw))
-        y = np.cross(z, x)
-        A, B = Dn @ x, Dn @ y
-        b_mid = 0.5 * (float(B[On].min()) + float(B[On].max()))  # the middle of the object's extent across the line
-        for off in offsets:
-            slab = On & (np.abs(B - off) < pad_y / 2)
-            if slab.sum() < s.min_points or float(np.ptp(B[slab])) < pad_y / 2:
-                continue  # too little of the object under the pads for a contact patch
-            a_lo, a_hi = float(A[slab].min()), float(A[slab].max())
-            width = a_hi - a_lo
-            slope = _contact_slope(A, B, On, off, pad_y / 2)
-            if slope > max_slope:
-                continue  # a contact surface turned away from the closing line: not antipodal
-            narrowest = min(narrowest, width)
-            if width > limit:
-                continue
-            top = float(np.percentile(Hn[slab], 95))
-            h_tcp = max(top - min(top / 2, pad_len / 2), s.min_tcp_height_m, pad_len / 2 + s.table_clearance_m)
-            p_tcp = foot0 + x * (a_lo + a_hi) / 2 + y * off + n * h_tcp
-            R = np.stack([x, y, z], axis=1)
-            P_tcp = (Pobst - p_tcp[None]) @ R
-            hits = sum(points_in_boxes(P_tcp, g.boxes(g.opening(width)), columns=True).values())
-            common = 0.1 * width + 0.002 * abs(yaw) + 0.02 * slope + (1.0 if hits > s.max_points else 0.0)
-            line = None
-            for k, cost in enumerate((common + 0.5 * abs(off - b_mid), common + 0.5 * abs(off))):
-                cur = best[k]
-                if cur is None or cost < cur[0]:
-                    line = line or (make_T(R, p_tcp), width, foot0 + x * (a_lo + a_hi) / 2 + y * off + n * top)
-                    best[k] = (cost, *line)
+    _, feet = heights_and_feet(cloud.clusters[label].points, n, d0)
+    com_rel = (coms[label] if coms is not None else _com_foot(cloud, label)) - foot0
+    best, narrowest = _best_lines(Pn - foot0[None], Hn, On, Pobst, foot0, n, pose0.T_camera_tcp[:3, 0], g, s,
+                                  com_rel)
     if best[0] is None:
         if math.isfinite(narrowest):
             return [], (f"object wider than the stroke: the narrowest closing line near ({u:.0f}, {v:.0f}) needs "
@@ -210,8 +158,89 @@ def refine_grasp_lines(grasp: Grasp2D, capture: Capture, cloud: "SceneCloud", gr
         g2 = _image_grasp(capture.intrinsics, T_ct, width, top_pt, grasp)
         T_bt = (np.asarray(capture.T_base_camera, float) @ T_ct if capture.T_base_camera is not None
                 else T_ct.copy())
-        poses.append(GraspPose(T_bt, float(width), float(grasp.quality), g2, T_ct, float(top_pt[2])))
+        rob = _robustness(T_ct, width, float(grasp.quality), Pn - foot0[None], Hn, On, foot0, n, feet, com_rel, g, s)
+        poses.append(GraspPose(T_bt, float(width), float(grasp.quality), g2, T_ct, float(top_pt[2]), label, rob,
+                               source))
     return poses, "ok"
+
+
+def _com_foot(cloud: "SceneCloud", label: int) -> np.ndarray:
+    """The foot (3,) below cluster ``label``'s estimated centre of mass (camera frame, m)."""
+    return object_com_foot(cloud.clusters[label].points, cloud.plane.normal, cloud.plane.offset)
+
+
+def _robustness(T_ct: np.ndarray, width: float, quality: float, Dn: np.ndarray, Hn: np.ndarray, On: np.ndarray,
+                foot0: np.ndarray, n: np.ndarray, feet: np.ndarray, com_rel: np.ndarray, g: "GripperModel",
+                s: RefineSettings) -> Robustness:
+    """The :class:`~gflab.types.Robustness` of the line ``T_ct`` (camera frame) of contact width ``width``: its
+    perturbation share, its distance to the centre of mass across the line and the object's extent there (all
+    of the cluster's feet ``feet``), the stroke margin and the rank score."""
+    p = T_ct[:3, 3] - foot0
+    h_tcp = float(p @ n)
+    tcp_rel = p - h_tcp * n
+    x, y = T_ct[:3, 0], T_ct[:3, 1]
+    share = perturbation_share(Dn, Hn, On, n, x, tcp_rel, h_tcp, g.opening(width), g, s)
+    com_off = abs(float((com_rel - tcp_rel) @ y))
+    By = (feet - foot0[None]) @ y
+    extent = float(np.ptp(By)) if len(By) else 0.0
+    com_share = com_off / max(extent, 1e-6)
+    return Robustness(share, com_off, extent, float(g.stroke - width), rank_score(quality, share, com_share))
+
+
+_Line = tuple[float, np.ndarray, float, np.ndarray]
+
+
+def _best_lines(Dn: np.ndarray, Hn: np.ndarray, On: np.ndarray, Pobst: np.ndarray, foot0: np.ndarray,
+                n: np.ndarray, x0: np.ndarray, g: "GripperModel", s: RefineSettings, com_rel: np.ndarray
+                ) -> tuple[list[_Line | None], float]:
+    """Search closing lines over yaws about the table normal ``n`` and offsets across the line, around the detected
+    line (closing direction ``x0``, foot ``foot0`` on the table; camera frame, m). ``Dn`` (M, 3) the neighbourhood's
+    points relative to the foot, ``Hn`` (M,) their heights, ``On`` (M,) which are the object's; ``Pobst`` the
+    obstacle points; ``com_rel`` the foot of the object's estimated centre of mass relative to ``foot0``. Offsets
+    are searched within ``±search_m`` of the detected line and within one step of the centre of mass. Returns the
+    best line by each rule ([through the centre of mass, nearest the detected line], each (cost, T_camera_tcp,
+    contact width m, top point) or None) and the narrowest width met."""
+    from gflab.lift.gripper_model import points_in_boxes
+
+    z = -n
+    pad_y, pad_len = g.pad_size[1], g.pad_size[2]
+    limit = g.stroke - 2 * s.min_clearance_m
+    max_slope = math.tan(math.radians(s.max_contact_angle_deg))
+    best: list[_Line | None] = [None, None]
+    narrowest = math.inf
+    yaws = np.radians(np.arange(-s.search_deg, s.search_deg + 1e-9, s.step_deg))
+    offsets = np.arange(-s.search_m, s.search_m + 1e-9, s.step_m)
+    for yaw in yaws:
+        x = rotate_about(x0, n, float(yaw))
+        y = np.cross(z, x)
+        A, B = Dn @ x, Dn @ y
+        b_com = float(com_rel @ y)  # the centre of mass across the line
+        for off in np.concatenate([offsets, b_com + s.step_m * np.array([-1.0, 0.0, 1.0])]):
+            slab = On & (np.abs(B - off) < pad_y / 2)
+            if slab.sum() < s.min_points or float(np.ptp(B[slab])) < pad_y / 2:
+                continue  # too little of the object under the pads for a contact patch
+            a_lo, a_hi = float(A[slab].min()), float(A[slab].max())
+            width = a_hi - a_lo
+            slope = contact_slope(A, B, On, off, pad_y / 2)
+            if slope > max_slope:
+                continue  # a contact surface turned away from the closing line: not antipodal
+            narrowest = min(narrowest, width)
+            if width > limit:
+                continue
+            top = float(np.percentile(Hn[slab], 95))
+            h_tcp = max(top - min(top / 2, pad_len / 2), s.min_tcp_height_m, pad_len / 2 + s.table_clearance_m)
+            p_tcp = foot0 + x * (a_lo + a_hi) / 2 + y * off + n * h_tcp
+            R = np.stack([x, y, z], axis=1)
+            P_tcp = (Pobst - p_tcp[None]) @ R
+            hits = sum(points_in_boxes(P_tcp, g.boxes(g.opening(width)), columns=True).values())
+            common = 0.1 * width + 0.002 * abs(yaw) + 0.02 * slope + (1.0 if hits > s.max_points else 0.0)
+            line = None
+            for k, cost in enumerate((common + 0.5 * abs(off - b_com), common + 0.5 * abs(off))):
+                cur = best[k]
+                if cur is None or cost < cur[0]:
+                    line = line or (make_T(R, p_tcp), width, foot0 + x * (a_lo + a_hi) / 2 + y * off + n * top)
+                    best[k] = (cost, *line)
+    return best, narrowest
 
 
 def occupied_behind(cloud: "SceneCloud") -> np.ndarray:
@@ -233,20 +262,50 @@ def _duplicate(p: GraspPose, kept: Sequence[GraspPose], s: RefineSettings) -> bo
     return False
 
 
+def rank_key(pose: GraspPose, free: bool) -> tuple[bool, float]:
+    """Sort key of a refined candidate (smallest first): collision-free first, then by descending rank score
+    (:func:`gflab.lift.robustness.rank_score`; the detector's quality for a pose without robustness)."""
+    score = pose.robustness.score if pose.robustness is not None else QUALITY_WEIGHT * float(pose.quality)
+    return (not free, -score)
+
+
+def spread_order(poses: Sequence[GraspPose], order: Sequence[int], place_m: float = 0.02,
+                 per_object: int = 2) -> list[int]:
+    """``order`` (indices into ``poses``, best first) re-ordered so that the first ones cover different places and
+    objects: a candidate whose tcp lies within ``place_m`` of one already taken, or whose object already has
+    ``per_object`` taken, is deferred behind the others (in its order); the deferred follow in their order."""
+    first: list[int] = []
+    later: list[int] = []
+    taken: dict[int, int] = {}
+    for i in order:
+        p = poses[i]
+        near = any(np.linalg.norm(p.T_camera_tcp[:3, 3] - poses[j].T_camera_tcp[:3, 3]) < place_m for j in first)
+        if near or (p.object_id >= 0 and taken.get(p.object_id, 0) >= per_object):
+            later.append(i)
+            continue
+        first.append(i)
+        taken[p.object_id] = taken.get(p.object_id, 0) + 1
+    return first + later
+
+
 def refine_candidates(grasps: Sequence[Grasp2D], capture: Capture, cloud: "SceneCloud",
-                      gripper: "GripperModel | None" = None, settings: RefineSettings = RefineSettings()
+                      gripper: "GripperModel | None" = None, settings: RefineSettings = RefineSettings(),
+                      analytic: Sequence[Grasp2D] = (), coms: Sequence[np.ndarray] | None = None
                       ) -> tuple[list[tuple[GraspPose, bool]], list[RejectedGrasp]]:
-    """Refine every image grasp (in order); returns ([(pose, collision_free)], rejected) with the collision-free ones
-    first (each group in the detector's order, the lines of one image grasp after one another), duplicates dropped.
-    The flag is :func:`~gflab.grasp.gripper_model.check_collision` on the whole cloud."""
-    from gflab.grasp.gripper_model import GripperModel, check_collision
+    """Refine every image grasp (the detector's ``grasps`` in order, then the ``analytic`` ones of
+    :func:`gflab.lift.analytic.axis_grasps`); returns ([(pose, collision_free)], rejected), ranked: collision-free
+    first, then by descending robustness score (:func:`rank_key`), spread over places and objects
+    (:func:`spread_order`); duplicates of an earlier refined pose are dropped. The flag is
+    :func:`~gflab.lift.gripper_model.check_collision` on the whole cloud."""
+    from gflab.lift.gripper_model import GripperModel, check_collision
 
     g = gripper or GripperModel.default()
     kept: list[GraspPose] = []
     rejected: list[RejectedGrasp] = []
     behind = occupied_behind(cloud)
-    for gr in grasps:
-        poses, why = refine_grasp_lines(gr, capture, cloud, g, settings, behind)
+    coms = cluster_com_feet(cloud) if coms is None else coms
+    for gr, source in [(gr, "network") for gr in grasps] + [(gr, "analytic") for gr in analytic]:
+        poses, why = refine_grasp_lines(gr, capture, cloud, g, settings, behind, source, coms)
         if not poses:
             rejected.append(RejectedGrasp(gr, why))
             continue
@@ -259,5 +318,7 @@ def refine_candidates(grasps: Sequence[Grasp2D], capture: Capture, cloud: "Scene
         kept.extend(fresh)
     scene_points = np.concatenate([np.asarray(cloud.points, float), behind])
     flags = [check_collision(p, scene_points, cloud.plane, g, settings.max_points).free for p in kept]
-    order = sorted(range(len(kept)), key=lambda i: (not flags[i], i))
+    order = sorted(range(len(kept)), key=lambda i: (*rank_key(kept[i], flags[i]), i))
+    free = [i for i in order if flags[i]]
+    order = spread_order(kept, free) + spread_order(kept, [i for i in order if not flags[i]])
     return [(kept[i], flags[i]) for i in order], rejected

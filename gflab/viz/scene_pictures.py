@@ -45,7 +45,7 @@ def side_by_side(capture_rgb: np.ndarray, render_rgb: np.ndarray, labels: tuple[
     h = capture_rgb.shape[0]
     r = render_rgb if render_rgb.shape[0] == h else cv2.resize(render_rgb, (capture_rgb.shape[1], h))
     out = np.concatenate([capture_rgb, r], axis=1).copy()
-    from gflab.viz import outlined_text
+    from gflab.viz.overlay import outlined_text
 
     for x, text in ((8, labels[0]), (capture_rgb.shape[1] + 8, labels[1])):
         outlined_text(out, text, (x, 22), 0.6, (255, 255, 255))

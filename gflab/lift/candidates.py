@@ -29,7 +29,6 @@ The gripper's stroke and pad length come from the robot declaration (:func:`gfla
 
 from __future__ import annotations
 
-import math
 from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
@@ -224,7 +223,3 @@ def pose_to_dict(pose: GraspPose, rank: int, has_base: bool = True) -> dict:
     return rec
 
 
-def angle_between_axes(a: np.ndarray, b: np.ndarray) -> float:
-    """Angle (rad) between two directions ignoring sign (in [0, pi/2])."""
-    c = abs(float(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b))))
-    return math.acos(min(c, 1.0))

@@ -1,4 +1,4 @@
-"""Objects rebuilt from one view (gflab.sim.reconstruct): concavities kept, footprint not inflated, masses bounded."""
+"""Objects rebuilt from one view (gflab.pointcloud.reconstruct): concavities kept, footprint not inflated, masses bounded."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gflab.sim.objects import objects_from_clusters, table_height
-from gflab.sim.reconstruct import MAX_MASS_KG, MIN_MASS_KG, heightmap_boxes
+from gflab.pointcloud.reconstruct import MAX_MASS_KG, MIN_MASS_KG, heightmap_boxes
 from gflab.sim.scene import convex_pieces
 from gflab.types import SceneGeometry
 
@@ -94,7 +94,7 @@ def test_touching_objects_do_not_overlap_and_stay_still():
     reaches over the low one; rebuilt on one shared grid, neither overlaps the other, so PhysX has nothing to push
     apart and the still scene stays still."""
     from gflab.robot.spec import robot_spec
-    from gflab.sim.reconstruct import object_boxes, scene_object_boxes
+    from gflab.pointcloud.reconstruct import object_boxes, scene_object_boxes
     from gflab.sim.scene import SimRobot, build_scene
 
     camera = np.array([-0.15, 0.02, 0.45])

@@ -1,0 +1,552 @@
+"""Objects rebuilt from one RGB-D view for the replay of a real capture: a height map over the table, extruded down.
+
+A cluster's visible points (base frame, the table plane is ``z = table_z``) are binned into square cells of
+``cell_m`` on the table. Each occupied cell becomes a column from the table up to the cell's top (the 90th percentile
+of its point heights): what the camera saw is kept, concavities included — a bowl's floor cells stay low while its
+rim cells are tall, so the bowl stays open at the top; the unseen part under each visible surface is taken to be
+solid down to the table (gravity: what stands on a table is supported from below). Small holes in the footprint
+(cells without points surrounded by occupied ones: depth holes, self-occlusion) are closed with the lowest
+neighbouring column, so a hole never becomes a tall pillar. Adjacent cells of a row with tops within
+``merge_m`` are merged into one box, so a box-shaped object is a handful of PhysX shapes, not hundreds; each box spans
+the points it was made from (never the whole cell: the footprint is not inflated by the grid).
+
+Stacks: an object standing on another (:func:`stack_supports`) is extruded down to the top of the one below, not to
+the table, and the one below reaches up under it (:func:`scene_object_boxes`), so a tower is several bodies and the
+top one can be lifted off.
+
+Walls: the container walls the wall filter keeps out of the objects (:func:`gflab.pointcloud.clusters.find_walls`)
+are static boxes, one per straight piece (:func:`scene_walls`, :class:`WallBox`): obstacles of the planning scene
+and heavy bodies of the replay, never graspable.
+
+Mass: the columns' volume times the nominal density, within the bounds of :mod:`gflab.materials`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from gflab.errors import GflabError
+
+from gflab.materials import MAX_MASS_KG, MIN_MASS_KG, NOMINAL_DENSITY, nominal_mass
+
+if TYPE_CHECKING:  # pragma: no cover
+    from gflab.pointcloud.plane import TablePlane
+    from gflab.types import SceneGeometry
+
+MIN_BOX_M = 0.003
+"""Thinnest box side, metres (a run of cells seen as one line of points)."""
+
+MIN_OBJECT_HEIGHT_M = 0.005
+"""Points lower than this above the table are table noise, not object, in a reconstruction, metres."""
+
+
+def heightmap_boxes(points: np.ndarray, table_z: float = 0.0, cell_m: float = 0.01, merge_m: float = 0.005,
+                    min_height_m: float = 0.004, grid_origin: np.ndarray | None = None,
+                    blocked: np.ndarray | None = None, carries: np.ndarray | None = None,
+                    reach_m: float = 0.10) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Boxes ``(centre (3,), half extents (3,))`` (base frame, axis-aligned, metres) of a cluster's height map.
+
+    Args:
+        points: (M, 3) visible points of one object, base frame (z up, the table at ``table_z``).
+        cell_m: cell size on the table.
+        merge_m: neighbouring cells of a row whose tops differ by less than this become one box.
+        min_height_m: columns lower than this above the table are left out (table noise).
+        grid_origin: (2,) xy of the corner of cell (0, 0) of a grid shared with other objects (default: a grid of
+            this cluster's own); every box then stays inside the cells that hold its points or filled holes (but for
+            the thickening of a too thin box towards the object's middle).
+        blocked: (X, Y) bool over that shared grid: cells that belong to another object, never filled as holes.
+        carries: (X, Y) float over that shared grid, NaN but under an object standing on this one: there the base
+            height (above ``table_z``) of that object. No box of this object rises above it there; such cells
+            this object has no points in (the object on top hides them) inside its own footprint (the hull of its
+            cells) are filled from the neighbouring columns (the lowest, at most that height) however far in they
+            lie, and its columns there that end less than ``reach_m`` below that height (their top hidden under an
+            overhang) are raised to it, so the object below reaches up under the one it carries.
+    """
+    P = np.asarray(points, float).reshape(-1, 3)
+    P = P[np.all(np.isfinite(P), axis=1)]
+    h = P[:, 2] - table_z
+    P, h = P[h > min_height_m], h[h > min_height_m]
+    if len(P) < 3:
+        raise GflabError(f"a cluster needs at least 3 points above the table, got {len(P)}")
+    if grid_origin is None:
+        lo = P[:, :2].min(axis=0) - cell_m
+        off = np.zeros(2, int)
+    else:  # a window of the shared grid, one free cell around the points
+        off = np.floor((P[:, :2].min(axis=0) - np.asarray(grid_origin, float)) / cell_m).astype(int) - 1
+        lo = np.asarray(grid_origin, float) + off * cell_m
+    ij = np.floor((P[:, :2] - lo) / cell_m).astype(int)
+    shape = ij.max(axis=0) + 2
+    taken = np.zeros(shape, bool)  # cells of other objects, in this window
+    if blocked is not None:
+        gi, gj = np.meshgrid(np.arange(shape[0]) + off[0], np.arange(shape[1]) + off[1], indexing="ij")
+        inside = (gi >= 0) & (gj >= 0) & (gi < blocked.shape[0]) & (gj < blocked.shape[1])
+        taken[inside] = blocked[gi[inside], gj[inside]]
+    top = np.full(shape, np.nan)
+    order = np.lexsort((h, ij[:, 1], ij[:, 0]))
+    ij_s, h_s = ij[order], h[order]
+    keys = ij_s[:, 0] * shape[1] + ij_s[:, 1]
+    starts = np.flatnonzero(np.r_[True, np.diff(keys) != 0])
+    ends = np.r_[starts[1:], len(keys)]
+    xy_s = P[order, :2]
+    cell_lo = np.full((*shape, 2), np.nan)
+    cell_hi = np.full((*shape, 2), np.nan)
+    for a, b in zip(starts, ends):
+        ci, cj = ij_s[a, 0], ij_s[a, 1]
+        top[ci, cj] = h_s[a + int(0.9 * (b - a - 1))]
+        cell_lo[ci, cj] = xy_s[a:b].min(axis=0)
+        cell_hi[ci, cj] = xy_s[a:b].max(axis=0)
+    cap = np.full(shape, np.nan)  # under an object this one carries: its base height
+    if carries is not None and grid_origin is not None:
+        gi, gj = np.meshgrid(np.arange(shape[0]) + off[0], np.arange(shape[1]) + off[1], indexing="ij")
+        inside = (gi >= 0) & (gj >= 0) & (gi < carries.shape[0]) & (gj < carries.shape[1])
+        cap[inside] = carries[gi[inside], gj[inside]]
+    under = ~np.isnan(cap) & ~taken
+    if under.any():  # fill only inside this object's own footprint (its occupied cells' hull), never its overhang
+        from scipy.spatial import Delaunay, QhullError
+
+        occ = np.argwhere(~np.isnan(top)).astype(float)
+        try:
+            tri = Delaunay(np.concatenate([occ + d for d in ((0, 0), (0, 1), (1, 0), (1, 1))]))
+            cu = np.argwhere(under)
+            under[cu[:, 0], cu[:, 1]] = tri.find_simplex(cu + 0.5) >= 0
+        except QhullError:
+            under[:] = False
+    top = np.where(np.isnan(cap), top, np.minimum(top, cap))  # never above the base of what it carries (NaN stays)
+
+    def neighbours(a: np.ndarray) -> np.ndarray:
+        pad = np.pad(a, 1, constant_values=np.nan)
+        return np.stack([pad[1 + di:shape[0] + 1 + di, 1 + dj:shape[1] + 1 + dj]
+                         for di in (-1, 0, 1) for dj in (-1, 0, 1) if di or dj])
+
+    for _ in range(2):  # close small holes with the lowest neighbouring column
+        neigh = neighbours(top)
+        count = np.sum(~np.isnan(neigh), axis=0)
+        fill = np.isnan(top) & (count >= 5) & ~taken & ~under
+        if not fill.any():
+            break
+        top[fill] = np.nanmin(np.where(np.isnan(neigh), np.inf, neigh), axis=0)[fill]
+    while True:  # under a carried object: fill inwards from the edge, never above its base
+        neigh = neighbours(top)
+        fill = np.isnan(top) & under & (np.sum(~np.isnan(neigh), axis=0) >= 1)
+        if not fill.any():
+            break
+        top[fill] = np.minimum(np.nanmin(np.where(np.isnan(neigh), np.inf, neigh), axis=0), cap)[fill]
+    # and up to its base where the top was hidden under it (an overhanging object hides the top of the one below)
+    lift = ~np.isnan(top) & ~np.isnan(cap) & (top < cap) & (cap - top <= reach_m)
+    top[lift] = cap[lift]
+    centroid = P[:, :2].mean(axis=0)
+    boxes: list[tuple[np.ndarray, np.ndarray]] = []
+    for i in range(shape[0]):
+        j = 0
+        while j < shape[1]:
+            if np.isnan(top[i, j]):
+                j += 1
+                continue
+            k = j + 1
+            while k < shape[1] and not np.isnan(top[i, k]) and abs(top[i, k] - top[i, j]) < merge_m:
+                k += 1
+            hz = float(np.max(top[i, j:k]))
+            if not np.isnan(cap[i, j:k]).all():  # a run under a carried object stays below its base
+                hz = min(hz, float(np.nanmin(cap[i, j:k])))
+            # the box spans the run's points (tight: never wider than what was seen), or its cells where a hole
+            # was filled
+            x0, y0 = lo + cell_m * np.array([i, j], float)
+            grid_lo, grid_hi = np.array([x0, y0]), np.array([x0 + cell_m, y0 + cell_m * (k - j)])
+            seen_lo, seen_hi = cell_lo[i, j:k], cell_hi[i, j:k]
+            b_lo = np.where(np.isnan(seen_lo).all(axis=0), grid_lo, np.nanmin(seen_lo, axis=0)) if (
+                ~np.isnan(seen_lo)).any() else grid_lo
+            b_hi = np.where(np.isnan(seen_hi).all(axis=0), grid_hi, np.nanmax(seen_hi, axis=0)) if (
+                ~np.isnan(seen_hi)).any() else grid_hi
+            if np.isnan(seen_lo[0]).any():
+                b_lo[1] = grid_lo[1]
+            if np.isnan(seen_hi[-1]).any():
+                b_hi[1] = grid_hi[1]
+            need = MIN_BOX_M - (b_hi - b_lo)  # too thin a box: thicken it towards the object's middle
+            inward = (b_lo + b_hi) / 2 < centroid
+            b_hi = np.where((need > 0) & inward, b_hi + need, b_hi)
+            b_lo = np.where((need > 0) & ~inward, b_lo - need, b_lo)
+            half_xy = (b_hi - b_lo) / 2
+            centre = np.array([*(b_lo + b_hi) / 2, table_z + hz / 2])
+            boxes.append((centre, np.array([half_xy[0], half_xy[1], hz / 2])))
+            j = k
+    return boxes
+
+
+def _with_hidden(points: np.ndarray, table_z: float, camera: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """(visible (N, 3), hidden (K, 3)) finite points of one object; hidden: just behind the visible ones from
+    ``camera`` (:func:`gflab.pointcloud.occlusion.hidden_points`), none without a camera."""
+    P = np.asarray(points, float).reshape(-1, 3)
+    P = P[np.all(np.isfinite(P), axis=1)]
+    if camera is None:
+        return P, np.zeros((0, 3))
+    from gflab.pointcloud.occlusion import hidden_points
+
+    return P, hidden_points(P, np.array([0.0, 0.0, 1.0]), -table_z, camera=camera)
+
+
+def object_boxes(points: np.ndarray, table_z: float = 0.0, camera: np.ndarray | None = None,
+                 min_height_m: float = MIN_OBJECT_HEIGHT_M) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The reconstruction of one object on its own (:func:`heightmap_boxes`) from its visible points (base frame),
+    covering also the space just behind them as seen from ``camera`` (3,)
+    (:func:`gflab.pointcloud.occlusion.hidden_points`). In a scene of several objects use
+    :func:`scene_object_boxes`, which keeps neighbours from overlapping."""
+    P, H = _with_hidden(points, table_z, camera)
+    return heightmap_boxes(np.concatenate([P, H]), table_z=table_z, min_height_m=min_height_m)
+
+
+STACK_MIN_BASE_M = 0.02
+"""An object whose lowest visible point is at least this high above the table may stand on another, metres."""
+
+
+def stack_supports(clusters: list[np.ndarray], table_z: float = 0.0, min_base_m: float = STACK_MIN_BASE_M,
+                   overlap: float = 0.5, reach_m: float = 0.01, tol_m: float = 0.01
+                   ) -> list[tuple[float, int | None]]:
+    """What each object stands on: ``(base z, index of the cluster it stands on or None)`` per cluster (base frame,
+    metres; ``base z = table_z`` and None for an object on the table).
+
+    Object A (visible points, base frame) stands on object B when A's lowest visible point (2nd percentile of its
+    heights) is at least ``min_base_m`` above the table, their footprints (convex hulls of the points in xy) overlap
+    by at least ``overlap`` of the smaller one, and B has points within ``reach_m`` of A's footprint no higher than
+    A's bottom + ``tol_m`` but next to none higher inside it (B is under A, not beside it rising past A's bottom).
+    A's base is then where its sides end (its bottom) when they were seen (its points span at least ``tol_m`` in
+    height; the top of B under an overhanging A may be hidden, and B is built up to it), or else the top of B there
+    (90th percentile of those points' heights; seen from straight above only A's top shows). Of several candidates
+    the highest is taken. An object whose lower part is only hidden (behind a taller one) has no such support and
+    stands on the table, as before.
+    """
+    from scipy.spatial import ConvexHull, QhullError
+    from shapely.geometry import MultiPoint, Polygon
+    from shapely.prepared import prep
+
+    P = [np.asarray(c, float).reshape(-1, 3) for c in clusters]
+    P = [p[np.all(np.isfinite(p), axis=1)] for p in P]
+
+    def footprint(p: np.ndarray):
+        try:
+            return Polygon(p[ConvexHull(p[:, :2]).vertices, :2]) if len(p) >= 3 else None
+        except QhullError:
+            return None
+
+    feet = [footprint(p) for p in P]
+    out: list[tuple[float, int | None]] = []
+    for a, pa in enumerate(P):
+        if len(pa) < 3 or feet[a] is None:
+            out.append((table_z, None))
+            continue
+        bottom = float(np.percentile(pa[:, 2], 2)) - table_z
+        sides_seen = float(np.percentile(pa[:, 2], 98)) - table_z - bottom >= tol_m
+        best: tuple[float, int | None] = (table_z, None)
+        if bottom >= min_base_m:
+            near = prep(feet[a].buffer(reach_m))
+            inner = prep(feet[a].buffer(-reach_m / 2)) if feet[a].buffer(-reach_m / 2).area > 0 else None
+            for b, pb in enumerate(P):
+                if b == a or feet[b] is None or len(pb) < 3:
+                    continue
+                small = min(feet[a].area, feet[b].area)
+                if small <= 0 or feet[a].intersection(feet[b]).area < overlap * small:
+                    continue
+                hb = pb[:, 2] - table_z
+                low = hb <= bottom + tol_m
+                if low.sum() < 5:
+                    continue
+                cand = np.flatnonzero(low)
+                at = cand[[near.contains(q) for q in MultiPoint(pb[cand, :2]).geoms]] if len(cand) else cand
+                if len(at) < 5:
+                    continue
+                if inner is not None:
+                    high = np.flatnonzero(hb > bottom + 1.5 * tol_m)
+                    n_in = sum(inner.contains(q) for q in MultiPoint(pb[high, :2]).geoms) if len(high) else 0
+                    if n_in > 0.1 * len(at):
+                        continue  # B rises past A's bottom under A: beside or behind A, not under it
+                top_b = float(np.percentile(hb[at], 90))
+                if sides_seen:  # A's sides end where it stands: its own bottom (B's top may be hidden under it)
+                    top_b = bottom
+                top_b = min(top_b, bottom)
+                if best[1] is None or top_b > best[0] - table_z:
+                    best = (table_z + top_b, b)
+        out.append(best)
+    for a in range(len(out)):  # no cycles: follow each chain, cut it where it comes back
+        seen, k = {a}, out[a][1]
+        while k is not None:
+            if k in seen:
+                out[a] = (table_z, None)
+                break
+            seen.add(k)
+            k = out[k][1]
+    return out
+
+
+def _levels(supports: list[tuple[float, int | None]]) -> list[int]:
+    """How many objects stand under each one (0: on the table)."""
+    lv = []
+    for a in range(len(supports)):
+        n, k = 0, supports[a][1]
+        while k is not None:
+            n, k = n + 1, supports[k][1]
+        lv.append(n)
+    return lv
+
+
+def scene_object_boxes(clusters: list[np.ndarray], table_z: float = 0.0, camera: np.ndarray | None = None,
+                       min_height_m: float = MIN_OBJECT_HEIGHT_M, cell_m: float = 0.01,
+                       names: list[str] | None = None,
+                       supports: list[tuple[float, int | None]] | None = None
+                       ) -> list[list[tuple[np.ndarray, np.ndarray]]]:
+    """The reconstructions of all the objects of a scene, one list of boxes per cluster (same order) — the one model
+    the replay of a real capture simulates and the planner checks the fingers against.
+
+    Each object is :func:`object_boxes` (its visible points and the space just behind them), but all are built on one
+    grid of ``cell_m`` cells on the table and every cell belongs to one object only: the one with most visible points
+    in it, or, where no object was seen, the one whose hidden space reaches it with most points. An object keeps only
+    its points in its own cells, so no two reconstructions overlap. (Where they did, PhysX pushed them apart from the
+    first step and a still scene started to slide: touching objects and the hidden space behind one object reaching
+    into its neighbour.) A cluster left with fewer than 3 points above the table in its own cells is built from all
+    its visible points (logged).
+
+    Stacks (``supports``, default :func:`stack_supports`): an object standing on another is built down to its base,
+    the top of the one below, not to the table; the one below fills the cells under it that it has no points in
+    (hidden by the one on top, inside its own footprint) up to that base. Cells are shared out among the objects
+    of one storey (the same number of objects under them) only, so a tower is several bodies, one on the other; an
+    upper object still keeps off the cells of a lower neighbour that is not under it and rises above its base.
+
+    Raises:
+        GflabError: a cluster without 3 finite points above the table (named by ``names`` when given).
+    """
+    import logging
+
+    if supports is None:
+        supports = stack_supports(clusters, table_z)
+    base = [float(z) for z, _ in supports]
+    level = _levels(supports)
+    parts = [_with_hidden(c, table_z, camera) for c in clusters]
+    above = [[X[np.asarray(X[:, 2] - base[k] > min_height_m)] for X in vh] for k, vh in enumerate(parts)]
+    for k, (v, _) in enumerate(above):
+        if len(v) < 3:
+            who = f"cluster {names[k]!r}" if names is not None else f"object {k}"
+            raise GflabError(f"{who}: a cluster needs at least 3 points above the table, got {len(v)}")
+    if not above:
+        return []
+    allxy = np.concatenate([X[:, :2] for vh in above for X in vh])
+    origin = allxy.min(axis=0) - cell_m
+    shape = tuple(np.floor((allxy.max(axis=0) - origin) / cell_m).astype(int) + 2)
+
+    def cells(X: np.ndarray) -> np.ndarray:
+        return np.floor((X[:, :2] - origin) / cell_m).astype(int)
+
+    def counts(X: np.ndarray) -> np.ndarray:
+        c = np.zeros(shape)
+        if len(X):
+            ij = cells(X)
+            np.add.at(c, (ij[:, 0], ij[:, 1]), 1.0)
+        return c
+
+    def top_grid(X: np.ndarray) -> np.ndarray:
+        t = np.full(shape, -np.inf)
+        if len(X):
+            ij = cells(X)
+            np.maximum.at(t, (ij[:, 0], ij[:, 1]), X[:, 2])
+        return t
+
+    seen = np.stack([counts(v) for v, _ in above])
+    behind = np.stack([counts(h) for _, h in above])
+    owners = {}  # per storey: the owner of each cell among the objects of that storey
+    for lv in sorted(set(level)):
+        ks = np.array([k for k in range(len(above)) if level[k] == lv])
+        s_, b_ = seen[ks], behind[ks]
+        owners[lv] = np.where(s_.max(axis=0) > 0, ks[s_.argmax(axis=0)],
+                              np.where(b_.max(axis=0) > 0, ks[b_.argmax(axis=0)], -1))
+    # the cells an upper object stands over, and its base, for the object under it
+    carries = [np.full(shape, np.nan) for _ in above]
+    for a, (_, b) in enumerate(supports):
+        if b is not None:
+            mine = owners[level[a]] == a
+            carries[b][mine] = np.fmin(carries[b][mine], base[a] - table_z)
+    tops = [top_grid(v) for v, _ in above]
+    out = []
+    for k, (v, h) in enumerate(above):
+        X = np.concatenate([v, h])
+        ij = cells(X)
+        own = owners[level[k]]
+        blocked = (own >= 0) & (own != k)
+        if level[k] > 0:  # keep off lower neighbours (not under it) that rise above its base
+            chain, j = set(), supports[k][1]
+            while j is not None:
+                chain.add(j)
+                j = supports[j][1]
+            for j in range(len(above)):
+                if level[j] < level[k] and j not in chain:
+                    blocked |= (owners[level[j]] == j) & (tops[j] > base[k] + min_height_m)
+        mine = X[own[ij[:, 0], ij[:, 1]] == k]
+        if len(mine) < 3:
+            logging.getLogger(__name__).info("object %d: %d points in cells of its own; built from all its visible "
+                                             "points", k, len(mine))
+            out.append(heightmap_boxes(parts[k][0], base[k], cell_m, min_height_m=min_height_m))
+            continue
+        out.append(heightmap_boxes(mine, base[k], cell_m, min_height_m=min_height_m, grid_origin=origin,
+                                   blocked=blocked, carries=carries[k] - (base[k] - table_z)))
+    return out
+
+
+WALL_MIN_THICKNESS_M = 0.02
+"""Thinnest wall body, metres: a wall seen from inside is one face; its body is thickened outwards (away from the
+table region) to this, so that it stands (and the fingers cannot pass behind a face of no thickness)."""
+
+WALL_PIECE_M = 0.10
+"""Longest wall body along the table's edge, metres: a tote's side is several bodies, each turned only a little by
+the replay's pose perturbation (which moves every body, the walls too)."""
+
+WALL_MASS_KG = 100.0
+"""Mass of one wall body in the replay, kg: the replay knows only dynamic bodies, and a finger or an object pushing a
+100 kg body does not move it."""
+
+
+@dataclass(frozen=True, eq=False)
+class WallBox:
+    """One straight piece of a container wall, a static obstacle (base frame, metres): an oriented box of centre
+    ``centre`` (3,), rotation ``R`` (3×3, columns: along the table's edge, inwards over the table, the table's normal)
+    and half extents ``half`` (3,), from the table plane up to the wall's top."""
+
+    name: str
+    centre: np.ndarray
+    R: np.ndarray
+    half: np.ndarray
+
+    def vertices(self) -> np.ndarray:
+        """(8, 3) corners, base frame."""
+        return box_vertices(np.zeros(3), self.half) @ self.R.T + self.centre
+
+
+def wall_boxes(walls: list[np.ndarray], plane: "TablePlane", min_thickness_m: float = WALL_MIN_THICKNESS_M,
+               piece_m: float = WALL_PIECE_M, turn_deg: float = 20.0, min_points: int = 10) -> list[WallBox]:
+    """Static boxes of the walls :func:`gflab.pointcloud.clusters.find_walls` found: per wall (points, the frame of
+    ``plane``) its points go to the nearest side of the table hull (consecutive hull edges turning less than
+    ``turn_deg`` make one side), each side's points are cut into pieces at most ``piece_m`` long, and each piece is
+    the box of its points in the side's frame (along it, across it, up), from the plane up to its highest point, at
+    least ``min_thickness_m`` thick (grown outwards). Names ``wall_0``, ``wall_1``, ... in order."""
+    if len(plane.hull) < 3 or not walls:
+        return []
+    hull = np.asarray(plane.hull, float)
+    edges = np.roll(hull, -1, axis=0) - hull
+    ang = np.arctan2(edges[:, 1], edges[:, 0])
+    sides = [[0]]  # hull edges grouped into straight sides
+    for k in range(1, len(hull)):
+        turn = np.angle(np.exp(1j * (ang[k] - ang[sides[-1][0]])))
+        if abs(turn) < np.radians(turn_deg):
+            sides[-1].append(k)
+        else:
+            sides.append([k])
+    if len(sides) > 1:  # the last side may continue the first
+        turn = np.angle(np.exp(1j * (ang[sides[-1][0]] - ang[sides[0][0]])))
+        if abs(turn) < np.radians(turn_deg):
+            sides[0] = sides.pop() + sides[0]
+    side_of_edge = np.zeros(len(hull), int)
+    for s, ks in enumerate(sides):
+        side_of_edge[ks] = s
+    centre_uv = hull.mean(axis=0)
+    n = np.asarray(plane.normal, float)
+    out: list[WallBox] = []
+    for W in walls:
+        W = np.asarray(W, float).reshape(-1, 3)
+        uv = plane.to_plane_coords(W)
+        h = plane.height(W)
+        dist = np.full((len(hull), len(uv)), np.inf)
+        for k in range(len(hull)):
+            t = np.clip((uv - hull[k]) @ edges[k] / max(float(edges[k] @ edges[k]), 1e-12), 0.0, 1.0)
+            dist[k] = np.linalg.norm(uv - (hull[k] + t[:, None] * edges[k]), axis=1)
+        side = side_of_edge[np.argmin(dist, axis=0)]
+        for s in np.unique(side):
+            ks = sides[s]
+            a, b = hull[ks[0]], hull[(ks[-1] + 1) % len(hull)]
+            e2 = (b - a) / max(float(np.linalg.norm(b - a)), 1e-9)
+            m2 = np.array([-e2[1], e2[0]])
+            if m2 @ (centre_uv - (a + b) / 2) < 0:
+                m2 = -m2
+            sel = side == s
+            q = uv[sel] - a
+            along, across, up = q @ e2, q @ m2, h[sel]
+            lo_a, hi_a = float(along.min()), float(along.max())
+            n_pieces = max(1, int(np.ceil((hi_a - lo_a) / piece_m)))
+            cuts = np.linspace(lo_a, hi_a, n_pieces + 1)
+            for j in range(n_pieces):
+                part = (along >= cuts[j]) & (along <= cuts[j + 1])
+                if part.sum() < min_points:
+                    continue
+                c_lo, c_hi = float(across[part].min()), float(across[part].max())
+                c_lo = min(c_lo, c_hi - min_thickness_m)  # outwards: away from the table region
+                top = float(up[part].max())
+                if top <= 0:
+                    continue
+                e3 = e2[0] * plane.axes[0] + e2[1] * plane.axes[1]
+                m3 = m2[0] * plane.axes[0] + m2[1] * plane.axes[1]
+                R = np.stack([e3, m3, n], axis=1)
+                if np.linalg.det(R) < 0:
+                    R[:, 0] = -R[:, 0]
+                mid_uv = a + e2 * (cuts[j] + cuts[j + 1]) / 2 + m2 * (c_lo + c_hi) / 2
+                centre = plane.origin + mid_uv[0] * plane.axes[0] + mid_uv[1] * plane.axes[1] + n * top / 2
+                half = np.array([(cuts[j + 1] - cuts[j]) / 2, (c_hi - c_lo) / 2, top / 2])
+                out.append(WallBox(f"wall_{len(out)}", centre, R, half))
+    return out
+
+
+_WALL_CACHE: dict[tuple, list[WallBox]] = {}
+
+
+def scene_walls(geometry: "SceneGeometry") -> list[WallBox]:
+    """The container walls of a captured scene as static boxes (base frame): what the wall filter of
+    :func:`gflab.pointcloud.clusters.cluster_objects` left out of the objects, found again from the scene's cloud
+    (``geometry.points``; its table plane, normals estimated as the scene cloud does, towards
+    ``geometry.camera_position``) by :func:`gflab.pointcloud.clusters.find_walls`, less any point of an object, and
+    boxed by :func:`wall_boxes`. Empty without a table. The same geometry gives the same walls (cached: the planner
+    asks once per candidate)."""
+    from gflab.pointcloud.clusters import find_walls
+    from gflab.pointcloud.convert import estimate_normals, to_open3d
+    from gflab.pointcloud.plane import plane_of
+
+    P = np.asarray(geometry.points, np.float64).reshape(-1, 3)
+    if geometry.table_normal is None or geometry.table_origin is None or len(P) < 3:
+        return []
+    n = np.asarray(geometry.table_normal, float)
+    cam = None if geometry.camera_position is None else np.asarray(geometry.camera_position, float).reshape(3)
+    objs = [np.asarray(o, float).reshape(-1, 3) for o in geometry.object_points]
+    import hashlib
+
+    key = (hashlib.sha1(P.tobytes()).hexdigest(), n.tobytes(), np.asarray(geometry.table_origin, float).tobytes(),
+           None if cam is None else cam.tobytes(), hashlib.sha1(b"".join(o.tobytes() for o in objs)).hexdigest())
+    if key in _WALL_CACHE:
+        return _WALL_CACHE[key]
+    plane = plane_of(P, n, -float(n @ np.asarray(geometry.table_origin, float)),
+                     camera_location=cam if cam is not None else P.mean(axis=0) + n)
+    pcd = estimate_normals(to_open3d(P), camera_location=cam if cam is not None else P.mean(axis=0) + n)
+    walls = find_walls(P, plane, normals=np.asarray(pcd.normals))
+    if objs and walls:
+        from scipy.spatial import cKDTree
+
+        tree = cKDTree(np.concatenate(objs))
+        walls = [P[w[tree.query(P[w], distance_upper_bound=1e-6)[0] > 1e-6]] for w in walls]
+    else:
+        walls = [P[w] for w in walls]
+    boxes = wall_boxes([w for w in walls if len(w) >= 10], plane)
+    if len(_WALL_CACHE) > 8:
+        _WALL_CACHE.clear()
+    _WALL_CACHE[key] = boxes
+    return boxes
+
+
+def box_vertices(centre: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """(8, 3) corners of an axis-aligned box."""
+    s = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+    return np.asarray(centre, float) + s * np.asarray(half, float)
+
+
+def reconstructed_mass(boxes: list[tuple[np.ndarray, np.ndarray]]) -> float:
+    """Mass (kg) of a height-map reconstruction (:func:`gflab.materials.nominal_mass` of its volume)."""
+    return nominal_mass(float(sum(np.prod(2 * h) for _, h in boxes)))
+
+
+__all__ = ["heightmap_boxes", "object_boxes", "scene_object_boxes", "stack_supports", "MIN_OBJECT_HEIGHT_M",
+           "STACK_MIN_BASE_M", "box_vertices", "WallBox", "wall_boxes", "scene_walls", "WALL_MASS_KG",
+           "WALL_MIN_THICKNESS_M", "WALL_PIECE_M",
+           "reconstructed_mass", "NOMINAL_DENSITY", "MIN_MASS_KG", "MAX_MASS_KG"]
