@@ -384,3 +384,15 @@ def test_frames_pair_by_time_within_half_a_period():
     times = [(key(True, 0, 0.0), 15), (key(False, 0, 0.0), 30), (key(False, 1, 33.3), 30)]
     assert [c[1] for _, c in _pair_frames(times)] == [0, 1]
     assert _pair_frames([(key(False, 0, 0.0), 30)]) == []
+
+
+def test_a_frame_set_is_settled_once_depth_has_passed_it_by_a_period():
+    from gflab.devices.realsense import _settled
+
+    pair0 = [((True, 0, 0.0), 30), ((False, 0, 0.0), 30)]
+    assert not _settled(pair0, 0)  # a nearer depth frame could still come
+    assert not _settled(pair0 + [((True, 1, 30.0), 30)], 0)  # 30 ms later: less than a 33.3 ms period
+    assert _settled(pair0 + [((True, 1, 34.0), 30)], 0)
+    assert not _settled(pair0 + [((True, 1, 34.0), 30)], 1)  # frame set 1 has no colour frame yet
+    assert not _settled([((False, 0, 0.0), 30), ((False, 1, 33.3), 30)], 0)  # no depth at all
+

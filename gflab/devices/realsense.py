@@ -38,7 +38,7 @@ import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 
@@ -354,8 +354,10 @@ def read_recording(path: str | os.PathLike[str], frame: int = 0, filters: Sequen
     The frames are paired here, not by a ``rs.pipeline``'s syncer: that syncer releases a frame alone when its
     partner is late, which on a loaded machine made frame 0 of a recording come back as frame 1. Each colour frame
     is paired with the depth frame nearest in time, within half a frame period (:func:`_pair_frames`); the frame
-    sets are those pairs in time order. The file is played twice: once to read the frames' times, once to keep the
-    frames of the pairs needed (the one asked for and, when filters run, those before it).
+    sets are those pairs in time order. The file is played once: every colour and depth frame is held until frame
+    set ``frame`` is settled (a depth frame later than its colour frame by a whole period has arrived, or the
+    recording ended), then the playback stops. So the frames held are those up to frame set ``frame``, as many as a
+    temporal filter needs anyway.
 
     Args:
         path: a ``.db3`` (what librealsense 2.59's recorder writes) or a ``.bag`` (older recorders) file.
@@ -374,22 +376,18 @@ def read_recording(path: str | os.PathLike[str], frame: int = 0, filters: Sequen
         raise CaptureError(f"{p}: a RealSense recording is a .db3 or .bag file")
     if frame < 0:
         raise GflabError(f"{p}: --frame must be 0 or more, got {frame}")
-    with _played(rs, p) as (times, device, serial):
-        pass
-    pairs = _pair_frames(times)
-    if not pairs:
-        kinds = sorted({"depth" if is_depth else "colour" for is_depth, *_ in times})
-        raise CaptureError(f"{p}: the recording needs both a colour and a depth stream, it has "
-                           f"{', '.join(kinds) if kinds else 'no frames'}")
-    if frame >= len(pairs):
-        raise GflabError(f"{p}: --frame {frame} is out of range: the recording has {len(pairs)} frame set(s) with "
-                         f"both colour and depth (counted from 0)")
     chain = _make_filters(rs, names)
-    wanted = pairs[: frame + 1] if chain else pairs[frame: frame + 1]
-    with _played(rs, p, keep={key for pair in wanted for key in pair}) as (kept, _, _):
+    with _played(rs, p, lambda times: _settled(times, frame)) as (times, kept, device, serial):
         # inside the ``with``: the frames' profiles know their extrinsics only while the playback device lives
-        if any(k not in kept for pair in wanted for k in pair):
-            raise CaptureError(f"{p}: the second playback did not deliver frame set {frame} again; try once more")
+        pairs = _pair_frames(times)
+        if not pairs:
+            kinds = sorted({"depth" if is_depth else "colour" for (is_depth, *_), _ in times})
+            raise CaptureError(f"{p}: the recording needs both a colour and a depth stream, it has "
+                               f"{', '.join(kinds) if kinds else 'no frames'}")
+        if frame >= len(pairs):
+            raise GflabError(f"{p}: --frame {frame} is out of range: the recording has {len(pairs)} frame set(s) "
+                             f"with both colour and depth (counted from 0)")
+        wanted = pairs[: frame + 1] if chain else pairs[frame: frame + 1]
         frames = [_frameset(rs, kept[d], kept[c]) for d, c in wanted]
         for fs in frames[:-1]:  # temporal filters learn from the frame sets before the one kept
             for block in chain:
@@ -402,13 +400,26 @@ def read_recording(path: str | os.PathLike[str], frame: int = 0, filters: Sequen
 FrameKey = tuple[bool, int, float]
 
 
-@contextmanager
-def _played(rs: Any, p: Path, keep: set[FrameKey] | None = None) -> Iterator[tuple[Any, str, str | None]]:
-    """Play ``p`` once through its sensors (not real time); the playback device lives until the ``with`` ends.
+def _settled(times: Sequence[tuple[FrameKey, int]], frame: int) -> bool:
+    """Whether frame set ``frame`` of a playback so far is final: it exists and a depth frame later than its colour
+    frame by a whole period of the slower stream has arrived (each stream's frames come in time order, so no later
+    frame can change the pairs up to it)."""
+    pairs = _pair_frames(times)
+    if len(pairs) <= frame:
+        return False
+    c_time = pairs[frame][1][2]
+    period_ms = 1000.0 / max(1, min(fps for _, fps in times))
+    return max(k[2] for k, _ in times if k[0]) > c_time + period_ms
 
-    Yields ``(times, device, serial)`` with ``times`` the list of (key, fps) of every colour and depth frame, in
-    arrival order, when ``keep`` is None; otherwise ``({key: frame}, device, serial)`` with the frames of ``keep``
-    held (``rs.frame.keep``) past the callback.
+
+@contextmanager
+def _played(rs: Any, p: Path, enough: Callable[[list[tuple[FrameKey, int]]], bool]
+            ) -> Iterator[tuple[list[tuple[FrameKey, int]], dict[FrameKey, Any], str, str | None]]:
+    """Play ``p`` once through its sensors (not real time) until it ends, stalls or ``enough(times)`` holds.
+
+    Yields ``(times, kept, device, serial)``: ``times`` the (key, fps) of every colour and depth frame in arrival
+    order, ``kept`` those frames by key, held (``rs.frame.keep``) past the callback. The playback device lives until
+    the ``with`` ends.
     """
     import threading
 
@@ -419,7 +430,7 @@ def _played(rs: Any, p: Path, keep: set[FrameKey] | None = None) -> Iterator[tup
     playback = dev.as_playback()
     playback.set_real_time(False)
     device, serial = _device_text(rs, dev)
-    lock, stopped = threading.Lock(), threading.Event()
+    lock, stopped, done = threading.Lock(), threading.Event(), threading.Event()
     times: list[tuple[FrameKey, int]] = []
     kept: dict[FrameKey, Any] = {}
     last = [time.monotonic()]
@@ -430,9 +441,9 @@ def _played(rs: Any, p: Path, keep: set[FrameKey] | None = None) -> Iterator[tup
             return
         key = (kind == rs.stream.depth, int(f.get_frame_number()), float(f.get_timestamp()))
         with lock:
-            times.append((key, int(f.profile.fps())))
-            if keep is not None and key in keep:
+            if not done.is_set() and key not in kept:
                 f.keep()
+                times.append((key, int(f.profile.fps())))
                 kept[key] = f
             last[0] = time.monotonic()
 
@@ -449,14 +460,17 @@ def _played(rs: Any, p: Path, keep: set[FrameKey] | None = None) -> Iterator[tup
                     s.start(on_frame)
         except RuntimeError as e:
             raise CaptureError(f"{p}: librealsense {rs.__version__} cannot play this recording ({e})") from None
-        while True:  # until the end (and the frames still on their way are in), or a stall
-            time.sleep(0.05)
+        while True:  # until enough, the end (and the frames still on their way are in), or a stall
+            time.sleep(0.02)
             with lock:
                 quiet = time.monotonic() - last[0]
-                any_frame, have_all = bool(times), keep is not None and len(kept) == len(keep)
-            if have_all or (stopped.is_set() and any_frame and quiet > 0.25) or quiet > PLAYBACK_STALL_S:
+                seen = list(times)
+            if (seen and enough(seen)) or (stopped.is_set() and seen and quiet > 0.25) or quiet > PLAYBACK_STALL_S:
                 break
-        yield (times if keep is None else kept), device, serial
+        with lock:
+            done.set()  # frames arriving from now on are not held
+            seen, held = list(times), dict(kept)
+        yield seen, held, device, serial
     finally:
         for s in sensors:
             try:
