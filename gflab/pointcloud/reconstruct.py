@@ -398,6 +398,12 @@ WALL_PIECE_M = 0.10
 """Longest wall body along the table's edge, metres: a tote's side is several bodies, each turned only a little by
 the replay's pose perturbation (which moves every body, the walls too)."""
 
+WALL_FACE_DEG = 20.0
+"""A wall's face: its points' normals (in the table plane) within this angle of the face's mean normal, degrees."""
+
+WALL_GAP_M = 0.03
+"""A gap this wide across or along a wall's face separates two wall bodies, metres (two parallel walls, a door)."""
+
 WALL_MASS_KG = 100.0
 """Mass of one wall body in the replay, kg: the replay knows only dynamic bodies, and a finger or an object pushing a
 100 kg body does not move it."""
@@ -419,76 +425,95 @@ class WallBox:
         return box_vertices(np.zeros(3), self.half) @ self.R.T + self.centre
 
 
-def wall_boxes(walls: list[np.ndarray], plane: "TablePlane", min_thickness_m: float = WALL_MIN_THICKNESS_M,
-               piece_m: float = WALL_PIECE_M, turn_deg: float = 20.0, min_points: int = 10) -> list[WallBox]:
-    """Static boxes of the walls :func:`gflab.pointcloud.clusters.find_walls` found: per wall (points, the frame of
-    ``plane``) its points go to the nearest side of the table hull (consecutive hull edges turning less than
-    ``turn_deg`` make one side), each side's points are cut into pieces at most ``piece_m`` long, and each piece is
-    the box of its points in the side's frame (along it, across it, up), from the plane up to its highest point, at
-    least ``min_thickness_m`` thick (grown outwards). Names ``wall_0``, ``wall_1``, ... in order."""
-    if len(plane.hull) < 3 or not walls:
-        return []
-    hull = np.asarray(plane.hull, float)
-    edges = np.roll(hull, -1, axis=0) - hull
-    ang = np.arctan2(edges[:, 1], edges[:, 0])
-    sides = [[0]]  # hull edges grouped into straight sides
-    for k in range(1, len(hull)):
-        turn = np.angle(np.exp(1j * (ang[k] - ang[sides[-1][0]])))
-        if abs(turn) < np.radians(turn_deg):
-            sides[-1].append(k)
-        else:
-            sides.append([k])
-    if len(sides) > 1:  # the last side may continue the first
-        turn = np.angle(np.exp(1j * (ang[sides[-1][0]] - ang[sides[0][0]])))
-        if abs(turn) < np.radians(turn_deg):
-            sides[0] = sides.pop() + sides[0]
-    side_of_edge = np.zeros(len(hull), int)
-    for s, ks in enumerate(sides):
-        side_of_edge[ks] = s
-    centre_uv = hull.mean(axis=0)
+def wall_boxes(walls: list[np.ndarray], plane: "TablePlane", normals: list[np.ndarray],
+               min_thickness_m: float = WALL_MIN_THICKNESS_M, piece_m: float = WALL_PIECE_M,
+               face_deg: float = WALL_FACE_DEG, gap_m: float = WALL_GAP_M, min_points: int = 10) -> list[WallBox]:
+    """Static boxes of the walls :func:`gflab.pointcloud.clusters.find_walls` found, each framed by a face of its own.
+
+    Per wall (points (N, 3) and their normals (N, 3), oriented towards the camera, in the frame of ``plane``): the
+    points whose normal leans less than 60° from the plane (a wall's faces, not its rim) are grouped by the direction
+    of their normal in the plane, within ``face_deg`` of the most common one, then of the most common of the rest,
+    and so on (:func:`_wall_faces`). A face's points are cut where they leave a gap of ``gap_m`` across or along it,
+    and into pieces at most ``piece_m`` long; each piece is the box of its points in the face's frame (along it,
+    across it, up), from the plane up to its highest point, at least ``min_thickness_m`` thick, grown behind the face
+    the camera saw (a tote's wall seen from inside grows outwards, away from the tote). Names ``wall_0``,
+    ``wall_1``, ... in order.
+
+    A wall's own faces, not the sides of the support plane's hull: the hull's sides need not run along the walls (a
+    tote standing on a larger table, a table seen at its corner), and a box framed by a side at 30-45° to the wall
+    reached 4-10 cm into the tote."""
     n = np.asarray(plane.normal, float)
+    axes = np.asarray(plane.axes, float)
     out: list[WallBox] = []
-    for W in walls:
+    for W, N in zip(walls, normals):
         W = np.asarray(W, float).reshape(-1, 3)
-        uv = plane.to_plane_coords(W)
-        h = plane.height(W)
-        dist = np.full((len(hull), len(uv)), np.inf)
-        for k in range(len(hull)):
-            t = np.clip((uv - hull[k]) @ edges[k] / max(float(edges[k] @ edges[k]), 1e-12), 0.0, 1.0)
-            dist[k] = np.linalg.norm(uv - (hull[k] + t[:, None] * edges[k]), axis=1)
-        side = side_of_edge[np.argmin(dist, axis=0)]
-        for s in np.unique(side):
-            ks = sides[s]
-            a, b = hull[ks[0]], hull[(ks[-1] + 1) % len(hull)]
-            e2 = (b - a) / max(float(np.linalg.norm(b - a)), 1e-9)
-            m2 = np.array([-e2[1], e2[0]])
-            if m2 @ (centre_uv - (a + b) / 2) < 0:
-                m2 = -m2
-            sel = side == s
-            q = uv[sel] - a
-            along, across, up = q @ e2, q @ m2, h[sel]
-            lo_a, hi_a = float(along.min()), float(along.max())
-            n_pieces = max(1, int(np.ceil((hi_a - lo_a) / piece_m)))
-            cuts = np.linspace(lo_a, hi_a, n_pieces + 1)
-            for j in range(n_pieces):
-                part = (along >= cuts[j]) & (along <= cuts[j + 1])
-                if part.sum() < min_points:
-                    continue
-                c_lo, c_hi = float(across[part].min()), float(across[part].max())
-                c_lo = min(c_lo, c_hi - min_thickness_m)  # outwards: away from the table region
+        N = np.asarray(N, float).reshape(-1, 3)
+        uv, h = plane.to_plane_coords(W), plane.height(W)
+        for m2, sel in _wall_faces(N @ axes.T, face_deg, min_points):
+            e2 = np.array([-m2[1], m2[0]])
+            along, across, up = uv[sel] @ e2, uv[sel] @ m2, h[sel]
+            for part in _runs(across, along, gap_m, piece_m, min_points):
                 top = float(up[part].max())
                 if top <= 0:
                     continue
-                e3 = e2[0] * plane.axes[0] + e2[1] * plane.axes[1]
-                m3 = m2[0] * plane.axes[0] + m2[1] * plane.axes[1]
+                c_hi = float(across[part].max())  # the seen face; the wall's body is behind it (-m2)
+                c_lo = min(float(across[part].min()), c_hi - min_thickness_m)
+                a_lo, a_hi = float(along[part].min()), float(along[part].max())
+                e3, m3 = e2 @ axes, m2 @ axes
                 R = np.stack([e3, m3, n], axis=1)
                 if np.linalg.det(R) < 0:
                     R[:, 0] = -R[:, 0]
-                mid_uv = a + e2 * (cuts[j] + cuts[j + 1]) / 2 + m2 * (c_lo + c_hi) / 2
-                centre = plane.origin + mid_uv[0] * plane.axes[0] + mid_uv[1] * plane.axes[1] + n * top / 2
-                half = np.array([(cuts[j + 1] - cuts[j]) / 2, (c_hi - c_lo) / 2, top / 2])
+                mid_uv = e2 * (a_lo + a_hi) / 2 + m2 * (c_lo + c_hi) / 2
+                centre = plane.origin + mid_uv @ axes + n * top / 2
+                half = np.array([(a_hi - a_lo) / 2, (c_hi - c_lo) / 2, top / 2])
                 out.append(WallBox(f"wall_{len(out)}", centre, R, half))
     return out
+
+
+def _wall_faces(normals_uv: np.ndarray, face_deg: float, min_points: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The faces of one wall: ``[(m (2,) unit in-plane normal, selection (N,) bool)]``, largest first, from its points'
+    normals in the plane's (u, v) (``normals_uv`` (N, 2)); a point whose normal leans 60° or more from the plane
+    belongs to none."""
+    length = np.linalg.norm(normals_uv, axis=1)
+    free = length > np.sin(np.radians(30.0))
+    ang = np.arctan2(normals_uv[:, 1], normals_uv[:, 0])
+    faces = []
+    while free.sum() >= min_points:
+        bins = np.floor((ang[free] + np.pi) / np.radians(face_deg / 2)).astype(int)
+        peak = np.bincount(bins).argmax()
+        a0 = (peak + 0.5) * np.radians(face_deg / 2) - np.pi
+        near = free & (np.abs(np.angle(np.exp(1j * (ang - a0)))) < np.radians(face_deg))
+        mean = normals_uv[near].sum(axis=0)
+        m2 = mean / max(float(np.linalg.norm(mean)), 1e-12)
+        near = free & (normals_uv @ m2 > np.cos(np.radians(face_deg)) * length)
+        if near.sum() < min_points:
+            break
+        faces.append((m2, near))
+        free &= ~near
+    return faces
+
+
+def _runs(across: np.ndarray, along: np.ndarray, gap_m: float, piece_m: float, min_points: int) -> list[np.ndarray]:
+    """Index arrays of one face's pieces: its points split where a gap of ``gap_m`` opens across the face (two
+    parallel walls) or along it, each run cut into equal pieces at most ``piece_m`` long; pieces of fewer than
+    ``min_points`` points are dropped."""
+    out = []
+    for layer in _split_at_gaps(np.arange(len(across)), across, gap_m):
+        for run in _split_at_gaps(layer, along, gap_m):
+            lo, hi = float(along[run].min()), float(along[run].max())
+            cuts = np.linspace(lo, hi, max(1, int(np.ceil((hi - lo) / piece_m))) + 1)
+            for j in range(len(cuts) - 1):
+                part = run[(along[run] >= cuts[j]) & (along[run] <= cuts[j + 1])]
+                if len(part) >= min_points:
+                    out.append(part)
+    return out
+
+
+def _split_at_gaps(idx: np.ndarray, x: np.ndarray, gap: float) -> list[np.ndarray]:
+    """``idx`` split into runs of ``x[idx]`` (sorted) wherever two neighbours are more than ``gap`` apart."""
+    order = idx[np.argsort(x[idx], kind="stable")]
+    breaks = np.flatnonzero(np.diff(x[order]) > gap) + 1
+    return np.split(order, breaks)
 
 
 _WALL_CACHE: dict[tuple, list[WallBox]] = {}
@@ -525,10 +550,10 @@ def scene_walls(geometry: "SceneGeometry") -> list[WallBox]:
         from scipy.spatial import cKDTree
 
         tree = cKDTree(np.concatenate(objs))
-        walls = [P[w[tree.query(P[w], distance_upper_bound=1e-6)[0] > 1e-6]] for w in walls]
-    else:
-        walls = [P[w] for w in walls]
-    boxes = wall_boxes([w for w in walls if len(w) >= 10], plane)
+        walls = [w[tree.query(P[w], distance_upper_bound=1e-6)[0] > 1e-6] for w in walls]
+    normals = np.asarray(pcd.normals)
+    kept = [w for w in walls if len(w) >= 10]
+    boxes = wall_boxes([P[w] for w in kept], plane, [normals[w] for w in kept])
     if len(_WALL_CACHE) > 8:
         _WALL_CACHE.clear()
     _WALL_CACHE[key] = boxes
@@ -548,5 +573,5 @@ def reconstructed_mass(boxes: list[tuple[np.ndarray, np.ndarray]]) -> float:
 
 __all__ = ["heightmap_boxes", "object_boxes", "scene_object_boxes", "stack_supports", "MIN_OBJECT_HEIGHT_M",
            "STACK_MIN_BASE_M", "box_vertices", "WallBox", "wall_boxes", "scene_walls", "WALL_MASS_KG",
-           "WALL_MIN_THICKNESS_M", "WALL_PIECE_M",
+           "WALL_MIN_THICKNESS_M", "WALL_PIECE_M", "WALL_FACE_DEG", "WALL_GAP_M",
            "reconstructed_mass", "NOMINAL_DENSITY", "MIN_MASS_KG", "MAX_MASS_KG"]

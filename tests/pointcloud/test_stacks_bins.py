@@ -300,3 +300,37 @@ def test_a_tote_standing_on_a_larger_table_is_walls_not_an_object(eye) -> None:
     assert len(c.clusters) == 1
     idx = np.asarray(c.clusters[0].indices)
     assert not is_wall_ring(np.asarray(c.points)[idx], np.asarray(c.normals)[idx], c.plane)
+
+
+@pytest.mark.parametrize("yaw_deg", [0.0, 30.0])
+@pytest.mark.parametrize("eye", [(0.01, -0.01, 0.8), (0.3, -0.45, 0.7), (-0.45, 0.1, 0.6)],
+                         ids=["from above", "oblique", "from the side"])
+def test_wall_boxes_stay_out_of_a_tote_on_a_larger_table(eye, yaw_deg) -> None:
+    """A 22 × 38 cm tote, walls 8 mm thick and 10 cm high, standing on a larger table (the support plane's hull does
+    not run along its walls), turned ``yaw_deg``: no wall box reaches more than 1.5 cm into the tote, and the inner
+    faces the camera sees lie in the boxes. Framed by the hull's sides, the boxes reached 5.6-9.8 cm in."""
+    import math
+
+    from gflab.geometry import rot_z
+    from gflab.pointcloud.reconstruct import scene_walls
+
+    L, W, H, t = 0.22, 0.38, 0.10, 0.008
+    Y = make_T(rot_z(math.radians(yaw_deg)), (0.0, 0.0, 0.0))
+    walls = [(size, Y @ T) for size, T in tote_walls(L, W, H, t)]
+    cap = box_table_capture([], camera_pose(eye, (0.0, 0.0, 0.02)), K, table_size=(1.2, 1.2), furniture=walls,
+                            depth_noise=0.001, hole_fraction=0.01, seed=3)
+    boxes = scene_walls(geometry_of(cap, build_scene_cloud(cap)))
+    assert len(boxes) >= 4
+    u, v = np.meshgrid(np.linspace(-L / 2, L / 2, 45), np.linspace(-W / 2, W / 2, 77))
+    inset = np.minimum(L / 2 - np.abs(u), W / 2 - np.abs(v)).ravel()
+    grid = np.c_[np.repeat(np.c_[u.ravel(), v.ravel()], 3, axis=0), np.tile([0.03, 0.06, 0.09], u.size)]
+    inset = np.repeat(inset, 3)
+    inside = np.any([_inside_box(grid @ Y[:3, :3].T, b, tol=0.0) for b in boxes], axis=0)
+    assert inset[inside].max(initial=0.0) <= 0.015
+    # the inner face of a short wall (at x = ±L/2 in the tote's frame) that faces the camera lies in the boxes
+    cam = Y[:3, :3].T @ np.asarray(eye, float)
+    for side in (-1.0, 1.0):
+        if -side * (cam[0] - side * L / 2) <= 0:  # its inner face looks away from the camera
+            continue
+        face = np.c_[np.full(3, side * (L / 2 + 0.002)), np.zeros(3), [0.03, 0.05, 0.08]]
+        assert np.all(np.any([_inside_box(face @ Y[:3, :3].T, b) for b in boxes], axis=0)), (side, face)
