@@ -282,6 +282,7 @@ class _Trial:
         self.s = schedule = _schedule(plan.trajectory, checked, config, self.sim.gripper_upper)
         self.target_body = self.sim.object_bodies[i_target]
         self.target_name = objects[i_target].name
+        self._link_names = frozenset(self.sim.link_names)
         self.arm_idx = [self.sim.joint_names.index(j.name) for j in self.sim.arm_joints]
         self.rec = _Recording(len(schedule.t), config.record_every, len(self.sim.links), len(self.sim.object_bodies),
                               len(self.sim.joint_names))
@@ -388,13 +389,14 @@ class _Trial:
 
     def _robot_contact(self) -> str | None:
         """The first (sorted) robot link touching the target now, or None."""
-        hits, links, sep = [], set(self.sim.link_names), self.config.contact_separation_m
+        hits, links, sep, target = [], self._link_names, self.config.contact_separation_m, self.target_body
         for c in self.sim.scene.get_contacts():
-            a, b = c.bodies[0].entity.name, c.bodies[1].entity.name
-            if self.target_name in (a, b):
-                other = b if a == self.target_name else a
-                if other in links and any(pt.separation < sep for pt in c.points):
-                    hits.append(other)
+            b0, b1 = c.bodies  # SAPIEN hands back the same component objects: compare them, not their names
+            if b0 is not target and b1 is not target:
+                continue
+            other = (b1 if b0 is target else b0).entity.name
+            if other in links and any(pt.separation < sep for pt in c.points):
+                hits.append(other)
         return min(hits) if hits else None
 
 
