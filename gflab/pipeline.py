@@ -292,9 +292,11 @@ def run_grasp(scene_dir: str | Path, *, out: str | Path | None = None, weights: 
         if not det.poses:
             if not det.cloud.clusters:
                 raise NoGraspError(f"{scene_dir}: no object to grasp: no object stands on the detected table")
-            reasons = sorted({r.reason.split(":")[0] for r in det.rejected})
+            from gflab.viz.overlay import counted_reasons
+
+            why = counted_reasons(r.reason for r in det.rejected) if det.rejected else "no detection"
             raise NoGraspError(f"{scene_dir}: no feasible grasp: none of the {len(det.rejected)} detected grasps is "
-                               f"on an object that fits the gripper ({'; '.join(reasons[:4]) or 'no detection'})")
+                               f"on an object that fits the gripper ({why})")
         verification = None
         if verify > 0:
             from gflab.verify import verify_candidates

@@ -169,7 +169,7 @@ _SHORT_REASONS: tuple[tuple[str, str], ...] = (
     ("wider than the stroke", "wider than stroke"), ("duplicate", "duplicate"), ("colli", "collide"),
     ("not on an object", "off the objects"), ("outside the detected table", "off the table"),
     ("too few object points", "too few points"), ("no antipodal", "no closing line"), ("no table plane", "no table"),
-    ("reach", "out of reach"), ("ik", "no IK solution"))
+    ("reach", "out of reach"), ("ik", "no IK solution"), ("no valid depth", "no depth"))
 
 
 def short_reason(reason: str | None) -> str:
@@ -185,7 +185,7 @@ def short_reason(reason: str | None) -> str:
     return text.split(":")[0][:28]
 
 
-def _counted(reasons: Iterable[str | None]) -> str:
+def counted_reasons(reasons: Iterable[str | None]) -> str:
     """``"4 collide, 2 wider than stroke"`` (most frequent first)."""
     c = Counter(short_reason(r) for r in reasons)
     return ", ".join(f"{n} {why}" for why, n in sorted(c.items(), key=lambda kv: (-kv[1], kv[0])))
@@ -223,12 +223,12 @@ def legend_lines(n_candidates: int, executed: int | None, object_width_m: float 
     if others > 0:
         text = f"other candidates: {others}"
         if refused:
-            text += f" ({len(refused)} refused by the planner: {_counted(refused)})"
+            text += f" ({len(refused)} refused by the planner: {counted_reasons(refused)})"
         lines.append((text, "candidate"))
     elif not n_candidates:
         lines.append(("no candidate", "candidate"))
     if rejected:
-        lines.append((f"rejected: {_counted(rejected)}", "rejected"))
+        lines.append((f"rejected: {counted_reasons(rejected)}", "rejected"))
     return lines
 
 

@@ -55,3 +55,16 @@ def test_a_thin_standing_stick_is_pinched_near_its_top_and_lifted(tmp_path, widt
     assert abs(doc["chosen"]["object_width_m"] - width_m) < 0.004  # the jaw closes across the stick
     assert doc["sim"]["judged_in"] == "scene.json"  # the true box, not the rebuilt one
     assert run.trial_successes == (True, True, True), run.replay.extra.get("outcome")
+
+
+@pytest.mark.slow
+def test_a_stick_too_thin_for_a_closing_line_is_skipped_with_that_reason(tmp_path):
+    """6 mm across (5 px in the image): too few points on its sides for an antipodal line, so no grasp is made on it;
+    the error counts the reasons in the overlay legend's words, and no run folder is written."""
+    from gflab.errors import NoGraspError
+    from gflab.pipeline import run_grasp
+
+    stick_capture(tmp_path / "scene", 0.006, 0.12)
+    with pytest.raises(NoGraspError, match=r"no feasible grasp: .*\(.*\d+ no closing line"):
+        run_grasp(tmp_path / "scene", out=tmp_path / "run", verbose=False, render=False)
+    assert not (tmp_path / "run").exists()
