@@ -332,9 +332,32 @@ def objects_for_replay(geometry: "SceneGeometry", capture_dir: str | Path | None
     """
     if has_true_meshes(capture_dir, calibrated):
         return ReplayScene(objects_from_scene_json(capture_dir), "scene.json", 0.0)
-    z = table_height(geometry)
-    objects = objects_from_clusters(list(geometry.object_points), table_z=z, names=list(geometry.object_names))
-    return ReplayScene(objects + _clear_of(wall_objects(geometry), objects), "clusters", z)
+    key = _geometry_key(geometry)
+    if key not in _REBUILT:  # the replay and the recording of one run ask for the same scene
+        z = table_height(geometry)
+        objects = objects_from_clusters(list(geometry.object_points), table_z=z, names=list(geometry.object_names))
+        if len(_REBUILT) >= 4:
+            _REBUILT.clear()
+        _REBUILT[key] = (objects + _clear_of(wall_objects(geometry), objects), z)
+    rebuilt, z = _REBUILT[key]
+    return ReplayScene(list(rebuilt), "clusters", z)
+
+
+#: Rebuilt scenes by their geometry's content (:func:`_geometry_key`); the SimObjects are frozen, so sharing is safe.
+_REBUILT: dict[str, tuple[list[SimObject], float]] = {}
+
+
+def _geometry_key(geometry: "SceneGeometry") -> str:
+    """A digest of everything :func:`objects_for_replay` rebuilds a scene from."""
+    import hashlib
+
+    h = hashlib.sha1()
+    for a in (geometry.points, geometry.table_normal, geometry.table_origin, geometry.camera_position,
+              *geometry.object_points):
+        arr = None if a is None else np.ascontiguousarray(np.asarray(a, np.float64))
+        h.update(b"none|" if arr is None else f"{arr.shape}|".encode() + arr.tobytes())
+    h.update("\0".join(geometry.object_names).encode())
+    return h.hexdigest()
 
 
 def has_true_meshes(capture_dir: str | Path | None, calibrated: bool) -> bool:

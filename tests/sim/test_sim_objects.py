@@ -134,3 +134,35 @@ def test_box_piece_volume_is_exact_and_other_pieces_use_their_hull() -> None:
     assert not _is_box(box[[0, 0, 2, 3, 4, 5, 6, 7]])  # a repeated corner is no box
     tet = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
     assert not _is_box(tet) and _piece_volume(tet) == pytest.approx(1 / 6)
+
+
+def test_the_rebuilt_scene_is_rebuilt_once_per_geometry():
+    """The replay and the recording of a run ask for the same rebuilt scene: the second time it comes from the cache
+    (the same frozen objects); a geometry with one point moved is rebuilt, and a cleared cache rebuilds equal
+    objects."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from gflab.pointcloud import build_scene_cloud
+    from gflab.pointcloud.raycast import BoxSpec, box_table_capture, camera_pose
+    from gflab.sim import objects as sim_objects
+    from gflab.types import CameraIntrinsics
+    from tests.pointcloud.test_stacks_bins import geometry_of
+
+    K = CameraIntrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
+    boxes = [BoxSpec((0.06, 0.04, 0.05), (0.35, 0.0), 0.3), BoxSpec((0.05, 0.05, 0.08), (0.35, 0.12), 0.0)]
+    cap = box_table_capture(boxes, camera_pose((0.05, -0.2, 0.6), (0.35, 0.05, 0.0)), K, depth_noise=0.001, seed=3)
+    g = geometry_of(cap, build_scene_cloud(cap))
+    first = sim_objects.objects_for_replay(g)
+    again = sim_objects.objects_for_replay(replace(g, points=g.points.copy()))
+    assert len(first.objects) == 2 and all(a is b for a, b in zip(first.objects, again.objects))
+    moved = g.points.copy()
+    moved[0, 2] += 0.01
+    other = sim_objects.objects_for_replay(replace(g, points=moved))
+    assert not any(a is b for a, b in zip(first.objects, other.objects))
+    sim_objects._REBUILT.clear()
+    fresh = sim_objects.objects_for_replay(g)
+    for a, b in zip(first.objects, fresh.objects):
+        assert a is not b and a.name == b.name and np.array_equal(a.T_base_object, b.T_base_object)
+        assert all(np.array_equal(p, q) for p, q in zip(a.pieces, b.pieces))
