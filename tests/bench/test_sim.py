@@ -8,6 +8,7 @@ any model's accuracy. Planning failures are provoked by moving the robot base aw
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -198,7 +199,7 @@ def test_weights_path_runs_the_model(tmp_path):
     assert doc["weights"] == str(ck) and doc["predictor"] == "GraspPredictor"
     assert doc["analytic"] is False and doc["command"].endswith(" --no-analytic")
     assert sum(doc["classes"].values()) == 1 and doc["scenes"][0]["class"] == "no grasp found", doc["scenes"][0]
-    assert "on the table, not on an object" in doc["scenes"][0]["reason"]
+    assert re.search(r"\(\d+ off the objects", doc["scenes"][0]["reason"])  # counted in the overlay legend's words
 
 
 def test_any_object_set_from_a_folder_of_meshes(tmp_path):
