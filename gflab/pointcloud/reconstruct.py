@@ -413,7 +413,8 @@ WALL_MASS_KG = 100.0
 class WallBox:
     """One straight piece of a container wall, a static obstacle (base frame, metres): an oriented box of centre
     ``centre`` (3,), rotation ``R`` (3×3, columns: along the wall's face, the face's normal in the table plane
-    (towards the side the camera saw), the table's normal; the first column's sign makes the frame right-handed) and half extents ``half`` (3,), from the table plane up to the wall's top."""
+    (towards the side the camera saw), the table's normal; the first column's sign makes the frame right-handed)
+    and half extents ``half`` (3,), from the table plane up to the wall's top."""
 
     name: str
     centre: np.ndarray
