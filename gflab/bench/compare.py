@@ -98,6 +98,31 @@ def compare_runs(a: dict[str, Any], b: dict[str, Any], names: tuple[str, str] = 
     }
 
 
+def same_command(a: str | None, b: str | None) -> bool:
+    """Whether two recorded command lines name the same run: the same words before the first option, and the same
+    options with the same values in any order (``--n 60 --seed 70`` is ``--seed 70 --n 60``). An option takes the
+    next word as its value unless that word is an option too; a flag whose next word differs reads as another value,
+    so a doubtful pair is refused, never accepted."""
+    import shlex
+
+    def canonical(cmd: str) -> tuple[tuple[str, ...], tuple[tuple[str, str | None], ...]]:
+        words = shlex.split(cmd)
+        k = next((i for i, w in enumerate(words) if w.startswith("--")), len(words))
+        head, options, i = tuple(words[:k]), [], k
+        while i < len(words):
+            value = words[i + 1] if i + 1 < len(words) and not words[i + 1].startswith("--") else None
+            options.append((words[i], value))
+            i += 1 if value is None else 2
+        return head, tuple(sorted(options, key=lambda kv: (kv[0], kv[1] or "")))
+
+    if a is None or b is None:
+        return a == b
+    try:
+        return canonical(a) == canonical(b)
+    except ValueError:  # unbalanced quotes: only the same string is the same command
+        return a == b
+
+
 def check_gate(result: dict[str, Any], gate: dict[str, Any], a: dict[str, Any], b: dict[str, Any],
                where: str = "gate") -> tuple[bool, list[str]]:
     """(passed, reasons) of a paired ``result`` against a gate; refuses runs of another benchmark or command."""
@@ -107,7 +132,7 @@ def check_gate(result: dict[str, Any], gate: dict[str, Any], a: dict[str, Any], 
     if gate["benchmark"] != result["benchmark"]:
         raise GflabError(f"{where}: the gate is for {gate['benchmark']}, these are {result['benchmark']} runs")
     for name, doc in zip(result["runs"], (a, b)):
-        if doc.get("command") != gate["command"]:
+        if not same_command(doc.get("command"), gate["command"]):
             raise GflabError(f"{where}: {name} was made with {doc.get('command')!r}, the gate asks for "
                              f"{gate['command']!r}")
     rule, reasons = gate["rule"], []

@@ -127,6 +127,27 @@ def test_gate_rules_and_refusals():
         check_gate(r, dict(gate, benchmark="bench captures"), a, b)
 
 
+def test_a_gate_names_its_command_with_the_options_in_any_order():
+    from gflab.bench.compare import same_command
+
+    ran = "gflab bench sim --n 60 --objects test-dev --seed 60 --kind dense --physics nominal"
+    assert same_command(ran, "gflab bench sim --kind dense --n 60 --objects test-dev --seed 60 --physics nominal")
+    assert not same_command(ran, "gflab bench sim --kind dense --n 60 --objects test-dev --seed 61 --physics nominal")
+    assert not same_command(ran, ran + " --verify 3")  # verified runs are other runs
+    assert not same_command(ran, ran.replace("bench sim", "bench captures"))
+    flags = "gflab bench sim --n 40 --seed 0 --no-analytic"
+    assert same_command(flags, "gflab bench sim --no-analytic --n 40 --seed 0")
+    assert not same_command(flags, "gflab bench sim --n 40 --seed 0")
+    a = sim_doc({s: s < 10 for s in range(40)})
+    b = sim_doc({s: s < 14 for s in range(40)})
+    words = a["command"].split()
+    k = next(i for i, w in enumerate(words) if w.startswith("--"))
+    pairs = [words[i:i + 2] for i in range(k, len(words), 2)]
+    reordered = " ".join(words[:k] + [w for pair in reversed(pairs) for w in pair])
+    gate = {"benchmark": "bench sim", "command": reordered, "rule": {"min_difference_items": 2}}
+    assert check_gate(compare_runs(a, b), gate, a, b) == (True, [])
+
+
 def test_bench_compare_command_line(tmp_path):
     a = sim_doc({s: s < 10 for s in range(40)})
     b = sim_doc({s: s < 14 for s in range(40)})
