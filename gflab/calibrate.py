@@ -47,7 +47,7 @@ from typing import Any, Literal, Sequence
 
 import numpy as np
 
-from gflab.capture import check_rigid
+from gflab.capture import check_rigid, read_image
 from gflab.errors import GflabError
 from gflab.geometry import inv_T, rotation_angle
 
@@ -319,15 +319,7 @@ def _opencv_distortion(d: Any, path: Path) -> np.ndarray:
 def _read_gray(path: Path) -> np.ndarray:
     import cv2
 
-    if not path.is_file():
-        raise CalibrationError(f"{path}: file is missing")
-    try:
-        buf = np.frombuffer(path.read_bytes(), np.uint8)
-    except OSError as e:
-        raise CalibrationError(f"{path}: cannot read the file ({e})") from None
-    img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED) if buf.size else None
-    if img is None:
-        raise CalibrationError(f"{path}: not a readable image")
+    img = read_image(path, CalibrationError, "image")
     if img.dtype != np.uint8:
         raise CalibrationError(f"{path}: colour must be 8-bit, got {img.dtype}")
     if img.ndim == 3:

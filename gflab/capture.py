@@ -73,19 +73,21 @@ def _read_json(path: Path) -> Any:
         raise CaptureError(f"{path}: invalid JSON ({e})") from None
 
 
-def _read_png(path: Path) -> np.ndarray:
+def read_image(path: Path, error: type[Exception] = CaptureError, what: str = "PNG image") -> np.ndarray:
+    """An image file as OpenCV decodes it (``IMREAD_UNCHANGED``: BGR(A) or grey, its own bit depth); a missing,
+    unreadable or undecodable file raises ``error`` naming ``path`` (``what`` says what it should have been)."""
     import cv2
 
     if not path.is_file():
-        raise CaptureError(f"{path}: file is missing")
+        raise error(f"{path}: file is missing")
     # imdecode from bytes: never touches the file beyond reading, and handles non-ASCII paths
     try:
         buf = np.frombuffer(path.read_bytes(), np.uint8)
     except OSError as e:
-        raise CaptureError(f"{path}: cannot read the file ({e})") from None
+        raise error(f"{path}: cannot read the file ({e})") from None
     img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED) if buf.size else None
     if img is None:
-        raise CaptureError(f"{path}: not a readable PNG image")
+        raise error(f"{path}: not a readable {what}")
     return img
 
 
@@ -98,10 +100,10 @@ def _num(cam: dict, key: str, path: Path) -> float:
     return float(v)
 
 
-def _numbers(x: Any) -> bool:
+def all_numbers(x: Any) -> bool:
     """Nested lists of numbers only (no strings, booleans or None)."""
     if isinstance(x, (list, tuple)):
-        return all(_numbers(y) for y in x)
+        return all(all_numbers(y) for y in x)
     if isinstance(x, np.ndarray):
         return x.dtype.kind in "fiu"
     return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
@@ -133,7 +135,7 @@ def check_rigid(T: Any, where: str = "T_base_camera", name: str = "T_base_camera
     IK, which needs 1e-5); :func:`capture_notes` reports a correction above :data:`NOTE_TOL`. ``where`` names the
     source in the message, ``name`` the matrix; ``error`` is the exception raised (e.g. a calibration error).
     """
-    if not _numbers(T):
+    if not all_numbers(T):
         raise error(f"{where}: {name} must be a 4×4 list of numbers (not strings), got {_short(T)}")
     try:
         A = np.asarray(T, dtype=np.float64)
@@ -273,7 +275,7 @@ def load_capture(path: str | os.PathLike) -> Capture:
     cam = read_camera_json(root / CAMERA_FILE)
 
     cpath, dpath = root / COLOR_FILE, root / DEPTH_FILE
-    raw_c = _read_png(cpath)
+    raw_c = read_image(cpath)
     if raw_c.dtype != np.uint8:
         raise CaptureError(f"{cpath}: colour must be 8-bit, got {raw_c.dtype}")
     if raw_c.ndim == 3 and raw_c.shape[2] == 4:
@@ -283,7 +285,7 @@ def load_capture(path: str | os.PathLike) -> Capture:
     else:
         raise CaptureError(f"{cpath}: colour must be an RGB image (3 channels), got shape {raw_c.shape}")
 
-    raw_d = _read_png(dpath)
+    raw_d = read_image(dpath)
     if raw_d.ndim != 2:
         raise CaptureError(f"{dpath}: depth must be single-channel, got shape {raw_d.shape}")
     if raw_d.dtype != np.uint16:

@@ -114,12 +114,9 @@ def _integer(v: Any, where: str, name: str) -> int:
 
 def _matrix(v: Any, where: str, name: str, shape: tuple[int, ...] = (4, 4)) -> np.ndarray:
     """A finite float64 array of ``shape`` from nested lists of numbers (strings refused)."""
-    def numbers(x: Any) -> bool:
-        if isinstance(x, list):
-            return all(numbers(y) for y in x)
-        return isinstance(x, (int, float)) and not isinstance(x, bool)
+    from gflab.capture import all_numbers
 
-    if not numbers(v):
+    if not all_numbers(v):
         raise GflabError(f"{where}: {name} must be a {'×'.join(map(str, shape))} list of numbers")
     try:
         A = np.asarray(v, dtype=np.float64)
