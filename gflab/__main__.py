@@ -2,4 +2,5 @@
 
 from gflab.cli import main
 
-main()
+if __name__ == "__main__":  # not when a spawned worker process imports the parent's main module
+    main()

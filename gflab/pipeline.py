@@ -70,7 +70,7 @@ class Stages:
 def resolve_weights(weights: str | Path | None) -> Path:
     """The checkpoint to load: ``weights``, or the shipped default when None (clear error when missing). The name of
     a parameter-free baseline (``geometric``, ``center_guess``; :mod:`gflab.grasp.baselines`) passes as is."""
-    from gflab.grasp.baselines import BASELINES, is_baseline_name
+    from gflab.grasp.baseline_names import BASELINES, is_baseline_name
     from gflab.weights import default_weights
 
     if weights is None:
@@ -83,11 +83,33 @@ def resolve_weights(weights: str | Path | None) -> Path:
     return p
 
 
+#: what the detection half imports besides the detector (gflab's modules and, imported lazily inside them, the heavy
+#: libraries): the point cloud, the refinement, the virtual mounting
+DETECT_MODULES = ("cv2", "open3d", "scipy.spatial", "gflab.capture", "gflab.pointcloud", "gflab.lift.refine",
+                  "gflab.lift.analytic", "gflab.robot.mounting")
+#: what planning and writing the run import
+PLAN_MODULES = ("pinocchio", "coal", "toppra", "toppra.algorithm", "gflab.robot.planning", "gflab.runs",
+                "gflab.record")
+#: the replay's modules (SAPIEN)
+REPLAY_MODULES = ("sapien", "gflab.sim.trials", "gflab.sim.replay", "gflab.sim.objects")
+
+
+def prefetch_modules(names: Sequence[str]) -> None:
+    """Import ``names`` now: what a command does while its
+    :class:`~gflab.grasp.detector_process.DetectorProcess` loads PyTorch and the weights on the other core, so the
+    two loads run side by side. Importing is all it does: no file of the user's is read and nothing is computed."""
+    import importlib
+
+    for name in names:
+        importlib.import_module(name)
+
+
 def load_predictor(weights: str | Path | None = None):
     """The detector ``gflab grasp`` uses: :class:`~gflab.grasp.predictor.GraspPredictor` from ``weights`` (default:
     the shipped checkpoint; or a baseline's name) with the metric ``"tiles"`` crop policy. Benchmarks load it here so
     they measure exactly what the command does."""
-    from gflab.grasp.baselines import is_baseline_name, load_baseline
+    from gflab.grasp.baseline_names import is_baseline_name
+    from gflab.grasp.baselines import load_baseline
     from gflab.grasp.predictor import GraspPredictor
 
     path = resolve_weights(weights)
@@ -261,8 +283,11 @@ def run_grasp(scene_dir: str | Path, *, out: str | Path | None = None, weights: 
     ``verification`` says what was tried. ``analytic``: as :func:`run_detect`.
 
     Before any compute the output folder is checked and locked (:func:`gflab.fileio.claim_output_dir`: a non-empty
-    folder only with ``overwrite``, never a capture folder) and the weights are loaded; the run is written into a
-    temporary sibling folder (stills included) that replaces ``out`` as a whole at the end.
+    folder only with ``overwrite``, never a capture folder) and the weights file is checked; without ``predictor``
+    the detector loads in a worker process while the point cloud is built
+    (:class:`~gflab.grasp.detector_process.DetectorProcess`), and a checkpoint it cannot load is raised when
+    detection starts. The run is written into a temporary sibling folder (stills included) that replaces ``out`` as
+    a whole at the end.
 
     Raises:
         GflabError: an unusable ``out`` (a file, under a file, a dangling link, read-only, non-empty without
@@ -277,11 +302,21 @@ def run_grasp(scene_dir: str | Path, *, out: str | Path | None = None, weights: 
     scene_dir = Path(scene_dir)
     out_dir = Path(out) if out is not None else Path("runs") / f"{scene_dir.name}-{datetime.now():%Y%m%d-%H%M%S}"
     with claim_output_dir(out_dir, overwrite=overwrite):
-        weights_used = None
-        if predictor is None:  # the weights are checked before the point cloud is built
+        weights_used, worker = None, None
+        if predictor is None:  # the weights file is checked before the point cloud is built
+            from gflab.grasp.detector_process import DetectorProcess
+
             weights_used = str(resolve_weights(weights))
-            predictor = load_predictor(weights_used)
-        det = run_detect(scene_dir, weights=weights, top_k=top_k, stages=st, predictor=predictor, analytic=analytic)
+            predictor = worker = DetectorProcess(weights_used)
+        try:
+            if worker is not None:  # while the child loads the detector, this process loads the later stages'
+                prefetch_modules(DETECT_MODULES + PLAN_MODULES + (REPLAY_MODULES if sim else ()))
+                worker.wait_loaded()  # a bad checkpoint stops here, before any compute
+            det = run_detect(scene_dir, weights=weights, top_k=top_k, stages=st, predictor=predictor,
+                             analytic=analytic)
+        finally:
+            if worker is not None:
+                worker.close()
         if weights_used is not None:
             det = replace(det, weights=weights_used)
         if verbose:

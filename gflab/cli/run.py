@@ -62,13 +62,18 @@ def detect(
     from gflab.console import print_detections
     from gflab.errors import NoGraspError
     from gflab.fileio import atomic_write_json, check_output_file
-    from gflab.pipeline import Stages, load_predictor, resolve_weights, run_detect
+    from gflab.pipeline import DETECT_MODULES, Stages, prefetch_modules, resolve_weights, run_detect
     from gflab.runs import SCHEMA, pose_json
 
     if json_out is not None:
         check_output_file(json_out)  # before any compute
+    from gflab.grasp.detector_process import DetectorProcess
+
     used = str(resolve_weights(weights))
-    det = run_detect(scene_dir, top_k=top_k, stages=Stages(verbose=True), predictor=load_predictor(used))
+    with DetectorProcess(used) as predictor:
+        prefetch_modules(DETECT_MODULES)  # while the child loads the detector
+        predictor.wait_loaded()  # a bad checkpoint stops here, before any compute
+        det = run_detect(scene_dir, top_k=top_k, stages=Stages(verbose=True), predictor=predictor)
     det = replace(det, weights=used)
     print_detections(det, str(scene_dir))
     if not det.poses:

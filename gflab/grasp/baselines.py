@@ -21,11 +21,10 @@ import numpy as np
 import torch
 from torch import nn
 
+from gflab.grasp.baseline_names import BASELINES, is_baseline_name  # noqa: F401  (re-exported)
 from gflab.grasp.maps import DEFAULT_WIDTH_NORM
 from gflab.grasp.registry import register_model
 
-#: names of the parameter-free models of this module
-BASELINES = ("geometric", "center_guess")
 
 
 def baseline_config(name: str, size: int = 224) -> dict[str, Any]:
@@ -34,13 +33,6 @@ def baseline_config(name: str, size: int = 224) -> dict[str, Any]:
 
     return {"model": name, "in_chans": 4, "model_kwargs": {}, "width_norm": DEFAULT_WIDTH_NORM,
             "input_norm": INPUT_NORM, "size": int(size), "parameter_free": True}
-
-
-def is_baseline_name(weights: object) -> bool:
-    """True when ``weights`` (a ``--weights`` value) names a baseline of this module and no such file exists."""
-    from pathlib import Path
-
-    return str(weights) in BASELINES and not Path(str(weights)).exists()
 
 
 def load_baseline(name: str) -> tuple[nn.Module, dict[str, Any]]:

@@ -286,22 +286,23 @@ class GraspPredictor:
         ``cloud`` (computed with :func:`gflab.pointcloud.build_scene_cloud` when not given)."""
         policy = policy or self.policy
         roi = None
+        if policy in ("tiles", "workspace"):
+            if cloud is None:
+                from gflab.pointcloud import build_scene_cloud
+
+                cloud = build_scene_cloud(capture)
+            roi = workspace_roi(cloud)
+        self.set_capture_roi(capture, roi, policy)
+
+    def set_capture_roi(self, capture: Capture, roi: tuple[int, int, int, int] | None,
+                        policy: Policy | None = None) -> None:
+        """:meth:`set_capture` with the objects' pixel box ``roi`` given (:func:`workspace_roi` of the capture's
+        cloud; inclusive (u0, v0, u1, v1), or None): what a detector in another process is sent."""
+        policy = policy or self.policy
         if policy == "tiles":
-            if cloud is None:
-                from gflab.pointcloud import build_scene_cloud
-
-                cloud = build_scene_cloud(capture)
-            roi = workspace_roi(cloud)
-            tfs = self.tiles_for(capture, roi)
-            self._run_tiles(capture.color, capture.depth, tfs)
+            self._run_tiles(capture.color, capture.depth, self.tiles_for(capture, roi))
             return
-        if policy == "workspace":
-            if cloud is None:
-                from gflab.pointcloud import build_scene_cloud
-
-                cloud = build_scene_cloud(capture)
-            roi = workspace_roi(cloud)
-        self.set_image(capture.color, capture.depth, roi=roi, policy=policy)
+        self.set_image(capture.color, capture.depth, roi=roi if policy == "workspace" else None, policy=policy)
 
     def crop_for(self, shape: tuple[int, int], roi: tuple[int, int, int, int] | None, policy: Policy
                  ) -> ImageTransform:

@@ -1,0 +1,82 @@
+"""The detector in a worker process gives the in-process predictor's answer, and fails cleanly."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gflab.errors import CheckpointError, GflabError
+from gflab.grasp.detector_process import DetectorProcess
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENE = ROOT / "samples" / "scene01"
+
+
+def test_the_worker_answers_as_the_in_process_predictor():
+    from gflab.capture import load_capture
+    from gflab.pipeline import DECODE_FACTOR, DEFAULT_TOP_K, QUALITY_THRESHOLD, load_predictor
+    from gflab.pointcloud import build_scene_cloud
+
+    cap = load_capture(SCENE)
+    cloud = build_scene_cloud(cap)
+    kwargs = {"top_k": DECODE_FACTOR * DEFAULT_TOP_K, "threshold": QUALITY_THRESHOLD}
+    local = load_predictor(None)  # the shipped weights
+    local.set_capture(cap, cloud)
+    expected = local.predict(**kwargs)
+    with DetectorProcess(local_weights()) as worker:
+        worker.wait_loaded()
+        worker.set_capture(cap, cloud)
+        got = worker.predict(**kwargs)
+        worker.set_capture(cap, cloud)  # a second capture on the same child
+        again = worker.predict(**kwargs)
+    assert len(expected.grasps) > 0
+    for res in (got, again):
+        assert [(g.center, g.angle, g.width, g.quality) for g in res.grasps] == \
+               [(g.center, g.angle, g.width, g.quality) for g in expected.grasps]
+        assert set(res.maps) == set(expected.maps)
+        for k, m in expected.maps.items():
+            np.testing.assert_array_equal(res.maps[k], m)
+        assert res.transform == expected.transform
+
+
+def local_weights() -> Path:
+    from gflab.weights import default_weights
+
+    return default_weights()
+
+
+def test_a_bad_checkpoint_is_the_loaders_error(tmp_path):
+    bad = tmp_path / "garbage.pt"
+    bad.write_bytes(b"this is not a checkpoint")
+    worker = DetectorProcess(bad)
+    with pytest.raises(CheckpointError, match="garbage.pt"):
+        worker.wait_loaded()
+    worker.close()
+    assert not worker._proc.is_alive()
+
+
+def test_a_child_that_dies_is_a_clean_error():
+    worker = DetectorProcess("geometric")  # the parameter-free baseline: quick to load
+    worker.wait_loaded()
+    os.kill(worker._proc.pid, signal.SIGKILL)
+    worker._proc.join(10)
+    from gflab.capture import load_capture
+
+    worker.set_capture(load_capture(SCENE), None, policy="center")
+    with pytest.raises(GflabError, match="detector process ended without an answer"):
+        worker.predict()
+    worker.close()
+
+
+def test_python_dash_m_gflab_runs_the_command_once():
+    # the worker is spawned: it imports the parent's main module, which must not run the command line again
+    r = subprocess.run([sys.executable, "-m", "gflab", "detect", str(SCENE), "--weights", "geometric"],
+                       capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.count("grasps in ") == 1 and r.stderr.count("✓ detect") == 1, (r.stdout, r.stderr)
