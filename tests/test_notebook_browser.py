@@ -337,18 +337,19 @@ def test_notebook_runs_in_jupyterlab(lab, tmp_path):
             info.wait_for(timeout=RUN_TIMEOUT_MS)
             result = info.inner_text()
             assert "error:" not in result and "plan for candidate #" in result, result
-            if "replay: skipped" not in result:
-                page.wait_for_function(
-                    "() => [...document.querySelectorAll('.jp-Notebook img.widget-image')]"
-                    ".every(e => getComputedStyle(e).display !== 'none' && e.complete && e.naturalWidth > 0)",
-                    timeout=30_000)
-                def pressed_run_opened():
-                    return [e for e in events if e.get("type") == "recording_open"
-                            and e.get("recording_id") != entry.recording_id]
+            # the known answer: the shipped weights' grasp of scene01 is lifted with a pinch
+            assert "replay: SUCCESS (ok)" in result, result
+            page.wait_for_function(
+                "() => [...document.querySelectorAll('.jp-Notebook img.widget-image')]"
+                ".every(e => getComputedStyle(e).display !== 'none' && e.complete && e.naturalWidth > 0)",
+                timeout=30_000)
+            def pressed_run_opened():
+                return [e for e in events if e.get("type") == "recording_open"
+                        and e.get("recording_id") != entry.recording_id]
 
-                how_opened += ", pressed run: " + _wait_looking_at(page, viewer, pressed_run_opened, 180)
-                assert pressed_run_opened(), _viewer_failure("the pressed run's recording never opened", page,
-                                                             tmp_path, events, received, errors)
+            how_opened += ", pressed run: " + _wait_looking_at(page, viewer, pressed_run_opened, 180)
+            assert pressed_run_opened(), _viewer_failure("the pressed run's recording never opened", page,
+                                                         tmp_path, events, received, errors)
             t_press = time.perf_counter() - t0
             page.wait_for_timeout(2000)
 

@@ -10,28 +10,29 @@ pixel box (all the detector needs from the cloud); the child sends back the
 :class:`~gflab.grasp.predictor.PredictionResult`.
 
 The child runs the very predictor :func:`gflab.pipeline.load_predictor` builds, so the result is the one the
-in-process predictor gives (the same network, the same decoding). It answers any number of captures and ends with
-:meth:`DetectorProcess.close` (or with the parent: it is a daemon process).
+in-process predictor gives (the same network, the same decoding). It answers any number of captures and ends after
+:meth:`DetectorProcess.close`, or when the parent goes away (its pipe closes).
 """
 
 from __future__ import annotations
 
-import multiprocessing
+import os
 import pickle
+import subprocess
+import sys
+from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from gflab.errors import GflabError
 
 if TYPE_CHECKING:
-    from multiprocessing.connection import Connection
-
     from gflab.capture import Capture
     from gflab.grasp.predictor import PredictionResult
     from gflab.pointcloud.scene import SceneCloud
 
-#: seconds :meth:`DetectorProcess.close` waits for the child to end before it is terminated
-CLOSE_TIMEOUT_S = 5.0
+#: seconds a dead child is waited for, to report its exit code
+EXIT_WAIT_S = 5.0
 
 
 class DetectorProcess:
@@ -47,12 +48,28 @@ class DetectorProcess:
     policy = "tiles"
 
     def __init__(self, weights: str | Path) -> None:
-        ctx = multiprocessing.get_context("spawn")  # never fork: the parent may hold threads (rich, OpenMP)
-        self._conn, child_conn = ctx.Pipe()
+        # A fresh interpreter running this module (not multiprocessing's spawn, which re-imports the caller's main
+        # script: a script without a __main__ guard would run again), talking over two pipes of its own.
+        import gflab
+
         self.weights = str(weights)
-        self._proc = ctx.Process(target=_serve, args=(child_conn, self.weights), name="gflab-detector", daemon=True)
-        self._proc.start()
-        child_conn.close()
+        to_child_r, to_child_w = os.pipe()
+        from_child_r, from_child_w = os.pipe()
+        env = dict(os.environ)
+        root = str(Path(gflab.__file__).resolve().parents[1])  # the child imports this very gflab
+        env["PYTHONPATH"] = os.pathsep.join([root] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+        try:
+            self._proc = subprocess.Popen(
+                [sys.executable, "-m", "gflab.grasp.detector_process", str(to_child_r), str(from_child_w),
+                 self.weights], pass_fds=(to_child_r, from_child_w), stdin=subprocess.DEVNULL, env=env)
+        except OSError as e:
+            for fd in (to_child_r, to_child_w, from_child_r, from_child_w):
+                os.close(fd)
+            raise GflabError(f"{self.weights}: could not start the detector process ({e})") from None
+        os.close(to_child_r)
+        os.close(from_child_w)
+        self._to_child = Connection(to_child_w, readable=False)
+        self._from_child = Connection(from_child_r, writable=False)
         self._pending: tuple[Any, ...] | None = None
         self._loaded = False
 
@@ -87,8 +104,8 @@ class DetectorProcess:
         kwargs = {"top_k": int(top_k), "threshold": float(threshold), "min_distance": int(min_distance),
                   "sigma": float(sigma)}
         try:
-            self._conn.send(("predict", self._pending, kwargs))
-        except (BrokenPipeError, ConnectionResetError, OSError):
+            self._to_child.send(("predict", self._pending, kwargs))
+        except OSError:
             self._ended()
         status, value = self._receive()
         if status == "error":
@@ -97,27 +114,27 @@ class DetectorProcess:
 
     def _receive(self) -> tuple[str, Any]:
         try:
-            return self._conn.recv()
-        except (EOFError, ConnectionResetError, OSError):
+            return self._from_child.recv()
+        except (EOFError, OSError):
             self._ended()
 
     def _ended(self) -> None:
-        self._proc.join(CLOSE_TIMEOUT_S)
-        raise GflabError(f"{self.weights}: the detector process ended without an answer "
-                         f"(exit code {self._proc.exitcode})") from None
+        try:
+            code = self._proc.wait(EXIT_WAIT_S)
+        except subprocess.TimeoutExpired:
+            code = None
+        raise GflabError(f"{self.weights}: the detector process ended without an answer (exit code {code})") from None
 
     def close(self) -> None:
-        """End the child (it frees the network's memory); safe to call twice."""
-        if self._proc.is_alive():
+        """Tell the child to end (it frees the network's memory) without waiting for it: PyTorch takes a while to
+        exit and the caller has better things to do. Safe to call twice."""
+        if not self._to_child.closed:
             try:
-                self._conn.send(("stop", None, None))
-            except (BrokenPipeError, OSError):
+                self._to_child.send(("stop", None, None))
+            except OSError:
                 pass
-            self._proc.join(CLOSE_TIMEOUT_S)
-            if self._proc.is_alive():
-                self._proc.terminate()
-                self._proc.join(CLOSE_TIMEOUT_S)
-        self._conn.close()
+            self._to_child.close()
+            self._from_child.close()
 
     def __enter__(self) -> "DetectorProcess":
         return self
@@ -135,23 +152,20 @@ def _picklable(e: BaseException) -> BaseException:
         return GflabError(f"{type(e).__name__}: {e}")
 
 
-def _serve(conn: "Connection", weights: str) -> None:
+def _serve(conn_in: Connection, conn_out: Connection, weights: str) -> None:
     """The child: load the predictor and say so (or send the error and end), then answer ``predict`` requests until
     ``stop`` or the parent goes away."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it ends this process
     try:
         from gflab.pipeline import load_predictor
 
         predictor = load_predictor(weights)
     except Exception as e:
-        conn.send(("error", _picklable(e)))
+        conn_out.send(("error", _picklable(e)))
         return
-    conn.send(("loaded", None))
+    conn_out.send(("loaded", None))
     while True:
         try:
-            what, capture_roi, kwargs = conn.recv()
+            what, capture_roi, kwargs = conn_in.recv()
         except (EOFError, OSError):
             return
         if what != "predict":
@@ -159,6 +173,17 @@ def _serve(conn: "Connection", weights: str) -> None:
         try:
             capture, roi, policy = capture_roi
             predictor.set_capture_roi(capture, roi, policy=policy)
-            conn.send(("ok", predictor.predict(**kwargs)))
+            conn_out.send(("ok", predictor.predict(**kwargs)))
         except Exception as e:
-            conn.send(("error", _picklable(e)))
+            conn_out.send(("error", _picklable(e)))
+
+
+if __name__ == "__main__":  # the child: python -m gflab.grasp.detector_process FD_IN FD_OUT WEIGHTS
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; its exit ends this process
+    try:
+        _serve(Connection(int(sys.argv[1]), writable=False), Connection(int(sys.argv[2]), readable=False),
+               sys.argv[3])
+    except (BrokenPipeError, EOFError):  # the parent went away
+        pass

@@ -58,14 +58,14 @@ def test_a_bad_checkpoint_is_the_loaders_error(tmp_path):
     with pytest.raises(CheckpointError, match="garbage.pt"):
         worker.wait_loaded()
     worker.close()
-    assert not worker._proc.is_alive()
+    assert worker._proc.wait(10) == 0  # the child ended by itself after sending the error
 
 
 def test_a_child_that_dies_is_a_clean_error():
     worker = DetectorProcess("geometric")  # the parameter-free baseline: quick to load
     worker.wait_loaded()
     os.kill(worker._proc.pid, signal.SIGKILL)
-    worker._proc.join(10)
+    worker._proc.wait(10)
     from gflab.capture import load_capture
 
     worker.set_capture(load_capture(SCENE), None, policy="center")
@@ -74,8 +74,18 @@ def test_a_child_that_dies_is_a_clean_error():
     worker.close()
 
 
+def test_a_script_without_a_main_guard_can_run_the_chain(tmp_path):
+    # the worker is a fresh interpreter on its own module: the caller's script is never imported again
+    script = tmp_path / "plain.py"
+    script.write_text("from gflab.pipeline import run_grasp\n"
+                      f"run = run_grasp({str(SCENE)!r}, out={str(tmp_path / 'run')!r}, sim=False, verbose=False)\n"
+                      "print('chosen rank', run.chosen_rank)\n")
+    r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.count("chosen rank") == 1 and (tmp_path / "run" / "grasp.json").is_file()
+
+
 def test_python_dash_m_gflab_runs_the_command_once():
-    # the worker is spawned: it imports the parent's main module, which must not run the command line again
     r = subprocess.run([sys.executable, "-m", "gflab", "detect", str(SCENE), "--weights", "geometric"],
                        capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert r.returncode == 0, r.stderr[-2000:]
