@@ -18,6 +18,7 @@ other free sides and distances in the reach band are tried before the candidate 
 
 from __future__ import annotations
 
+import math
 import time
 from contextlib import contextmanager
 from dataclasses import replace
@@ -31,7 +32,10 @@ from gflab.results import DetectResult, GraspRun, PlanOutcome
 from gflab.types import GraspPlan, PlanAttempt, ReplayResult
 
 if TYPE_CHECKING:  # pragma: no cover
+    import numpy as np
+
     from gflab.grasp.protocol import Predictor
+    from gflab.types import Grasp2D
     from gflab.sim.objects import ReplayScene
 
 #: Candidates kept and planned by default.
@@ -40,6 +44,11 @@ DEFAULT_TOP_K = 8
 DECODE_FACTOR = 4
 #: Lowest quality of a decoded image grasp.
 QUALITY_THRESHOLD = 0.05
+#: Detector grasps each object gets from its own pixels when the global list gives it fewer
+#: (:meth:`~gflab.grasp.predictor.GraspPredictor.predict_objects`): in clutter the largest objects take the global peaks.
+OBJECT_GRASPS = 2
+#: An object's own grasp within this many pixels of one already listed is the same grasp.
+SAME_GRASP_PX = 5.0
 
 
 class Stages:
@@ -150,11 +159,15 @@ def run_detect(scene_dir: str | Path, *, weights: str | Path | None = None, top_
             predictor = load_predictor(weights_used)
         predictor.set_capture(cap, cloud, policy=policy)
         pred = predictor.predict(top_k=DECODE_FACTOR * top_k, threshold=QUALITY_THRESHOLD)
+        grasps = list(pred.grasps)
+        if OBJECT_GRASPS > 0 and hasattr(predictor, "predict_objects") and cloud.clusters:
+            grasps = with_object_grasps(grasps, predictor.predict_objects(cloud.labels, OBJECT_GRASPS,
+                                                                          QUALITY_THRESHOLD), cloud.labels)
     with st.stage("lift", "image grasps → refined 6-DoF candidates, gripper collision check"):
         quality = pred.maps_original(("quality",))["quality"] if "quality" in (pred.maps or {}) else None
         coms = cluster_com_feet(cloud)  # once per capture: the analytic candidates and the refinement share them
         extra = axis_grasps(cap, cloud, quality, coms=coms) if analytic else []
-        ranked, rejected = refine_candidates(pred.grasps, cap, cloud, analytic=extra, coms=coms)
+        ranked, rejected = refine_candidates(grasps, cap, cloud, analytic=extra, coms=coms)
         ranked = ranked[:top_k]
         det = DetectResult(cap, cloud, pred, tuple(p for p, _ in ranked), tuple(f for _, f in ranked),
                            cap.T_base_camera, "capture" if cap.T_base_camera is not None else "none", weights_used,
@@ -164,6 +177,33 @@ def run_detect(scene_dir: str | Path, *, weights: str | Path | None = None, top_
         elif det.poses:
             det = replace(det.rebased(place_virtual_robot(cloud, det.poses[0].T_camera_tcp[:3, 3])), mounting="virtual")
     return replace(det, timings=dict(st.timings))
+
+
+def with_object_grasps(grasps: Sequence["Grasp2D"], object_grasps: Sequence["Grasp2D"], labels: np.ndarray,
+                       per_object: int = OBJECT_GRASPS, same_px: float = SAME_GRASP_PX) -> list["Grasp2D"]:
+    """The detector's global list ``grasps`` (kept first, in order), then from ``object_grasps`` (each object's own,
+    :meth:`~gflab.grasp.predictor.GraspPredictor.predict_objects`) those that bring an object up to ``per_object``
+    grasps and are not within ``same_px`` pixels of one already listed. ``labels``: H×W object id per pixel (-1
+    none); a grasp belongs to the object under its centre."""
+    H, W = labels.shape
+
+    def object_of(g: "Grasp2D") -> int:
+        u, v = int(round(g.center[0])), int(round(g.center[1]))
+        return int(labels[v, u]) if 0 <= u < W and 0 <= v < H else -1
+
+    out = list(grasps)
+    count: dict[int, int] = {}
+    for g in out:
+        count[object_of(g)] = count.get(object_of(g), 0) + 1
+    for g in object_grasps:
+        i = object_of(g)
+        if i < 0 or count.get(i, 0) >= per_object:
+            continue
+        if any(math.hypot(g.center[0] - k.center[0], g.center[1] - k.center[1]) <= same_px for k in out):
+            continue
+        out.append(g)
+        count[i] = count.get(i, 0) + 1
+    return out
 
 
 def mountings_for(det: DetectResult, index: int) -> list[DetectResult]:

@@ -27,7 +27,10 @@ from typing import TYPE_CHECKING, Any
 from gflab.errors import GflabError
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from gflab.capture import Capture
+    from gflab.types import Grasp2D
     from gflab.grasp.predictor import PredictionResult
     from gflab.pointcloud.scene import SceneCloud
 
@@ -39,7 +42,7 @@ class DetectorProcess:
     """A grasp predictor (``"tiles"`` policy, as :func:`gflab.pipeline.load_predictor`) served by a child process.
 
     It stands in for :class:`~gflab.grasp.predictor.GraspPredictor` in :func:`gflab.pipeline.run_detect`: only
-    :meth:`set_capture` and :meth:`predict`. The child starts loading ``weights`` (a checkpoint path or a baseline's
+    :meth:`set_capture`, :meth:`predict` and :meth:`predict_objects`. The child starts loading ``weights`` (a checkpoint path or a baseline's
     name) when this object is made; :meth:`wait_loaded` (called by the first :meth:`predict` at the latest) raises
     the loader's own error for a checkpoint it cannot load (a :class:`~gflab.errors.CheckpointError` naming the
     file), so a caller can check the weights before any compute and do something else while they load.
@@ -100,11 +103,21 @@ class DetectorProcess:
         """The child's :meth:`GraspPredictor.predict` on the capture last set (same arguments, same result)."""
         if self._pending is None:
             raise RuntimeError("call set_capture before predict")
-        self.wait_loaded()
         kwargs = {"top_k": int(top_k), "threshold": float(threshold), "min_distance": int(min_distance),
                   "sigma": float(sigma)}
+        return self._ask("predict", self._pending, kwargs)
+
+    def predict_objects(self, labels: "np.ndarray", per_object: int = 2, threshold: float = 0.1,
+                        min_distance: int = 5, sigma: float = 2.0) -> list["Grasp2D"]:
+        """The child's :meth:`GraspPredictor.predict_objects` on the maps of the last :meth:`predict`."""
+        kwargs = {"per_object": int(per_object), "threshold": float(threshold), "min_distance": int(min_distance),
+                  "sigma": float(sigma)}
+        return self._ask("predict_objects", labels, kwargs)
+
+    def _ask(self, what: str, payload: Any, kwargs: dict[str, Any]) -> Any:
+        self.wait_loaded()
         try:
-            self._to_child.send(("predict", self._pending, kwargs))
+            self._to_child.send((what, payload, kwargs))
         except OSError:
             self._ended()
         status, value = self._receive()
@@ -165,17 +178,22 @@ def _serve(conn_in: Connection, conn_out: Connection, weights: str) -> None:
     conn_out.send(("loaded", None))
     while True:
         try:
-            what, capture_roi, kwargs = conn_in.recv()
+            what, payload, kwargs = conn_in.recv()
         except (EOFError, OSError):
             return
-        if what != "predict":
-            return
         try:
-            capture, roi, policy = capture_roi
-            predictor.set_capture_roi(capture, roi, policy=policy)
-            conn_out.send(("ok", predictor.predict(**kwargs)))
+            if what == "predict":
+                capture, roi, policy = payload
+                predictor.set_capture_roi(capture, roi, policy=policy)
+                answer = predictor.predict(**kwargs)
+            elif what == "predict_objects":
+                answer = predictor.predict_objects(payload, **kwargs)
+            else:  # "stop"
+                return
         except Exception as e:
             conn_out.send(("error", _picklable(e)))
+            continue
+        conn_out.send(("ok", answer))
 
 
 if __name__ == "__main__":  # the child: python -m gflab.grasp.detector_process FD_IN FD_OUT WEIGHTS

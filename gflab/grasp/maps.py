@@ -24,6 +24,7 @@ Pure numpy/scipy/OpenCV; no torch.
 from __future__ import annotations
 
 import math
+from typing import Sequence
 
 import numpy as np
 
@@ -145,6 +146,23 @@ def decode_maps(quality: np.ndarray, cos2: np.ndarray, sin2: np.ndarray, width: 
     if not peaks and threshold <= 0:
         r, col = np.unravel_index(int(np.argmax(q)), q.shape)
         peaks = [(int(r), int(col))]
+    return _grasps_at(q, ang, w, peaks, width_norm, min_distance)
+
+
+def decode_objects(quality: np.ndarray, cos2: np.ndarray, sin2: np.ndarray, width: np.ndarray,
+                   masks: Sequence[np.ndarray], width_norm: float = DEFAULT_WIDTH_NORM, top_k: int = 2,
+                   threshold: float = 0.1, min_distance: int = 5, sigma: float = 2.0) -> list[list[Grasp2D]]:
+    """:func:`decode_maps` inside each of ``masks`` (H×W bool each, model-input pixels; e.g. one object's pixels):
+    per mask, the best ``top_k`` peaks of the smoothed quality within it (a peak may sit on the mask's edge when the
+    quality rises beyond it). The maps are smoothed once for all masks."""
+    q, ang, w = smooth_maps(quality, cos2, sin2, width, sigma)
+    return [_grasps_at(q, ang, w, find_peaks(np.where(m, q, 0.0), min_distance=min_distance, threshold=threshold,
+                                             top_k=top_k), width_norm, min_distance) for m in masks]
+
+
+def _grasps_at(q: np.ndarray, ang: np.ndarray, w: np.ndarray, peaks: Sequence[tuple[int, int]], width_norm: float,
+               min_distance: int) -> list[Grasp2D]:
+    """The grasps at ``peaks`` (row, col) of the smoothed maps, each centre refined to sub-pixel."""
     out = []
     for r, col in peaks:
         y, x = refine_peak(q, (r, col), radius=max(int(min_distance), 2))

@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 
 from gflab.errors import CheckpointError
-from gflab.grasp.maps import DEFAULT_WIDTH_NORM, MAP_KEYS, decode_maps, maps_to_angle
+from gflab.grasp.maps import DEFAULT_WIDTH_NORM, MAP_KEYS, decode_maps, decode_objects, maps_to_angle
 from gflab.grasp.preprocess import check_input_norm, prepare_input
 from gflab.types import Capture, Grasp2D
 
@@ -440,6 +440,50 @@ class GraspPredictor:
         if getattr(self, "_tiles", None):
             return self._predict_tiles(int(top_k), float(threshold), int(min_distance), float(sigma))
         return self._predict_single(top_k, threshold, min_distance, sigma)
+
+    def predict_objects(self, labels: np.ndarray, per_object: int = 2, threshold: float = 0.1, min_distance: int = 5,
+                        sigma: float = 2.0) -> list[Grasp2D]:
+        """The best grasps of each object's own pixels, so that every object has some whatever the others score.
+
+        Args:
+            labels: H×W int object id per ORIGINAL pixel, -1 for none (:attr:`SceneCloud.labels`).
+            per_object: grasps kept per object.
+            threshold, min_distance, sigma: as :meth:`predict` (``min_distance`` in model pixels).
+
+        Returns:
+            grasps in original pixels: for each object id in increasing order, its best ``per_object`` peaks over the
+            current maps (every tile of the ``"tiles"`` policy), best first, none within ``min_distance`` (at its
+            tile's scale) of a better one of the same object. Objects whose quality stays below ``threshold`` have
+            none.
+        """
+        import cv2
+
+        tiles = self._tiles or ([(self._transform, self._maps)] if self._maps is not None else [])
+        if not tiles:
+            raise RuntimeError("call set_image or set_capture before predict_objects")
+        labels = np.asarray(labels)
+        found: dict[int, list[tuple[Grasp2D, float]]] = {}
+        for tf, m in tiles:
+            h, w = m["quality"].shape
+            lab = cv2.warpAffine(labels.astype(np.float32), tf.matrix, (w, h),
+                                 flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                                 borderValue=-1.0).astype(np.int64)
+            ids = [int(i) for i in np.unique(lab) if i >= 0]
+            per_mask = decode_objects(m["quality"], m["cos"], m["sin"], m["width"], [lab == i for i in ids],
+                                      width_norm=self.width_norm, top_k=int(per_object), threshold=float(threshold),
+                                      min_distance=int(min_distance), sigma=float(sigma))
+            for i, grasps in zip(ids, per_mask):
+                found.setdefault(i, []).extend((tf.to_original(g), min_distance / tf.scale) for g in grasps)
+        out: list[Grasp2D] = []
+        for i in sorted(found):
+            keep: list[Grasp2D] = []
+            for g, r in sorted(found[i], key=lambda c: -c[0].quality):
+                if all(np.hypot(g.center[0] - k.center[0], g.center[1] - k.center[1]) > r for k in keep):
+                    keep.append(g)
+                if len(keep) >= per_object:
+                    break
+            out.extend(keep)
+        return out
 
     def _predict_single(self, top_k: int = 5, threshold: float = 0.1, min_distance: int = 5, sigma: float = 2.0
                         ) -> PredictionResult:

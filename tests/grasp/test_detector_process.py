@@ -35,6 +35,8 @@ def test_the_worker_answers_as_the_in_process_predictor():
         got = worker.predict(**kwargs)
         worker.set_capture(cap, cloud)  # a second capture on the same child
         again = worker.predict(**kwargs)
+        own = worker.predict_objects(cloud.labels, 2, QUALITY_THRESHOLD)
+    assert own == local.predict_objects(cloud.labels, 2, QUALITY_THRESHOLD) and len(own) >= 2
     assert len(expected.grasps) > 0
     for res in (got, again):
         assert [(g.center, g.angle, g.width, g.quality) for g in res.grasps] == \

@@ -266,3 +266,59 @@ def test_tiles_input_equals_dataset_input() -> None:
         x0, y0, x1, y1 = tf.crop_box
         view, _ = crop_resize_sample(sample, (x0, y0, x1 - x0, y1 - y0), tf.model_size)
         np.testing.assert_array_equal(batch[b], normalize_rgbd(view.rgb, view.depth))
+
+
+class TwoPeakModel(nn.Module):
+    """A strong quality peak (1.0) at one model pixel and a weak one (0.3) at another."""
+
+    def __init__(self, strong: tuple[float, float], weak: tuple[float, float]) -> None:
+        super().__init__()
+        self.strong, self.weak = strong, weak
+
+    def forward(self, inp: torch.Tensor) -> dict[str, torch.Tensor]:
+        _, _, h, w = inp.shape
+        q = (gaussian(h, w, *self.strong, 6.0) + 0.3 * gaussian(h, w, *self.weak, 6.0))[None, None]
+        z = torch.zeros_like(q)
+        return {"quality": q, "cos": z + 1.0, "sin": z, "width": z + 0.3}
+
+
+def test_each_object_gets_its_own_grasps_whatever_the_others_score() -> None:
+    """The global list's single peak is the strong object's; each object's own pixels give the weak one its peak
+    too, and an object where the quality stays below the threshold gets none."""
+    H, W = 480, 640
+    strong, weak = (200.0, 150.0), (420.0, 330.0)
+    pred = GraspPredictor(TwoPeakModel(strong, weak), CONFIG)
+    rgb, depth = marker_image(H, W, 320.0, 240.0)
+    pred.set_image(rgb, depth, policy="full")  # model pixels are original pixels
+    (top,) = pred.predict(top_k=1, threshold=0.1).grasps
+    assert top.center == pytest.approx(strong, abs=0.5)
+    yy, xx = np.mgrid[0:H, 0:W]
+    labels = np.full((H, W), -1, np.int32)
+    labels[(xx - strong[0]) ** 2 + (yy - strong[1]) ** 2 < 40 ** 2] = 0
+    labels[(xx - weak[0]) ** 2 + (yy - weak[1]) ** 2 < 30 ** 2] = 1
+    labels[(xx - 600) ** 2 + (yy - 60) ** 2 < 20 ** 2] = 2  # no quality there
+    got = pred.predict_objects(labels, per_object=1, threshold=0.1)
+    assert [g.center for g in got] == [pytest.approx(strong, abs=0.5), pytest.approx(weak, abs=0.5)]
+    # the same smoothing as the global list (sigma 2 px on peaks of sigma 6 px: 1 / (1 + 4/36) of the height)
+    assert got[0] == top and got[1].quality == pytest.approx(0.3 * 0.9, abs=0.01)
+    assert pred.predict_objects(labels, per_object=1, threshold=0.5) == [got[0]]  # the weak one is below 0.5
+
+
+def test_object_grasps_fill_up_objects_without_repeating_a_grasp() -> None:
+    from gflab.pipeline import with_object_grasps
+
+    labels = np.full((100, 100), -1, np.int32)
+    labels[:, :50] = 0
+    labels[:, 50:90] = 1
+
+    def g(x: float, y: float) -> Grasp2D:
+        return Grasp2D((x, y), 0.0, 20.0, 10.0, 0.5)
+
+    listed = [g(10, 10), g(20, 20), g(60, 10)]  # object 0 twice, object 1 once
+    own = [g(30, 30),  # object 0: already has two
+           g(62, 12),  # object 1, 2.8 px from a listed grasp: the same grasp
+           g(70, 40),  # object 1: its second
+           g(80, 80),  # object 1: a third, over the cap
+           g(95, 50)]  # on no object
+    out = with_object_grasps(listed, own, labels, per_object=2, same_px=5.0)
+    assert out[:3] == listed and [k.center for k in out[3:]] == [(70, 40)]
