@@ -45,7 +45,8 @@ DECODE_FACTOR = 4
 #: Lowest quality of a decoded image grasp.
 QUALITY_THRESHOLD = 0.05
 #: Detector grasps each object gets from its own pixels when the global list gives it fewer
-#: (:meth:`~gflab.grasp.predictor.GraspPredictor.predict_objects`): in clutter the largest objects take the global peaks.
+#: (:meth:`~gflab.grasp.predictor.GraspPredictor.predict_objects`): in clutter the largest objects take the global
+#: peaks.
 OBJECT_GRASPS = 2
 #: An object's own grasp within this many pixels of one already listed is the same grasp.
 SAME_GRASP_PX = 5.0

@@ -42,10 +42,11 @@ class DetectorProcess:
     """A grasp predictor (``"tiles"`` policy, as :func:`gflab.pipeline.load_predictor`) served by a child process.
 
     It stands in for :class:`~gflab.grasp.predictor.GraspPredictor` in :func:`gflab.pipeline.run_detect`: only
-    :meth:`set_capture`, :meth:`predict` and :meth:`predict_objects`. The child starts loading ``weights`` (a checkpoint path or a baseline's
-    name) when this object is made; :meth:`wait_loaded` (called by the first :meth:`predict` at the latest) raises
-    the loader's own error for a checkpoint it cannot load (a :class:`~gflab.errors.CheckpointError` naming the
-    file), so a caller can check the weights before any compute and do something else while they load.
+    :meth:`set_capture`, :meth:`predict` and :meth:`predict_objects`. The child starts loading ``weights`` (a
+    checkpoint path or a baseline's name) when this object is made; :meth:`wait_loaded` (called by the first
+    :meth:`predict` at the latest) raises the loader's own error for a checkpoint it cannot load (a
+    :class:`~gflab.errors.CheckpointError` naming the file), so a caller can check the weights before any compute
+    and do something else while they load.
     """
 
     policy = "tiles"

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from gflab.errors import CheckpointError, GflabError
 from gflab.grasp.detector_process import DetectorProcess
@@ -27,8 +28,18 @@ def test_the_worker_answers_as_the_in_process_predictor():
     cloud = build_scene_cloud(cap)
     kwargs = {"top_k": DECODE_FACTOR * DEFAULT_TOP_K, "threshold": QUALITY_THRESHOLD}
     local = load_predictor(None)  # the shipped weights
-    local.set_capture(cap, cloud)
-    expected = local.predict(**kwargs)
+    # the child runs with a fresh interpreter's thread count; other tests may have changed this process's, and the
+    # order of PyTorch's sums (so the last bits) follows the thread count
+    fresh = int(subprocess.run([sys.executable, "-c", "import torch; print(torch.get_num_threads())"],
+                               capture_output=True, text=True, check=True).stdout)
+    before = torch.get_num_threads()
+    torch.set_num_threads(fresh)
+    try:
+        local.set_capture(cap, cloud)
+        expected = local.predict(**kwargs)
+        expected_own = local.predict_objects(cloud.labels, 2, QUALITY_THRESHOLD)
+    finally:
+        torch.set_num_threads(before)
     with DetectorProcess(local_weights()) as worker:
         worker.wait_loaded()
         worker.set_capture(cap, cloud)
@@ -36,7 +47,7 @@ def test_the_worker_answers_as_the_in_process_predictor():
         worker.set_capture(cap, cloud)  # a second capture on the same child
         again = worker.predict(**kwargs)
         own = worker.predict_objects(cloud.labels, 2, QUALITY_THRESHOLD)
-    assert own == local.predict_objects(cloud.labels, 2, QUALITY_THRESHOLD) and len(own) >= 2
+    assert own == expected_own and len(own) >= 2
     assert len(expected.grasps) > 0
     for res in (got, again):
         assert [(g.center, g.angle, g.width, g.quality) for g in res.grasps] == \
