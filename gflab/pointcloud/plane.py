@@ -200,6 +200,16 @@ PARALLEL_DEG = 10.0
 shelf, a tote's floor); a plane at another angle only when the largest supports no object (a wall behind a table)."""
 
 
+SLAB_M = 0.05
+"""A plane parallel to an earlier one (within :data:`PARALLEL_DEG`) and within this distance of it is a slab of the
+same surface, not another one: stereo depth noise grows with distance, so a floor 1.2-1.5 m away is several
+centimetres thick and RANSAC's 1 cm band takes it in two or three slabs. A slab still competes as a support, but it
+does not use up one of the distinct surfaces searched for (a table over such a floor is otherwise never found)."""
+
+MAX_SLABS = 3
+"""Slabs searched beyond the distinct surfaces (each search is one RANSAC)."""
+
+
 def supported_objects(points: np.ndarray, plane: TablePlane, min_height: float = 0.01, max_height: float = 0.40,
                       cell: float = 0.01, min_points: int = 30, margin: float = 0.02,
                       working_range_m: float = WORKING_RANGE_M) -> int:
@@ -239,13 +249,21 @@ def supported_objects(points: np.ndarray, plane: TablePlane, min_height: float =
     return int(near.sum())
 
 
+def _surface_thickness(planes: list[TablePlane], i: int, cos_par: float) -> float:
+    """How thick plane ``i``'s surface is (m): the spread of the offsets of its slabs (the planes parallel to it
+    within :data:`SLAB_M`, itself included), 0 for a surface of one slab."""
+    offsets = [q.offset for q in planes
+               if float(q.normal @ planes[i].normal) >= cos_par and abs(q.offset - planes[i].offset) <= SLAB_M]
+    return float(max(offsets) - min(offsets))
+
+
 def segment_support_plane(points: np.ndarray, distance_threshold: float = 0.01, num_iterations: int = 1000,
                           seed: int | None = 0, max_planes: int = 3, min_fraction: float = 0.05,
                           min_height: float = 0.01, max_height: float = 0.40, min_points: int = 30
                           ) -> tuple[TablePlane | None, list[tuple[TablePlane, int]]]:
-    """The support plane: among the dominant planes of the cloud (up to ``max_planes``, found one after another by
-    :func:`segment_table_plane` on the points no earlier plane explains, each holding at least ``min_fraction`` of
-    the cloud), the one that the most objects stand on (:func:`supported_objects`); ties go to the larger plane.
+    """The support plane: among the dominant planes of the cloud (up to ``max_planes`` distinct surfaces, found one
+    after another by :func:`segment_table_plane` on the points no earlier plane explains, each holding at least
+    ``min_fraction`` of the cloud; slabs of one noisy surface, :data:`SLAB_M`, count once), the one that the most objects stand on (:func:`supported_objects`); ties go to the larger plane.
     Only planes parallel to the largest (within :data:`PARALLEL_DEG`) and nearer the camera compete with it, unless
     it supports no object: then any plane does. A small table in a room, where the floor around it is the larger
     plane, is chosen for the objects on it; a wall behind a table, larger in view, supports nothing; a floor with only
@@ -261,15 +279,24 @@ def segment_support_plane(points: np.ndarray, distance_threshold: float = 0.01, 
     planes = [first]
     free = np.ones(len(P), bool)
     free[first.inliers] = False
-    while len(planes) < max_planes and free.sum() >= max(min_fraction * len(P), 3):
+    cos_par = np.cos(np.radians(PARALLEL_DEG))
+    surfaces, slabs = 1, 0
+    while surfaces < max_planes and slabs <= MAX_SLABS and free.sum() >= max(min_fraction * len(P), 3):
         idx = np.nonzero(free)[0]
         pl = segment_table_plane(P[idx], distance_threshold, 3, num_iterations, seed=seed)
         if pl is None or len(pl.inliers) < min_fraction * len(P):
             break
         free[idx[pl.inliers]] = False
-        planes.append(plane_of(P, pl.normal, pl.offset, distance_threshold))
-    scored = [(pl, supported_objects(P, pl, min_height, max_height, min_points=min_points)) for pl in planes]
-    cos_par = np.cos(np.radians(PARALLEL_DEG))
+        pl = plane_of(P, pl.normal, pl.offset, distance_threshold)
+        if any(float(pl.normal @ q.normal) >= cos_par and abs(pl.offset - q.offset) <= SLAB_M for q in planes):
+            slabs += 1  # a slab of a surface already found (see SLAB_M)
+        else:
+            surfaces += 1
+        planes.append(pl)
+    # on a thick surface objects rise above its whole thickness and one more band: its noise is not an object
+    scored = [(pl, supported_objects(P, pl, min_height + (t + distance_threshold if t > 0 else 0.0), max_height,
+                                     min_points=min_points))
+              for pl, t in ((pl, _surface_thickness(planes, i, cos_par)) for i, pl in enumerate(planes))]
 
     def competes(i: int) -> bool:
         pl = scored[i][0]

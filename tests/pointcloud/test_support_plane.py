@@ -44,6 +44,30 @@ def test_small_table_on_a_larger_floor() -> None:
     assert max(c for _, c in planes) == 3
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [994986821, 658339327])
+def test_small_table_over_a_thick_far_floor(tmp_path, seed: int) -> None:
+    """Dense scenes of the project's generator (development objects): a small table with 8-14 objects, the floor
+    1.2-1.5 m from the stereo camera and so centimetres thick. RANSAC takes the floor in several slabs; they count as
+    one surface and their own noise is no object, so the table is found and chosen. Before, three floor slabs used
+    up the planes searched for, or a slab "supported" the noise of the others: "no object stands on the table"."""
+    from gflab.bench.sim import _object_pool
+    from gflab.capture import load_capture
+    from gflab.data.synth.captures import make_capture_scene
+
+    pool, split = _object_pool("test-dev")
+    cap = load_capture(make_capture_scene(tmp_path / "scene", seed, split=split, pool=pool, kind="dense"))
+    assert cap.scene["support"]["kind"] == "small table" and cap.scene["support"]["ground_z"] == pytest.approx(-0.7)
+    cloud = build_scene_cloud(cap)
+    assert _plane_height_in_base(cloud) == pytest.approx(0.0, abs=0.01)
+    assert len(cloud.clusters) >= 5
+    _, planes = segment_support_plane(cloud.points)
+    T = np.asarray(cap.T_base_camera, float)
+    heights = [float(-p.offset / p.normal[2]) for p in (pl.transformed(T) for pl, _ in planes)]
+    floor = [(h, c) for (_, c), h in zip(planes, heights) if abs(h + 0.7) < 0.05]
+    assert len(floor) >= 2 and all(c == 0 for _, c in floor), heights  # in slabs, with nothing on them
+
+
 def test_floor_with_nothing_on_it_has_no_object() -> None:
     """Only a floor in view (a 5 cm slab under the camera at 1 m): one plane, no object on it."""
     cap = box_table_capture([], camera_pose((0.0, -0.6, 0.9), (0.0, 0.0, 0.0)), K, table_size=(4.0, 4.0), seed=2)
