@@ -97,9 +97,10 @@ def resolve_weights(weights: str | Path | None) -> Path:
 #: libraries): the point cloud, the refinement, the virtual mounting
 DETECT_MODULES = ("cv2", "open3d", "scipy.spatial", "gflab.capture", "gflab.pointcloud", "gflab.lift.refine",
                   "gflab.lift.analytic", "gflab.robot.mounting")
-#: what planning and writing the run import
-PLAN_MODULES = ("pinocchio", "coal", "toppra", "toppra.algorithm", "gflab.robot.planning", "gflab.runs",
-                "gflab.record")
+#: what planning and writing the run import. Not Rerun (``gflab.record``): imported this early, it leaves a later
+#: Ctrl-C unanswered (the process ran to its end with exit 0 in the safe-outputs test), so it is imported when the
+#: recording is written, as before.
+PLAN_MODULES = ("pinocchio", "coal", "toppra", "toppra.algorithm", "gflab.robot.planning", "gflab.runs")
 #: the replay's modules (SAPIEN)
 REPLAY_MODULES = ("sapien", "gflab.sim.trials", "gflab.sim.replay", "gflab.sim.objects")
 
