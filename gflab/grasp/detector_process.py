@@ -34,6 +34,10 @@ if TYPE_CHECKING:
     from gflab.grasp.predictor import PredictionResult
     from gflab.pointcloud.scene import SceneCloud
 
+#: what the predictor imports on its first image (the crops' resizing, the peak search): the child imports them
+#: right after the weights load
+PREDICT_MODULES = ("cv2", "scipy.ndimage")
+
 #: seconds a dead child is waited for, to report its exit code
 EXIT_WAIT_S = 5.0
 
@@ -177,6 +181,10 @@ def _serve(conn_in: Connection, conn_out: Connection, weights: str) -> None:
         conn_out.send(("error", _picklable(e)))
         return
     conn_out.send(("loaded", None))
+    import importlib
+
+    for name in PREDICT_MODULES:  # while the parent builds the point cloud, not in the first request's time
+        importlib.import_module(name)
     while True:
         try:
             what, payload, kwargs = conn_in.recv()
