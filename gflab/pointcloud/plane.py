@@ -249,11 +249,16 @@ def supported_objects(points: np.ndarray, plane: TablePlane, min_height: float =
     return int(near.sum())
 
 
+def _same_surface(a: TablePlane, b: TablePlane, cos_par: float) -> bool:
+    """Whether two planes (normals towards the camera) are slabs of one surface: parallel within ``cos_par`` (the
+    cosine of :data:`PARALLEL_DEG`) and within :data:`SLAB_M` of each other."""
+    return float(a.normal @ b.normal) >= cos_par and abs(a.offset - b.offset) <= SLAB_M
+
+
 def _surface_thickness(planes: list[TablePlane], i: int, cos_par: float) -> float:
     """How thick plane ``i``'s surface is (m): the spread of the offsets of its slabs (the planes parallel to it
     within :data:`SLAB_M`, itself included), 0 for a surface of one slab."""
-    offsets = [q.offset for q in planes
-               if float(q.normal @ planes[i].normal) >= cos_par and abs(q.offset - planes[i].offset) <= SLAB_M]
+    offsets = [q.offset for q in planes if _same_surface(q, planes[i], cos_par)]
     return float(max(offsets) - min(offsets))
 
 
@@ -263,8 +268,8 @@ def segment_support_plane(points: np.ndarray, distance_threshold: float = 0.01, 
                           ) -> tuple[TablePlane | None, list[tuple[TablePlane, int]]]:
     """The support plane: among the dominant planes of the cloud (up to ``max_planes`` distinct surfaces, found one
     after another by :func:`segment_table_plane` on the points no earlier plane explains, each holding at least
-    ``min_fraction`` of the cloud; slabs of one noisy surface, :data:`SLAB_M`, count once), the one that the most objects stand on (:func:`supported_objects`); ties go to the larger plane.
-    Only planes parallel to the largest (within :data:`PARALLEL_DEG`) and nearer the camera compete with it, unless
+    ``min_fraction`` of the cloud; slabs of one noisy surface, :data:`SLAB_M`, count once), the one that the most
+    objects stand on (:func:`supported_objects`); ties go to the larger plane. Only planes parallel to the largest (within :data:`PARALLEL_DEG`) and nearer the camera compete with it, unless
     it supports no object: then any plane does. A small table in a room, where the floor around it is the larger
     plane, is chosen for the objects on it; a wall behind a table, larger in view, supports nothing; a floor with only
     furniture on it supports none (the largest plane is kept).
@@ -288,7 +293,7 @@ def segment_support_plane(points: np.ndarray, distance_threshold: float = 0.01, 
             break
         free[idx[pl.inliers]] = False
         pl = plane_of(P, pl.normal, pl.offset, distance_threshold)
-        if any(float(pl.normal @ q.normal) >= cos_par and abs(pl.offset - q.offset) <= SLAB_M for q in planes):
+        if any(_same_surface(pl, q, cos_par) for q in planes):
             slabs += 1  # a slab of a surface already found (see SLAB_M)
         else:
             surfaces += 1
