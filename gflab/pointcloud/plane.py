@@ -269,8 +269,9 @@ def segment_support_plane(points: np.ndarray, distance_threshold: float = 0.01, 
     """The support plane: among the dominant planes of the cloud (up to ``max_planes`` distinct surfaces, found one
     after another by :func:`segment_table_plane` on the points no earlier plane explains, each holding at least
     ``min_fraction`` of the cloud; slabs of one noisy surface, :data:`SLAB_M`, count once), the one that the most
-    objects stand on (:func:`supported_objects`); ties go to the larger plane. Only planes parallel to the largest (within :data:`PARALLEL_DEG`) and nearer the camera compete with it, unless
-    it supports no object: then any plane does. A small table in a room, where the floor around it is the larger
+    objects stand on (:func:`supported_objects`); ties go to the larger plane. Only planes parallel to the largest
+    (within :data:`PARALLEL_DEG`) and nearer the camera compete with it, unless it supports no object: then any
+    plane does. A small table in a room, where the floor around it is the larger
     plane, is chosen for the objects on it; a wall behind a table, larger in view, supports nothing; a floor with only
     furniture on it supports none (the largest plane is kept).
 
