@@ -193,18 +193,18 @@ def with_object_grasps(grasps: Sequence["Grasp2D"], object_grasps: Sequence["Gra
         u, v = int(round(g.center[0])), int(round(g.center[1]))
         return int(labels[v, u]) if 0 <= u < W and 0 <= v < H else -1
 
+    from collections import Counter
+
     out = list(grasps)
-    count: dict[int, int] = {}
-    for g in out:
-        count[object_of(g)] = count.get(object_of(g), 0) + 1
+    count = Counter(object_of(g) for g in out)
     for g in object_grasps:
         i = object_of(g)
-        if i < 0 or count.get(i, 0) >= per_object:
+        if i < 0 or count[i] >= per_object:
             continue
         if any(math.hypot(g.center[0] - k.center[0], g.center[1] - k.center[1]) <= same_px for k in out):
             continue
         out.append(g)
-        count[i] = count.get(i, 0) + 1
+        count[i] += 1
     return out
 
 

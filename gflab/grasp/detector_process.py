@@ -83,15 +83,10 @@ class DetectorProcess:
 
     def set_capture(self, capture: "Capture", cloud: "SceneCloud | None" = None, policy: str | None = None) -> None:
         """Keep the capture and its objects' pixel box (from ``cloud``) for the next :meth:`predict`."""
-        from gflab.grasp.predictor import workspace_roi
+        from gflab.grasp.predictor import capture_roi
 
         policy = policy or self.policy
-        if cloud is None and policy in ("tiles", "workspace"):
-            from gflab.pointcloud import build_scene_cloud
-
-            cloud = build_scene_cloud(capture)
-        roi = workspace_roi(cloud) if policy in ("tiles", "workspace") else None
-        self._pending = (capture, roi, policy)
+        self._pending = (capture, capture_roi(capture, cloud, policy), policy)
 
     def wait_loaded(self) -> None:
         """Wait until the child has loaded the weights; raise its error when it could not (e.g. a

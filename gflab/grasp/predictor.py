@@ -154,6 +154,18 @@ def workspace_roi(cloud: "SceneCloud", min_pixels: int = 50) -> tuple[int, int, 
     return int(b[:, 0].min()), int(b[:, 1].min()), int(b[:, 2].max()), int(b[:, 3].max())
 
 
+def capture_roi(capture: Capture, cloud: "SceneCloud | None", policy: str) -> tuple[int, int, int, int] | None:
+    """The objects' pixel box a policy crops to: :func:`workspace_roi` of ``cloud`` (built from ``capture`` when
+    None) for ``"tiles"`` and ``"workspace"``, None for the others."""
+    if policy not in ("tiles", "workspace"):
+        return None
+    if cloud is None:
+        from gflab.pointcloud import build_scene_cloud
+
+        cloud = build_scene_cloud(capture)
+    return workspace_roi(cloud)
+
+
 def square_crop(roi: tuple[int, int, int, int] | None, shape: tuple[int, int], pad: float = 0.15,
                 min_side_frac: float = 0.5) -> tuple[int, int, int]:
     """Square crop (x0, y0, side) covering an inclusive pixel box ``roi`` (see the module's policy).
@@ -285,14 +297,7 @@ class GraspPredictor:
         """Set a capture; for the ``"workspace"`` and ``"tiles"`` policies the objects' pixel box comes from
         ``cloud`` (computed with :func:`gflab.pointcloud.build_scene_cloud` when not given)."""
         policy = policy or self.policy
-        roi = None
-        if policy in ("tiles", "workspace"):
-            if cloud is None:
-                from gflab.pointcloud import build_scene_cloud
-
-                cloud = build_scene_cloud(capture)
-            roi = workspace_roi(cloud)
-        self.set_capture_roi(capture, roi, policy)
+        self.set_capture_roi(capture, capture_roi(capture, cloud, policy), policy)
 
     def set_capture_roi(self, capture: Capture, roi: tuple[int, int, int, int] | None,
                         policy: Policy | None = None) -> None:

@@ -21,6 +21,10 @@ class Predictor(Protocol):
 
     ``set_capture`` takes the RGB-D capture and its scene cloud (table plane, object clusters; used to choose where
     to look); ``predict`` returns the ranked grasps in the capture's original pixels with the maps behind them.
+
+    A detector with maps may also offer ``predict_objects(labels, per_object, threshold)`` (each object's own best
+    grasps, :meth:`gflab.grasp.predictor.GraspPredictor.predict_objects`); :func:`gflab.pipeline.run_detect` adds
+    them when it is there. The reference predictor has none: its list already holds every object's grasps.
     """
 
     def set_capture(self, capture: "Capture", cloud: "SceneCloud | None" = None, policy: str | None = None) -> None:

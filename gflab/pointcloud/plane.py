@@ -207,7 +207,8 @@ centimetres thick and RANSAC's 1 cm band takes it in two or three slabs. A slab 
 does not use up one of the distinct surfaces searched for (a table over such a floor is otherwise never found)."""
 
 MAX_SLABS = 3
-"""Slabs searched beyond the distinct surfaces (each search is one RANSAC)."""
+"""The search for distinct surfaces goes on past a slab while no more than this many slabs were found, so at most
+``MAX_SLABS + 1`` slabs are searched beyond the distinct surfaces (each search is one RANSAC)."""
 
 
 def supported_objects(points: np.ndarray, plane: TablePlane, min_height: float = 0.01, max_height: float = 0.40,
@@ -271,8 +272,8 @@ def segment_support_plane(points: np.ndarray, distance_threshold: float = 0.01, 
     ``min_fraction`` of the cloud; slabs of one noisy surface, :data:`SLAB_M`, count once), the one that the most
     objects stand on (:func:`supported_objects`); ties go to the larger plane. Only planes parallel to the largest
     (within :data:`PARALLEL_DEG`) and nearer the camera compete with it, unless it supports no object: then any
-    plane does. A small table in a room, where the floor around it is the larger
-    plane, is chosen for the objects on it; a wall behind a table, larger in view, supports nothing; a floor with only
+    plane does. A small table in a room, where the floor around it is the larger plane, is chosen for the objects on
+    it; a wall behind a table, larger in view, supports nothing; a floor with only
     furniture on it supports none (the largest plane is kept).
 
     Returns:
@@ -300,9 +301,9 @@ def segment_support_plane(points: np.ndarray, distance_threshold: float = 0.01, 
             surfaces += 1
         planes.append(pl)
     # on a thick surface objects rise above its whole thickness and one more band: its noise is not an object
+    thickness = [_surface_thickness(planes, i, cos_par) for i in range(len(planes))]
     scored = [(pl, supported_objects(P, pl, min_height + (t + distance_threshold if t > 0 else 0.0), max_height,
-                                     min_points=min_points))
-              for pl, t in ((pl, _surface_thickness(planes, i, cos_par)) for i, pl in enumerate(planes))]
+                                     min_points=min_points)) for pl, t in zip(planes, thickness)]
 
     def competes(i: int) -> bool:
         pl = scored[i][0]
