@@ -74,8 +74,9 @@ def replay_json(replay: ReplayResult | None, trials: tuple[bool, ...] = (), seed
 def pose_json(pose: GraspPose, rank: int, free: bool, has_base: bool = True) -> dict[str, Any]:
     """One ``grasps`` record: rank, quality, pixel [u, v], angle_rad, width_px, jaw_px, object_width_m (the object's
     width across the closing line, contact to contact, m), depth_m, collision_free, source ("network" or
-    "analytic"), object_id (the cloud cluster), robustness ({perturbation_share, com_offset_m, object_extent_m,
-    com_share, stroke_margin_m, score}, :class:`~gflab.types.Robustness`; null when not scored), and ``T_base_tcp``
+    "analytic"), object_id (the cloud cluster), robustness ({perturbation_share, com_offset_m, com_along_m,
+    object_extent_m, com_share, stroke_margin_m, score}, :class:`~gflab.types.Robustness`; null when not scored), and
+    ``T_base_tcp``
     (with a base) and ``T_camera_tcp`` as 4×4 nested lists."""
     g = pose.grasp2d
     rec: dict[str, Any] = {
@@ -86,6 +87,7 @@ def pose_json(pose: GraspPose, rank: int, free: bool, has_base: bool = True) -> 
         "robustness": None if pose.robustness is None else {
             "perturbation_share": round(pose.robustness.perturbation_share, 4),
             "com_offset_m": round(pose.robustness.com_offset_m, 5),
+            "com_along_m": round(pose.robustness.com_along_m, 5),
             "object_extent_m": round(pose.robustness.object_extent_m, 5),
             "com_share": round(pose.robustness.com_share, 4),
             "stroke_margin_m": round(pose.robustness.stroke_margin_m, 5), "score": round(pose.robustness.score, 4)},
@@ -188,7 +190,7 @@ def grasp_json(run: GraspRun) -> dict[str, Any]:
             "rank": run.chosen_rank, "T_base_tcp": plan.T_base_tcp.tolist(),
             "object_width_m": None if run.chosen_pose is None else float(run.chosen_pose.width_m),
             "opening_m": float(plan.width_m),
-            "com_rule": com_rule(det.poses, run.chosen_rank, run.attempts)},
+            "com_rule": com_rule(det.poses, run.chosen_rank, run.attempts, det.collision_free)},
         "plan": None if plan is None else {
             "duration_s": plan.trajectory.duration,
             "phases": {k: [float(a), float(b)] for k, (a, b) in plan.trajectory.phases.items()},

@@ -195,7 +195,10 @@ class Robustness:
             across the line (tcp y), metres.
         object_extent_m: the object's extent across the closing line (tcp y), metres.
         stroke_margin_m: what the stroke leaves beyond the object width, metres.
-        score: the rank score (higher first): ``0.25·quality + 0.75·perturbation_share·max(0, 1 − com_share / 0.5)``.
+        score: the rank score (higher first): ``0.25·quality + 0.75·perturbation_share·max(0, 1 − com_share / 0.5)``
+            times the pads factor (:func:`gflab.lift.robustness.pads_factor`).
+        com_along_m: distance in the table plane from the tcp to the object's estimated centre of mass along the
+            closing line (tcp x), metres; it lies between the contacts while below half the object width.
     """
 
     perturbation_share: float
@@ -203,6 +206,7 @@ class Robustness:
     object_extent_m: float
     stroke_margin_m: float
     score: float
+    com_along_m: float = 0.0
 
     @property
     def com_share(self) -> float:

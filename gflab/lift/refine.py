@@ -51,7 +51,8 @@ import numpy as np
 
 from gflab.geometry import make_T, rotate_about
 from gflab.lift.robustness import (QUALITY_WEIGHT, cluster_com_feet, contact_slope, heights_and_feet,
-                                   object_com_foot, perturbation_share, rank_score)
+                                   object_com_foot, pads_factor, perturbation_share,
+                                   rank_score)
 from gflab.types import Capture, Grasp2D, GraspPose, RejectedGrasp, Robustness
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -174,17 +175,20 @@ def _robustness(T_ct: np.ndarray, width: float, quality: float, Dn: np.ndarray, 
                 s: RefineSettings) -> Robustness:
     """The :class:`~gflab.types.Robustness` of the line ``T_ct`` (camera frame) of contact width ``width``: its
     perturbation share, its distance to the centre of mass across the line and the object's extent there (all
-    of the cluster's feet ``feet``), the stroke margin and the rank score."""
+    of the cluster's feet ``feet``), its distance along the line, the stroke margin and the rank score."""
     p = T_ct[:3, 3] - foot0
     h_tcp = float(p @ n)
     tcp_rel = p - h_tcp * n
     x, y = T_ct[:3, 0], T_ct[:3, 1]
     share = perturbation_share(Dn, Hn, On, n, x, tcp_rel, h_tcp, g.opening(width), g, s)
     com_off = abs(float((com_rel - tcp_rel) @ y))
+    com_along = abs(float((com_rel - tcp_rel) @ x))
     By = (feet - foot0[None]) @ y
     extent = float(np.ptp(By)) if len(By) else 0.0
     com_share = com_off / max(extent, 1e-6)
-    return Robustness(share, com_off, extent, float(g.stroke - width), rank_score(quality, share, com_share))
+    pads = pads_factor(com_off, com_along, width, g.pad_size[1] / 2)
+    return Robustness(share, com_off, extent, float(g.stroke - width), rank_score(quality, share, com_share, pads),
+                      com_along)
 
 
 _Line = tuple[float, np.ndarray, float, np.ndarray]

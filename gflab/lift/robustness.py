@@ -16,9 +16,14 @@ model as the replay's rebuilt objects, :mod:`gflab.pointcloud.reconstruct`), so:
   ``min_points`` and span half the pad width, both outermost contacts lie inside the open jaw, the contact width
   fits the stroke, both contact surfaces face the closing line within the friction cone of the refinement, and the
   pad tips stay above the table.
-- **Score** (:func:`rank_score`): ``0.25·quality + 0.75·share·max(0, 1 − com_share / 0.5)``, where ``com_share`` is
-  the distance from the closing line to the centre of mass across the line as a share of the object's extent
-  there. It was fixed before it was measured (the gate ``benchmarks/gates/robust-ranking.json``).
+- **Score** (:func:`rank_score`): ``0.25·quality + 0.75·share·max(0, 1 − com_share / 0.5)·pads``, where
+  ``com_share`` is the distance from the closing line to the centre of mass across the line as a share of the
+  object's extent there (the gate ``benchmarks/gates/robust-ranking.json``), and ``pads`` (:func:`pads_factor`)
+  asks, as the judge of the replay does, that the centre of mass lie inside the closed pads: within the pad's half
+  width across the line and between the two contacts along it, the factor falling from 1 to 0 over
+  :data:`COM_PAD_SLACK_M` beyond either (the gate ``benchmarks/gates/com-in-pads-standard.json``). A large object
+  grasped 2 cm off its centre has a small ``com_share`` but swings out of the pads when lifted, and a bowl held by
+  its rim has its centre of mass far beyond the contacts.
 """
 
 from __future__ import annotations
@@ -37,6 +42,11 @@ COM_SHARE_ZERO = 0.5
 COM_RULE_SHARE = 0.15
 """The executed grasp should lie this close to its object's estimated centre of mass (share of the object's extent
 across the closing line); ``grasp.json`` says why when it does not (:func:`com_rule`)."""
+
+COM_PAD_SLACK_M = 0.015
+"""How far beyond the closed pads (across the line, beyond the pad's half width; along it, beyond the contacts) the
+estimated centre of mass may lie before :func:`pads_factor` reaches 0, metres: the judge allows 1 cm beyond the pads'
+half width, and the column model's estimate is uncertain by about a voxel (5 mm)."""
 
 QUALITY_WEIGHT = 0.25
 """Weight of the detector's quality in :func:`rank_score`; the rest is the geometric robustness."""
@@ -165,11 +175,12 @@ def perturbation_share(D: np.ndarray, H: np.ndarray, obj: np.ndarray, n: np.ndar
     return held / len(trials)
 
 
-def com_rule(poses, chosen_rank: int | None, attempts) -> dict | None:
+def com_rule(poses, chosen_rank: int | None, attempts, collision_free=None) -> dict | None:
     """The ``chosen.com_rule`` block of ``grasp.json``: whether the executed candidate (1-based ``chosen_rank`` in
     ``poses``) lies within :data:`COM_RULE_SHARE` of its object's centre of mass; when not, why the candidates that
-    do were not executed (their planning ``attempts``' reasons, or their lower rank score). None without a choice
-    or without robustness."""
+    do were not executed (their planning ``attempts``' reasons; the gripper's boxes colliding with the cloud when
+    ``collision_free``, one flag per pose, says so and the planner did not reach them; or their lower rank score).
+    None without a choice or without robustness."""
     if chosen_rank is None or poses[chosen_rank - 1].robustness is None:
         return None
     share = poses[chosen_rank - 1].robustness.com_share
@@ -183,6 +194,8 @@ def com_rule(poses, chosen_rank: int | None, attempts) -> dict | None:
         def because(r: int) -> str:
             if r in why:
                 return why[r]
+            if collision_free is not None and not collision_free[r - 1]:
+                return "the gripper collides with the cloud (not tried)"
             return f"ranked lower (score {poses[r - 1].robustness.score:.2f} against {chosen:.2f})"
 
         doc["reason"] = ("no candidate lies within the limit of its object's centre of mass" if not near else
@@ -190,8 +203,21 @@ def com_rule(poses, chosen_rank: int | None, attempts) -> dict | None:
     return doc
 
 
-def rank_score(quality: float, share: float, com_share: float) -> float:
-    """The candidates' rank score (higher first): ``0.25·quality + 0.75·share·max(0, 1 − com_share / 0.5)``."""
+def pads_factor(com_offset_m: float, com_along_m: float, width_m: float, pad_half_width_m: float) -> float:
+    """How far inside the closed pads the estimated centre of mass lies (0–1): 1 while it is within
+    ``pad_half_width_m`` of the closing line (``com_offset_m``, across it) and within ``width_m / 2`` of the tcp
+    along it (``com_along_m``: between the two contacts, which lie ``width_m / 2`` to either side), falling linearly
+    to 0 at :data:`COM_PAD_SLACK_M` beyond either; the product of the two (metres)."""
+
+    def inside(excess: float) -> float:
+        return min(1.0, max(0.0, 1.0 - max(0.0, float(excess)) / COM_PAD_SLACK_M))
+
+    return inside(com_offset_m - pad_half_width_m) * inside(com_along_m - width_m / 2)
+
+
+def rank_score(quality: float, share: float, com_share: float, pads: float = 1.0) -> float:
+    """The candidates' rank score (higher first): ``0.25·quality + 0.75·share·max(0, 1 − com_share / 0.5)·pads``
+    (``pads``: :func:`pads_factor`)."""
     q = float(quality) if math.isfinite(quality) else 0.0
-    com_term = max(0.0, 1.0 - float(com_share) / COM_SHARE_ZERO)
+    com_term = max(0.0, 1.0 - float(com_share) / COM_SHARE_ZERO) * float(pads)
     return QUALITY_WEIGHT * q + (1.0 - QUALITY_WEIGHT) * float(share) * com_term

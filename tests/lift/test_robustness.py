@@ -13,7 +13,8 @@ from gflab.geometry import inv_T, transform_points
 from gflab.lift.analytic import axis_grasps
 from gflab.lift.gripper_model import GripperModel
 from gflab.lift.refine import RefineSettings, refine_candidates, refine_grasp_lines, spread_order
-from gflab.lift.robustness import object_com_foot, perturbation_share, rank_score
+from gflab.lift.robustness import (COM_PAD_SLACK_M, object_com_foot, pads_factor, perturbation_share,
+                                   rank_score)
 from gflab.pointcloud import build_scene_cloud
 from gflab.pointcloud.raycast import BoxSpec, box_table_capture, camera_pose
 from gflab.types import CameraIntrinsics, Grasp2D, GraspPose
@@ -67,6 +68,40 @@ def test_rank_score_prefers_the_centre_of_mass() -> None:
     a, b, c = rank_score(0.8, 1.0, 0.0), rank_score(0.8, 1.0, 0.33), rank_score(0.8, 1.0, 0.6)
     assert a > b > c == pytest.approx(0.25 * 0.8)
     assert rank_score(float("nan"), 1.0, 0.0) == pytest.approx(0.75)
+
+
+def test_pads_factor_asks_for_the_centre_of_mass_inside_the_closed_pads() -> None:
+    """Pads 18 mm wide (half width 9 mm) closed on a 40 mm object: 1 inside them; across the line it falls linearly
+    beyond the half width (half way at 9 mm + slack / 2, 0 at 9 mm + slack); along the line it falls beyond the
+    contacts (20 mm from the tcp) the same way; the two multiply."""
+    half, w, slack = 0.009, 0.04, COM_PAD_SLACK_M
+    assert pads_factor(0.0, 0.0, w, half) == 1.0
+    assert pads_factor(half, w / 2, w, half) == 1.0
+    assert pads_factor(half + slack / 2, 0.0, w, half) == pytest.approx(0.5)
+    assert pads_factor(half + slack, 0.0, w, half) == 0.0 == pads_factor(0.05, 0.0, w, half)
+    assert pads_factor(0.0, w / 2 + slack / 2, w, half) == pytest.approx(0.5)
+    assert pads_factor(0.0, 0.08, w, half) == 0.0  # a bowl held by its rim: the centre of mass far beyond the pads
+    assert pads_factor(half + slack / 2, w / 2 + slack / 2, w, half) == pytest.approx(0.25)
+    # the factor scales the centre-of-mass term of the score, not the detector's quality
+    assert rank_score(0.8, 1.0, 0.1, 0.0) == pytest.approx(0.25 * 0.8)
+    assert rank_score(0.8, 1.0, 0.1, 0.5) == pytest.approx(0.2 + 0.75 * 0.8 * 0.5)
+
+
+def test_a_wide_object_grasped_off_its_centre_of_mass_ranks_low(long_scene) -> None:
+    """The 18 cm block grasped 3 cm from its middle: a share of only 3/18 of its extent (the share term keeps two
+    thirds of its weight), but 3 cm is beyond the pads' 9 mm half width by more than the slack, so the centre of
+    mass would hang outside the pads and the robustness term is 0; the line through the middle keeps it."""
+    cap, cloud = long_scene
+    poses, why = refine_grasp_lines(_end_grasp(cap, 0.03), cap, cloud)
+    assert poses, why
+    off = [p for p in poses if abs(_along(p)) > 0.025]
+    mid = [p for p in poses if abs(_along(p)) <= 0.01]
+    assert off and mid, [_along(p) for p in poses]
+    r = off[0].robustness
+    assert r.com_offset_m == pytest.approx(0.03, abs=0.006) and r.com_share < 0.25
+    assert r.score == pytest.approx(0.25 * off[0].quality)
+    assert r.com_along_m < off[0].width_m / 2  # along the line the closing line is centred on the block
+    assert mid[0].robustness.score > r.score + 0.5
 
 
 @pytest.fixture(scope="module")
@@ -166,5 +201,8 @@ def test_com_rule_says_why_the_centre_of_mass_grasp_was_not_executed() -> None:
     doc = com_rule(poses, 2, attempts)
     assert doc["met"] is False and doc["share"] == pytest.approx(0.4)
     assert "#1: gripper collides" in doc["reason"] and "#3: ranked lower (score 0.50 against 0.60)" in doc["reason"]
+    # #3's gripper boxes collide with the cloud: the planner never reached it, which is the reason, not its score
+    doc = com_rule(poses, 2, attempts, (True, True, False))
+    assert "#3: the gripper collides with the cloud (not tried)" in doc["reason"]
     assert com_rule(poses, 1, attempts[:1]) == {"share": 0.05, "limit": 0.15, "met": True}
     assert com_rule(poses, None, ()) is None
