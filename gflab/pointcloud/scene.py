@@ -8,7 +8,9 @@
 4. the support plane: RANSAC planes (refined by least squares, normal towards the camera), up to three found one
    after another, and of those the one the most objects stand on (:func:`gflab.pointcloud.plane.segment_support_plane`:
    a small table in a room, not the floor around it);
-5. DBSCAN object clusters in a height band above the table (see :mod:`gflab.pointcloud.clusters`);
+5. DBSCAN object clusters in a height band above the table (see :mod:`gflab.pointcloud.clusters`), less those that
+   hang above the table instead of standing on it (a duct or a shelf on the wall behind it,
+   :mod:`gflab.pointcloud.hanging`);
 6. the per-pixel object label image (cluster id or -1).
 
 Everything is computed in the camera frame; base-frame views use ``T_base_camera`` when the capture has one.
@@ -45,6 +47,8 @@ class SceneCloudConfig:
         table_margin: grow the table hull by this much when selecting object points.
         label_radius: pixel-to-cluster assignment distance for the label image.
         split_touching: split touching objects at concave folds (:func:`gflab.pointcloud.clusters.split_concave`).
+        drop_hanging: leave clusters that hang above the table out of the objects
+            (:func:`gflab.pointcloud.hanging.standing_clusters`).
     """
 
     depth_trunc: float = 3.0
@@ -65,6 +69,7 @@ class SceneCloudConfig:
     table_margin: float = 0.0
     label_radius: float = 0.01
     split_touching: bool = True
+    drop_hanging: bool = True
 
 
 @dataclass(frozen=True, eq=False)
@@ -162,6 +167,10 @@ def build_scene_cloud(capture: Capture, config: SceneCloudConfig | None = None, 
         clusters = cluster_objects(points, plane, cfg.dbscan_eps, cfg.dbscan_min_points, cfg.min_cluster_points,
                                    cfg.min_height, cfg.max_height, cfg.table_margin,
                                    normals=normals if cfg.split_touching else None)
+        if cfg.drop_hanging:
+            from gflab.pointcloud.hanging import standing_clusters
+
+            clusters = standing_clusters(clusters, plane, capture.intrinsics, P_img)
         labels, clusters = label_image(P_img, plane, clusters, cfg.label_radius, cfg.min_height, cfg.max_height,
                                        cfg.table_margin)
     return SceneCloud(points, colors, normals, plane, clusters, labels, P_img, T_bc, cfg)
