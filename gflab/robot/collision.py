@@ -30,6 +30,11 @@ if TYPE_CHECKING:  # pragma: no cover
     from gflab.types import SceneGeometry
 
 TABLE_SIZE_M = (4.0, 4.0, 0.2)
+
+TARGET_PIECE_TOLERANCE_M = 0.005
+"""How far the robot may reach into the target's height-map pieces before it counts as a collision, metres: one
+voxel of the cloud they are built from (:class:`~gflab.pointcloud.scene.SceneCloudConfig` ``voxel_size``); the
+gripper check of the candidates (:mod:`gflab.lift.gripper_model`) tolerates a few cloud points likewise."""
 MODES = ("free", "grasp", "carry")
 
 
@@ -63,6 +68,10 @@ class PlanningScene:
             and the close (unless ``fingers_avoid_target``), and it is ignored once held (lift, hold, retreat).
         fingers_avoid_target: check the fingers against the target on the approach too (the target is an accurate
             model of the visible object, so only the region between the pads may hold it).
+        target_tolerance_m: how far the robot may reach into the target before it counts as a collision, metres
+            (coal's ``security_margin`` of the robot–target pairs, negated): the pieces of a height-map
+            reconstruction are known to about a voxel, and their boxes on a grid stand out by up to that much where
+            the object's edge runs askew to the grid (:data:`TARGET_PIECE_TOLERANCE_M` in :meth:`from_geometry`).
     """
 
     table_normal: np.ndarray | None = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
@@ -70,6 +79,7 @@ class PlanningScene:
     obstacles: tuple[Obstacle, ...] | list[Obstacle] = ()
     target: str | None = None
     fingers_avoid_target: bool = False
+    target_tolerance_m: float = 0.0
 
     def __post_init__(self) -> None:
         obs = tuple(o if isinstance(o, Obstacle) else Obstacle(str(o[0]), np.asarray(o[1], float))
@@ -105,7 +115,8 @@ class PlanningScene:
         ``target_radius_m`` of ``target_point`` (3,), the grasp's tcp — is instead its height-map reconstruction
         (:func:`gflab.pointcloud.reconstruct.scene_object_boxes` of the visible points, on the grid its neighbours share —
         the very boxes the replay of a real capture simulates), and the fingers are checked against it on the
-        approach (``fingers_avoid_target``). The walls the wall filter left out of the objects (a tote's or a bin's
+        approach (``fingers_avoid_target``), the robot reaching into it by at most
+        :data:`TARGET_PIECE_TOLERANCE_M`. The walls the wall filter left out of the objects (a tote's or a bin's
         sides, :func:`gflab.pointcloud.reconstruct.scene_walls`) are obstacles ``wall_<k>``, one box per straight
         piece, never a target.
         """
@@ -142,7 +153,7 @@ class PlanningScene:
         pieces = [Obstacle(f"{target}#{j}", box_vertices(c, h), group=target) for j, (c, h) in enumerate(boxes)]
         others = [o for o in obstacles if o.name != target]
         return cls(table_normal=n, table_offset=offset, obstacles=others + walls + pieces, target=target,
-                   fingers_avoid_target=True)
+                   fingers_avoid_target=True, target_tolerance_m=TARGET_PIECE_TOLERANCE_M)
 
 
 def _convex_from_points(points: np.ndarray):
@@ -265,6 +276,8 @@ class CollisionChecker:
             hit = target_idx & {cp.first, cp.second}
             if hit:
                 self._target_pairs.append(k)
+                if self.scene.target_tolerance_m > 0:
+                    self.geom_data.collisionRequests[k].security_margin = -float(self.scene.target_tolerance_m)
                 other = cp.first if cp.second in hit else cp.second
                 if self.link_of[other] in self.robot.spec.gripper.finger_links:
                     self._target_finger_pairs.append(k)

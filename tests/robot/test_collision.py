@@ -58,6 +58,28 @@ def test_table_and_obstacles():
     assert not c.collides(q_ok, 0.06)
 
 
+def test_target_pieces_tolerate_a_voxel_of_penetration():
+    """A 5 cm box as the target's own pieces (fingers checked against it, as for a height-map reconstruction):
+    pads opened to 44 mm reach 3 mm into it on each side, tolerated within 5 mm, a collision without the tolerance;
+    opened to 36 mm they reach 7 mm in, a collision either way; the same box as another object is never tolerated."""
+    from gflab.robot.collision import TARGET_PIECE_TOLERANCE_M
+
+    q = solve_ik(make_T(rot_x(math.pi), [0.3, 0.0, 0.03]))
+    piece = Obstacle("obj#0", Obstacle.box("b", [0.3, 0.0, 0.03], [0.05, 0.02, 0.04]).vertices, group="obj")
+    strict = CollisionChecker(PlanningScene(obstacles=[piece], target="obj", fingers_avoid_target=True))
+    tolerant = CollisionChecker(PlanningScene(obstacles=[piece], target="obj", fingers_avoid_target=True,
+                                              target_tolerance_m=TARGET_PIECE_TOLERANCE_M))
+    for c in (strict, tolerant):
+        c.set_mode("grasp")
+    assert TARGET_PIECE_TOLERANCE_M == pytest.approx(0.005)
+    assert strict.first_collision(q, 0.044)[0] in desc.FINGER_LINKS
+    assert not tolerant.collides(q, 0.044)
+    assert tolerant.first_collision(q, 0.036)[0] in desc.FINGER_LINKS
+    other = Obstacle.box("neighbour", [0.3, 0.0, 0.03], [0.05, 0.02, 0.04])
+    c = CollisionChecker(PlanningScene(obstacles=[other], target=None, target_tolerance_m=TARGET_PIECE_TOLERANCE_M))
+    assert c.collides(q, 0.044)
+
+
 def test_point_cluster_hull_and_flat_clusters():
     rng = np.random.default_rng(0)
     pts = rng.normal([0.3, 0.0, 0.1], 0.01, size=(200, 3))
