@@ -69,7 +69,8 @@ def hangs_over_table(points: np.ndarray, others: Sequence[np.ndarray], plane: "T
     ring = {(i + di, j + dj) for i, j in foot for di in (-1, 0, 1) for dj in (-1, 0, 1)}
     for q in others:
         Q = np.asarray(q, float).reshape(-1, 3)
-        if len(Q) and (plane.height(Q) < low).any() and _cells(Q[plane.height(Q) < low], plane) & ring:
+        lower = Q[plane.height(Q) < low] if len(Q) else Q
+        if len(lower) and _cells(lower, plane) & ring:
             return False  # something lower stands under it: a stack
     n = np.asarray(plane.normal, float)
     base = P[h <= low + 0.01]
