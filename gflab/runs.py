@@ -76,8 +76,7 @@ def pose_json(pose: GraspPose, rank: int, free: bool, has_base: bool = True) -> 
     width across the closing line, contact to contact, m), depth_m, collision_free, source ("network" or
     "analytic"), object_id (the cloud cluster), robustness ({perturbation_share, com_offset_m, com_along_m,
     object_extent_m, com_share, stroke_margin_m, score}, :class:`~gflab.types.Robustness`; null when not scored), and
-    ``T_base_tcp``
-    (with a base) and ``T_camera_tcp`` as 4×4 nested lists."""
+    ``T_base_tcp`` (with a base) and ``T_camera_tcp`` as 4×4 nested lists."""
     g = pose.grasp2d
     rec: dict[str, Any] = {
         "rank": int(rank), "quality": float(pose.quality), "pixel": [float(g.center[0]), float(g.center[1])],

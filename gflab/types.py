@@ -206,7 +206,7 @@ class Robustness:
     object_extent_m: float
     stroke_margin_m: float
     score: float
-    com_along_m: float = 0.0
+    com_along_m: float
 
     @property
     def com_share(self) -> float:

@@ -51,8 +51,7 @@ import numpy as np
 
 from gflab.geometry import make_T, rotate_about
 from gflab.lift.robustness import (QUALITY_WEIGHT, cluster_com_feet, contact_slope, heights_and_feet,
-                                   object_com_foot, pads_factor, perturbation_share,
-                                   rank_score)
+                                   object_com_foot, pads_factor, perturbation_share, rank_score)
 from gflab.types import Capture, Grasp2D, GraspPose, RejectedGrasp, Robustness
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -188,7 +187,7 @@ def _robustness(T_ct: np.ndarray, width: float, quality: float, Dn: np.ndarray, 
     com_share = com_off / max(extent, 1e-6)
     pads = pads_factor(com_off, com_along, width, g.pad_size[1] / 2)
     return Robustness(share, com_off, extent, float(g.stroke - width), rank_score(quality, share, com_share, pads),
-                      com_along)
+                      com_along_m=com_along)
 
 
 _Line = tuple[float, np.ndarray, float, np.ndarray]

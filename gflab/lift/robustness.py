@@ -30,8 +30,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from gflab.types import GraspPose, PlanAttempt
 
 COM_CELL_M = 0.01
 """Cell of the column model of :func:`object_com_foot`, metres (the replay's rebuilt objects use 1 cm cells)."""
@@ -175,7 +179,8 @@ def perturbation_share(D: np.ndarray, H: np.ndarray, obj: np.ndarray, n: np.ndar
     return held / len(trials)
 
 
-def com_rule(poses, chosen_rank: int | None, attempts, collision_free=None) -> dict | None:
+def com_rule(poses: Sequence[GraspPose], chosen_rank: int | None, attempts: Sequence[PlanAttempt],
+             collision_free: Sequence[bool] | None = None) -> dict | None:
     """The ``chosen.com_rule`` block of ``grasp.json``: whether the executed candidate (1-based ``chosen_rank`` in
     ``poses``) lies within :data:`COM_RULE_SHARE` of its object's centre of mass; when not, why the candidates that
     do were not executed (their planning ``attempts``' reasons; the gripper's boxes colliding with the cloud when

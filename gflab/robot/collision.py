@@ -35,6 +35,7 @@ TARGET_PIECE_TOLERANCE_M = 0.005
 """How far the robot may reach into the target's height-map pieces before it counts as a collision, metres: one
 voxel of the cloud they are built from (:class:`~gflab.pointcloud.scene.SceneCloudConfig` ``voxel_size``); the
 gripper check of the candidates (:mod:`gflab.lift.gripper_model`) tolerates a few cloud points likewise."""
+
 MODES = ("free", "grasp", "carry")
 
 

@@ -194,7 +194,7 @@ def test_com_rule_says_why_the_centre_of_mass_grasp_was_not_executed() -> None:
 
     def pose(share: float, score: float) -> GraspPose:
         return GraspPose(np.eye(4), 0.03, 0.5, Grasp2D((0, 0), 0, 1, 1), np.eye(4),
-                         robustness=Robustness(1.0, share * 0.1, 0.1, 0.03, score))
+                         robustness=Robustness(1.0, share * 0.1, 0.1, 0.03, score, 0.0))
 
     poses = [pose(0.05, 0.9), pose(0.4, 0.6), pose(0.1, 0.5)]
     attempts = (PlanAttempt(1, False, "gripper collides"), PlanAttempt(2, True))

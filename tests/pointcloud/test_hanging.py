@@ -24,8 +24,8 @@ EYE, TARGET = (0.0, -0.55, 0.45), (0.0, 0.15, 0.1)
 
 
 def _object_centres_base(cloud) -> np.ndarray:
-    return np.array([np.asarray(cloud.T_base_camera)[:3, :3] @ c.centroid + np.asarray(cloud.T_base_camera)[:3, 3]
-                     for c in cloud.clusters])
+    T = np.asarray(cloud.T_base_camera)
+    return np.array([T[:3, :3] @ c.centroid + T[:3, 3] for c in cloud.clusters])
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +44,7 @@ def test_a_duct_on_the_wall_is_not_an_object_but_hidden_and_stacked_objects_are(
     truth = np.array([[b.xy[0], b.xy[1]] for b in (FRONT, HIDDEN, BASE, ON_BASE, LOW)])
     for xy in truth[[0, 1, 4]]:  # the boxes that stand alone have a cluster over their middle
         assert np.min(np.linalg.norm(centres[:, :2] - xy, axis=1)) < 0.03
-    tops = [c for c in cloud.clusters if np.linalg.norm(_object_centres_base(cloud)[c.id, :2] - truth[3]) < 0.03
+    tops = [c for c in cloud.clusters if np.linalg.norm(centres[c.id, :2] - truth[3]) < 0.03
             and cloud.plane.height(c.points).min() > 0.05]
     assert tops, "the box stacked on the base is an object of its own"
 
