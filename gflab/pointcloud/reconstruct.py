@@ -93,11 +93,10 @@ def heightmap_boxes(points: np.ndarray, table_z: float = 0.0, cell_m: float = 0.
     xy_s = P[order, :2]
     cell_lo = np.full((*shape, 2), np.nan)
     cell_hi = np.full((*shape, 2), np.nan)
-    for a, b in zip(starts, ends):
-        ci, cj = ij_s[a, 0], ij_s[a, 1]
-        top[ci, cj] = h_s[a + int(0.9 * (b - a - 1))]
-        cell_lo[ci, cj] = xy_s[a:b].min(axis=0)
-        cell_hi[ci, cj] = xy_s[a:b].max(axis=0)
+    ci, cj = ij_s[starts, 0], ij_s[starts, 1]  # per occupied cell: its 90th-percentile height, its points' xy box
+    top[ci, cj] = h_s[starts + np.floor(0.9 * (ends - starts - 1)).astype(int)]
+    cell_lo[ci, cj] = np.minimum.reduceat(xy_s, starts, axis=0)
+    cell_hi[ci, cj] = np.maximum.reduceat(xy_s, starts, axis=0)
     cap = np.full(shape, np.nan)  # under an object this one carries: its base height
     if carries is not None and grid_origin is not None:
         gi, gj = np.meshgrid(np.arange(shape[0]) + off[0], np.arange(shape[1]) + off[1], indexing="ij")

@@ -366,25 +366,27 @@ def has_true_meshes(capture_dir: str | Path | None, calibrated: bool) -> bool:
     return bool(calibrated and capture_dir is not None and (Path(capture_dir) / "scene.json").exists())
 
 
-def _aabbs(obj: SimObject) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Base-frame axis-aligned boxes (lo (3,), hi (3,)) of an object's collision pieces (its hull without pieces)."""
+def _aabbs(obj: SimObject) -> tuple[np.ndarray, np.ndarray]:
+    """Base-frame axis-aligned boxes of an object's collision pieces (its hull without pieces): lo (N, 3), hi (N, 3),
+    one row per piece."""
     from gflab.geometry import transform_points
 
-    parts = obj.pieces if obj.pieces is not None else [obj.hull()[0]]
-    out = []
-    for pv in parts:
-        P = transform_points(np.asarray(obj.T_base_object, float), np.asarray(pv, float))
-        out.append((P.min(axis=0), P.max(axis=0)))
-    return out
+    parts = [np.asarray(pv, float) for pv in (obj.pieces if obj.pieces is not None else [obj.hull()[0]])]
+    P = transform_points(np.asarray(obj.T_base_object, float), np.concatenate(parts))
+    starts = np.cumsum([0] + [len(pv) for pv in parts[:-1]])
+    return np.minimum.reduceat(P, starts, axis=0), np.maximum.reduceat(P, starts, axis=0)
 
 
 def _clear_of(walls: list[SimObject], objects: list[SimObject], tol: float = 1e-4) -> list[SimObject]:
     """The ``walls`` whose box overlaps no collision piece of ``objects`` by more than ``tol`` on every axis."""
-    pieces = [b for o in objects for b in _aabbs(o)]
+    if not objects:
+        return list(walls)
+    boxes = [_aabbs(o) for o in objects]
+    lo, hi = np.concatenate([b[0] for b in boxes]), np.concatenate([b[1] for b in boxes])
     kept = []
     for w in walls:
-        (wlo, whi), = _aabbs(w)
-        if not any(np.all(np.minimum(whi, hi) - np.maximum(wlo, lo) > tol) for lo, hi in pieces):
+        wlo, whi = (a[0] for a in _aabbs(w))
+        if not np.any(np.all(np.minimum(whi, hi) - np.maximum(wlo, lo) > tol, axis=1)):
             kept.append(w)
     return kept
 
