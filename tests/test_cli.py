@@ -57,3 +57,28 @@ def test_eval_refuses_a_table_depth_reference_checkpoint(tiny_jacquard, tmp_path
     res = _run("eval", "--weights", str(weights), "--dataset", "jacquard", "--root", str(tiny_jacquard))
     assert res.returncode == 1 and "Traceback" not in res.stderr
     assert f"{weights}: made with the table depth reference, removed from gflab" in res.stderr
+
+
+_EXIT_SCRIPT = """
+import atexit, sys, threading, time
+from pathlib import Path
+from gflab.cli.app import exit_process
+out = Path(sys.argv[1])
+atexit.register(lambda: (out / "atexit").write_text("ran"))
+if sys.argv[2] == "thread":  # a thread that is not a daemon: the exit waits for it
+    threading.Thread(target=lambda: (time.sleep(0.5), (out / "thread").write_text("done"))).start()
+sys.stdout.write("x" * 100000)  # buffered, no newline: flushed before the process ends
+exit_process(3)
+"""
+
+
+def test_exit_process_flushes_runs_atexit_and_keeps_the_code(tmp_path):
+    for mode in ("plain", "thread"):
+        out = tmp_path / mode
+        out.mkdir()
+        r = subprocess.run([sys.executable, "-c", _EXIT_SCRIPT, str(out), mode], capture_output=True, text=True,
+                           timeout=120)
+        assert r.returncode == 3, r.stderr
+        assert r.stdout == "x" * 100000
+        assert (out / "atexit").read_text() == "ran"
+        assert (out / "thread").exists() == (mode == "thread")

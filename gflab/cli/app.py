@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import signal
 import sys
-from typing import Any, Optional
+from typing import Any, NoReturn, Optional
 
 import typer
 
@@ -93,7 +93,8 @@ def main() -> None:
     (SIGTERM, SIGHUP), 2 for usage errors (typer's message).
 
     The command is invoked through ``make_context``/``invoke`` rather than typer's ``main``, which would turn
-    Ctrl-C into a silent exit 130 and an ``EOFError`` (a truncated file) into an "interrupt".
+    Ctrl-C into a silent exit 130 and an ``EOFError`` (a truncated file) into an "interrupt". The process ends
+    through :func:`exit_process`.
     """
     from typer.exceptions import TyperException
 
@@ -104,21 +105,53 @@ def main() -> None:
     try:
         with cmd.make_context(_program_name(), sys.argv[1:]) as ctx:
             code = cmd.invoke(ctx)
+        code = code if isinstance(code, int) else 0
     except GflabError as e:
         typer.secho(f"gflab: error: {e}", fg=typer.colors.RED, err=True)
-        sys.exit(EXIT_ERROR)
+        code = EXIT_ERROR
     except typer.Exit as e:  # --help, --version, typer.Exit
-        sys.exit(e.exit_code)
+        code = e.exit_code
     except Terminated as e:
         typer.secho(f"gflab: terminated ({signal.Signals(e.signum).name})", err=True)
-        sys.exit(128 + e.signum)
+        code = 128 + e.signum
     except (KeyboardInterrupt, typer.Abort):
         typer.secho("gflab: interrupted", err=True)
-        sys.exit(EXIT_INTERRUPTED)
+        code = EXIT_INTERRUPTED
     except EOFError as e:  # a file ended early and no check caught it: an error, not an interrupt
         typer.secho(f"gflab: error: a file ended unexpectedly (EOFError: {e})", fg=typer.colors.RED, err=True)
-        sys.exit(EXIT_ERROR)
+        code = EXIT_ERROR
     except TyperException as e:  # usage errors (typer's click): exit 2
         e.show()
-        sys.exit(getattr(e, "exit_code", 2))
-    sys.exit(code if isinstance(code, int) else 0)
+        code = getattr(e, "exit_code", 2)
+    exit_process(code)
+
+
+def exit_process(code: int | None) -> NoReturn:
+    """End the command's process with exit status ``code`` (None: 0).
+
+    The standard streams are flushed and the ``atexit`` handlers run (what the libraries registered: Rerun's,
+    multiprocessing's clean-up of child processes, temporary files); then the process ends without the
+    interpreter's own teardown of every object and module it holds. After ``gflab grasp`` on a 640×480 capture
+    (SAPIEN, Open3D, Pinocchio, TOPP-RA and Rerun loaded) that teardown took 0.6–0.9 s, and it does nothing a
+    finished command needs: its outputs are complete and in place by then. While a thread that is not a daemon is
+    still running, the interpreter's own exit is used, which waits for it.
+    """
+    import atexit
+    import os
+    import threading
+
+    code = 0 if code is None else int(code)
+    if any(t is not threading.main_thread() and t.is_alive() and not t.daemon for t in threading.enumerate()):
+        sys.exit(code)
+    _flush_streams()
+    atexit._run_exitfuncs()
+    _flush_streams()
+    os._exit(code)
+
+
+def _flush_streams() -> None:
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe (``gflab ... | head``) or a closed stream: nothing to keep
+            pass
