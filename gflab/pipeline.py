@@ -24,7 +24,7 @@ from contextlib import contextmanager
 from dataclasses import replace
 from datetime import datetime
 from pathlib import Path
-from typing import TYPE_CHECKING, Iterator, Sequence
+from typing import TYPE_CHECKING, Callable, Iterator, Sequence
 
 from gflab.errors import GflabError, NoFeasiblePlanError, NoGraspError, PlanningError
 from gflab.sim.judge import ReplayConfig
@@ -105,14 +105,22 @@ PLAN_MODULES = ("pinocchio", "coal", "toppra", "toppra.algorithm", "gflab.robot.
 REPLAY_MODULES = ("sapien", "gflab.sim.trials", "gflab.sim.replay", "gflab.sim.objects")
 
 
-def prefetch_modules(names: Sequence[str]) -> None:
-    """Import ``names`` now: what a command does while its
+def prefetch_modules(names: Sequence[str], stop: "Callable[[], bool] | None" = None, first: int = 0) -> list[str]:
+    """Import ``names`` in order now: what a command does while its
     :class:`~gflab.grasp.detector_process.DetectorProcess` loads PyTorch and the weights on the other core, so the
-    two loads run side by side. Importing is all it does: no file of the user's is read and nothing is computed."""
+    two loads run side by side. Importing is all it does: no file of the user's is read and nothing is computed.
+
+    ``stop``: asked after each of the names past the ``first`` ones; once it says True the rest are left for later
+    (the detector loaded first: the command goes on and imports them while the detector works). Returns the names
+    not imported."""
     import importlib
 
-    for name in names:
+    names = list(names)
+    for i, name in enumerate(names):
+        if stop is not None and i >= first and stop():
+            return names[i:]
         importlib.import_module(name)
+    return []
 
 
 def load_predictor(weights: str | Path | None = None):
@@ -352,8 +360,11 @@ def run_grasp(scene_dir: str | Path, *, out: str | Path | None = None, weights: 
             predictor = worker = DetectorProcess(weights_used)
         try:
             if worker is not None:  # while the child loads the detector, this process loads the later stages'
-                prefetch_modules(DETECT_MODULES + PLAN_MODULES + (REPLAY_MODULES if sim else ()))
+                later = prefetch_modules(DETECT_MODULES + PLAN_MODULES + (REPLAY_MODULES if sim else ()),
+                                         stop=worker.poll_loaded, first=len(DETECT_MODULES))
                 worker.wait_loaded()  # a bad checkpoint stops here, before any compute
+                if later:  # what the child's loading left unimported: while the child detects
+                    worker.meanwhile(lambda: prefetch_modules(later))
             det = run_detect(scene_dir, weights=weights, top_k=top_k, stages=st, predictor=predictor,
                              analytic=analytic)
         finally:

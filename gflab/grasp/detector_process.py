@@ -22,7 +22,7 @@ import subprocess
 import sys
 from multiprocessing.connection import Connection
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Callable
 
 from gflab.errors import GflabError
 
@@ -80,6 +80,7 @@ class DetectorProcess:
         self._from_child = Connection(from_child_r, writable=False)
         self._pending: tuple[Any, ...] | None = None
         self._loaded = False
+        self._meanwhile: Callable[[], None] | None = None
 
     def set_capture(self, capture: "Capture", cloud: "SceneCloud | None" = None, policy: str | None = None) -> None:
         """Keep the capture and its objects' pixel box (from ``cloud``) for the next :meth:`predict`."""
@@ -97,6 +98,18 @@ class DetectorProcess:
         if status == "error":
             raise value
         self._loaded = True
+
+    def poll_loaded(self) -> bool:
+        """Whether the child has loaded the weights, without waiting; raises its error as :meth:`wait_loaded` does
+        once the child has reported one."""
+        if not self._loaded and self._from_child.poll():
+            self.wait_loaded()
+        return self._loaded
+
+    def meanwhile(self, work: Callable[[], None]) -> None:
+        """Run ``work`` once, in this process, while the child computes its answer to the next request (a command
+        imports the later stages' libraries there instead of waiting)."""
+        self._meanwhile = work
 
     def predict(self, top_k: int = 5, threshold: float = 0.1, min_distance: int = 5, sigma: float = 2.0
                 ) -> "PredictionResult":
@@ -120,6 +133,9 @@ class DetectorProcess:
             self._to_child.send((what, payload, kwargs))
         except OSError:
             self._ended()
+        work, self._meanwhile = self._meanwhile, None
+        if work is not None:
+            work()
         status, value = self._receive()
         if status == "error":
             raise value

@@ -103,3 +103,53 @@ def test_python_dash_m_gflab_runs_the_command_once():
                        capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert r.returncode == 0, r.stderr[-2000:]
     assert r.stdout.count("grasps in ") == 1 and r.stderr.count("✓ detect") == 1, (r.stdout, r.stderr)
+
+
+def test_work_given_to_meanwhile_runs_once_while_the_child_answers():
+    from gflab.capture import load_capture
+
+    worker = DetectorProcess("geometric")
+    import time
+
+    t0 = time.monotonic()
+    while not worker.poll_loaded():  # never blocks: False until the child's word arrives
+        assert time.monotonic() - t0 < 60
+        time.sleep(0.01)
+    assert worker.poll_loaded()  # and stays True
+    ran: list[str] = []
+    worker.meanwhile(lambda: ran.append("imports"))
+    worker.set_capture(load_capture(SCENE), None, policy="center")
+    first = worker.predict()
+    second = worker.predict()  # the work ran with the first request only
+    worker.close()
+    assert ran == ["imports"]
+    assert [(g.center, g.angle) for g in first.grasps] == [(g.center, g.angle) for g in second.grasps]
+
+
+def test_polling_a_bad_checkpoint_raises_the_loaders_error(tmp_path):
+    bad = tmp_path / "garbage.pt"
+    bad.write_bytes(b"this is not a checkpoint")
+    worker = DetectorProcess(bad)
+    import time
+
+    t0 = time.monotonic()
+    with pytest.raises(CheckpointError, match="garbage.pt"):
+        while not worker.poll_loaded():
+            assert time.monotonic() - t0 < 60
+            time.sleep(0.01)
+    worker.close()
+
+
+def test_prefetch_leaves_the_later_names_once_told_to_stop():
+    from gflab.pipeline import prefetch_modules
+
+    asked: list[int] = []
+
+    def stop() -> bool:
+        asked.append(1)
+        return len(asked) > 1  # stop at the second name past the first ones
+
+    names = ["json", "csv", "fractions", "decimal"]
+    assert prefetch_modules(names, stop=stop, first=1) == ["fractions", "decimal"]
+    assert "csv" in sys.modules and len(asked) == 2
+    assert prefetch_modules(names) == []
