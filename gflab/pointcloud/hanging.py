@@ -1,5 +1,5 @@
 """Clusters that hang above the table instead of standing on it: a cable duct, a shelf or a socket on the wall
-behind the table, a lamp arm reaching over it.
+behind the table, a lamp arm reaching over it; and the rims of container walls.
 
 An object stands on the table or on another object. Seen from above, its lowest visible points lie near the table,
 or they lie higher because something hides the rest of it (an object in front) or holds it up (the object below it
@@ -12,7 +12,16 @@ The space under the cluster is probed along the table normal below its lowest po
 is *seen empty* when the camera's measured range at the probe's pixel lies beyond the probe (the ray passes through
 it to something farther: the wall, the table), *hidden* when something nearer covers it, and unknown without a
 depth there. The cluster hangs when most of the probes with a measurement are seen empty
-(:data:`HANGING_EMPTY_SHARE`). All geometry is in the camera frame, metres.
+(:data:`HANGING_EMPTY_SHARE`).
+
+A tote's or a bin's wall seen from outside shows its outer face and the narrow top of the wall. The wall filter
+(:mod:`gflab.pointcloud.clusters`) takes walls by their faces; a rim cut off from its face (the face beyond the
+support plane's edge, or split from it at the fold) is left as a cluster: a strip a few millimetres wide along
+the wall, at the wall's height, with the wall's face under it (so it does not hang). :func:`is_wall_rim` takes such a
+strip for what it is: thin and long as a wall panel (:data:`~gflab.pointcloud.clusters.WALL_PANEL_THICKNESS_M`,
+:data:`~gflab.pointcloud.clusters.WALL_PANEL_LENGTH_M`: longer than any object a gripper of a 66 mm stroke would take
+that is this thin), high above the table (:data:`HANGING_MIN_HEIGHT_M`), with no other cluster under most of its
+footprint (a pen lying on a box is a stack; objects against the wall under the rim cover a short stretch of it). All geometry is in the camera frame, metres.
 """
 
 from __future__ import annotations
@@ -40,6 +49,11 @@ HANGING_EMPTY_SHARE = 0.8
 FOOTPRINT_CELL_M = 0.01
 """Cell of the footprints compared for a cluster standing on another (a stack), metres."""
 
+RIM_MAX_UNDER_SHARE = 0.5
+"""A strip with another cluster's lower points under this share of its footprint's cells or more lies on that
+cluster (a pen on a box), not on a wall: an object standing against the wall under a rim covers a short stretch of
+it."""
+
 
 def _cells(points: np.ndarray, plane: "TablePlane") -> set[tuple[int, int]]:
     uv = plane.to_plane_coords(points)
@@ -65,13 +79,8 @@ def hangs_over_table(points: np.ndarray, others: Sequence[np.ndarray], plane: "T
     low = float(np.percentile(h, 5))
     if low < HANGING_MIN_HEIGHT_M:
         return False
-    foot = _cells(P, plane)
-    ring = {(i + di, j + dj) for i, j in foot for di in (-1, 0, 1) for dj in (-1, 0, 1)}
-    for q in others:
-        Q = np.asarray(q, float).reshape(-1, 3)
-        lower = Q[plane.height(Q) < low] if len(Q) else Q
-        if len(lower) and _cells(lower, plane) & ring:
-            return False  # something lower stands under it: a stack
+    if _stands_on_another(P, low, others, plane):
+        return False  # something lower stands under it: a stack
     n = np.asarray(plane.normal, float)
     base = P[h <= low + 0.01]
     probes = np.concatenate([base - d * n[None, :] for d in PROBE_DROPS_M])
@@ -92,13 +101,59 @@ def hangs_over_table(points: np.ndarray, others: Sequence[np.ndarray], plane: "T
     return bool(empty.mean() >= HANGING_EMPTY_SHARE)
 
 
+def _stands_on_another(P: np.ndarray, low: float, others: Sequence[np.ndarray], plane: "TablePlane") -> bool:
+    """Whether another cluster has points lower than ``low`` (m above the table) under or next to (one cell) the
+    footprint of ``P``: it holds ``P`` up (a stack)."""
+    foot = _cells(P, plane)
+    ring = {(i + di, j + dj) for i, j in foot for di in (-1, 0, 1) for dj in (-1, 0, 1)}
+    for q in others:
+        Q = np.asarray(q, float).reshape(-1, 3)
+        lower = Q[plane.height(Q) < low] if len(Q) else Q
+        if len(lower) and _cells(lower, plane) & ring:
+            return True
+    return False
+
+
+def is_wall_rim(points: np.ndarray, others: Sequence[np.ndarray], plane: "TablePlane") -> bool:
+    """Whether the cluster ``points`` (M, 3; camera frame, metres) is the rim of a container wall (module
+    docstring): at most :data:`~gflab.pointcloud.clusters.WALL_PANEL_THICKNESS_M` thick and at least
+    :data:`~gflab.pointcloud.clusters.WALL_PANEL_LENGTH_M` long on the table, its lowest points (5th percentile)
+    :data:`HANGING_MIN_HEIGHT_M` or more above it, and ``others`` (the other clusters) lower under less than
+    :data:`RIM_MAX_UNDER_SHARE` of its footprint's cells."""
+    from gflab.pointcloud.clusters import WALL_PANEL_LENGTH_M, WALL_PANEL_THICKNESS_M, _table_box
+
+    P = np.asarray(points, float).reshape(-1, 3)
+    if len(P) < 3:
+        return False
+    _, _, ext, _ = _table_box(P, plane)
+    if min(ext[0], ext[1]) > WALL_PANEL_THICKNESS_M or max(ext[0], ext[1]) < WALL_PANEL_LENGTH_M:
+        return False
+    low = float(np.percentile(plane.height(P), 5))
+    if low < HANGING_MIN_HEIGHT_M:
+        return False
+    foot = _cells(P, plane)
+    under: set[tuple[int, int]] = set()
+    for q in others:
+        Q = np.asarray(q, float).reshape(-1, 3)
+        lower = Q[plane.height(Q) < low] if len(Q) else Q
+        if len(lower):
+            under |= _cells(lower, plane) & foot
+    return len(under) < RIM_MAX_UNDER_SHARE * len(foot)
+
+
 def standing_clusters(clusters: Sequence, plane: "TablePlane", intrinsics: "CameraIntrinsics",
-                      points_img: np.ndarray) -> list:
+                      points_img: np.ndarray, rims: bool = True) -> list:
     """The clusters (:class:`~gflab.pointcloud.clusters.ObjectCluster`) that do not hang above the table
-    (:func:`hangs_over_table`), in their order, re-numbered 0.. (their ``id``)."""
+    (:func:`hangs_over_table`) and, with ``rims``, are not the rim of a container wall (:func:`is_wall_rim`), in
+    their order, re-numbered 0.. (their ``id``)."""
     import dataclasses
 
-    keep = [c for k, c in enumerate(clusters)
-            if not hangs_over_table(c.points, [o.points for j, o in enumerate(clusters) if j != k], plane,
-                                    intrinsics, points_img)]
+    keep = []
+    for k, c in enumerate(clusters):
+        others = [o.points for j, o in enumerate(clusters) if j != k]
+        if hangs_over_table(c.points, others, plane, intrinsics, points_img):
+            continue
+        if rims and is_wall_rim(c.points, others, plane):
+            continue
+        keep.append(c)
     return [dataclasses.replace(c, id=i) for i, c in enumerate(keep)]

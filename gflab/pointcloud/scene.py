@@ -49,6 +49,8 @@ class SceneCloudConfig:
         split_touching: split touching objects at concave folds (:func:`gflab.pointcloud.clusters.split_concave`).
         drop_hanging: leave clusters that hang above the table out of the objects
             (:func:`gflab.pointcloud.hanging.standing_clusters`).
+        drop_rims: with ``drop_hanging``, leave the rims of container walls out too
+            (:func:`gflab.pointcloud.hanging.is_wall_rim`).
     """
 
     depth_trunc: float = 3.0
@@ -70,6 +72,7 @@ class SceneCloudConfig:
     label_radius: float = 0.01
     split_touching: bool = True
     drop_hanging: bool = True
+    drop_rims: bool = True
 
 
 @dataclass(frozen=True, eq=False)
@@ -170,7 +173,7 @@ def build_scene_cloud(capture: Capture, config: SceneCloudConfig | None = None, 
         if cfg.drop_hanging:
             from gflab.pointcloud.hanging import standing_clusters
 
-            clusters = standing_clusters(clusters, plane, capture.intrinsics, P_img)
+            clusters = standing_clusters(clusters, plane, capture.intrinsics, P_img, rims=cfg.drop_rims)
         labels, clusters = label_image(P_img, plane, clusters, cfg.label_radius, cfg.min_height, cfg.max_height,
                                        cfg.table_margin)
     return SceneCloud(points, colors, normals, plane, clusters, labels, P_img, T_bc, cfg)
