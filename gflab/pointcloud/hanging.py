@@ -21,7 +21,8 @@ the wall, at the wall's height, with the wall's face under it (so it does not ha
 strip for what it is: thin and long as a wall panel (:data:`~gflab.pointcloud.clusters.WALL_PANEL_THICKNESS_M`,
 :data:`~gflab.pointcloud.clusters.WALL_PANEL_LENGTH_M`: longer than any object a gripper of a 66 mm stroke would take
 that is this thin), high above the table (:data:`HANGING_MIN_HEIGHT_M`), with no other cluster under most of its
-footprint (a pen lying on a box is a stack; objects against the wall under the rim cover a short stretch of it). All geometry is in the camera frame, metres.
+footprint (a pen lying on a box is a stack; objects against the wall under the rim cover a short stretch of it).
+All geometry is in the camera frame, metres.
 """
 
 from __future__ import annotations
@@ -101,17 +102,23 @@ def hangs_over_table(points: np.ndarray, others: Sequence[np.ndarray], plane: "T
     return bool(empty.mean() >= HANGING_EMPTY_SHARE)
 
 
-def _stands_on_another(P: np.ndarray, low: float, others: Sequence[np.ndarray], plane: "TablePlane") -> bool:
-    """Whether another cluster has points lower than ``low`` (m above the table) under or next to (one cell) the
-    footprint of ``P``: it holds ``P`` up (a stack)."""
-    foot = _cells(P, plane)
-    ring = {(i + di, j + dj) for i, j in foot for di in (-1, 0, 1) for dj in (-1, 0, 1)}
+def _lower_cells(others: Sequence[np.ndarray], low: float, plane: "TablePlane") -> set[tuple[int, int]]:
+    """The footprint cells that hold a point of ``others`` (the other clusters) lower than ``low`` (m above the
+    table)."""
+    cells: set[tuple[int, int]] = set()
     for q in others:
         Q = np.asarray(q, float).reshape(-1, 3)
         lower = Q[plane.height(Q) < low] if len(Q) else Q
-        if len(lower) and _cells(lower, plane) & ring:
-            return True
-    return False
+        if len(lower):
+            cells |= _cells(lower, plane)
+    return cells
+
+
+def _stands_on_another(P: np.ndarray, low: float, others: Sequence[np.ndarray], plane: "TablePlane") -> bool:
+    """Whether another cluster has points lower than ``low`` (m above the table) under or next to (one cell) the
+    footprint of ``P``: it holds ``P`` up (a stack)."""
+    ring = {(i + di, j + dj) for i, j in _cells(P, plane) for di in (-1, 0, 1) for dj in (-1, 0, 1)}
+    return bool(_lower_cells(others, low, plane) & ring)
 
 
 def is_wall_rim(points: np.ndarray, others: Sequence[np.ndarray], plane: "TablePlane") -> bool:
@@ -132,13 +139,7 @@ def is_wall_rim(points: np.ndarray, others: Sequence[np.ndarray], plane: "TableP
     if low < HANGING_MIN_HEIGHT_M:
         return False
     foot = _cells(P, plane)
-    under: set[tuple[int, int]] = set()
-    for q in others:
-        Q = np.asarray(q, float).reshape(-1, 3)
-        lower = Q[plane.height(Q) < low] if len(Q) else Q
-        if len(lower):
-            under |= _cells(lower, plane) & foot
-    return len(under) < RIM_MAX_UNDER_SHARE * len(foot)
+    return len(_lower_cells(others, low, plane) & foot) < RIM_MAX_UNDER_SHARE * len(foot)
 
 
 def standing_clusters(clusters: Sequence, plane: "TablePlane", intrinsics: "CameraIntrinsics",
