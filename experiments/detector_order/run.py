@@ -10,6 +10,7 @@ scene kind). Not part of the package: an experiment's record (see README.md here
 
 from __future__ import annotations
 
+import math
 import sys
 
 import gflab.lift.refine as refine
@@ -19,7 +20,7 @@ import gflab.lift.robustness as robustness
 def detector_order_score(quality: float, share: float, com_share: float, pads: float = 1.0) -> float:
     """The rank score of the detector's order: the quality alone (non-finite → 0)."""
     q = float(quality)
-    return q if q == q and abs(q) != float("inf") else 0.0
+    return q if math.isfinite(q) else 0.0
 
 
 def main() -> None:

@@ -403,16 +403,22 @@ def is_wall_ring(points: np.ndarray, normals: np.ndarray, plane: TablePlane,
     return _thin_along(uv, hull, boundary_m, fraction, max_thickness)
 
 
+def thin_and_long(points: np.ndarray, plane: TablePlane, max_thickness: float = WALL_PANEL_THICKNESS_M,
+                  min_length_m: float = WALL_PANEL_LENGTH_M) -> bool:
+    """Whether a point set (N, 3) is at most ``max_thickness`` thick and at least ``min_length_m`` long on the table
+    (its table-aligned box's minor and major extents, metres): as thin and long as a wall, longer than any object a
+    gripper of a 66 mm stroke would take that is this thin."""
+    _, _, ext, _ = _table_box(points, plane)
+    return min(ext[0], ext[1]) <= max_thickness and max(ext[0], ext[1]) >= min_length_m
+
+
 def is_wall_panel(points: np.ndarray, normals: np.ndarray, plane: TablePlane,
                   max_thickness: float = WALL_PANEL_THICKNESS_M, min_length_m: float = WALL_PANEL_LENGTH_M,
                   min_vertical: float = WALL_PANEL_VERTICAL) -> bool:
     """Whether a cluster is a wall standing inside the table region (a tote's wall where the table round the tote
     is the support plane too, a partition): a vertical face (at least ``min_vertical`` of its points' normals more
-    than 30° off the table's) at most ``max_thickness`` thick and at least ``min_length_m`` long on the table (its
-    box's minor and major extents): longer than any object a gripper of a 66 mm stroke would take that is this
-    thin."""
-    _, _, ext, _ = _table_box(points, plane)
-    if min(ext[0], ext[1]) > max_thickness or max(ext[0], ext[1]) < min_length_m:
+    than 30° off the table's) that is :func:`thin_and_long`."""
+    if not thin_and_long(points, plane, max_thickness, min_length_m):
         return False
     return _vertical_share(normals, plane) >= min_vertical
 

@@ -123,17 +123,13 @@ def _stands_on_another(P: np.ndarray, low: float, others: Sequence[np.ndarray], 
 
 def is_wall_rim(points: np.ndarray, others: Sequence[np.ndarray], plane: "TablePlane") -> bool:
     """Whether the cluster ``points`` (M, 3; camera frame, metres) is the rim of a container wall (module
-    docstring): at most :data:`~gflab.pointcloud.clusters.WALL_PANEL_THICKNESS_M` thick and at least
-    :data:`~gflab.pointcloud.clusters.WALL_PANEL_LENGTH_M` long on the table, its lowest points (5th percentile)
+    docstring): :func:`~gflab.pointcloud.clusters.thin_and_long` as a wall panel, its lowest points (5th percentile)
     :data:`HANGING_MIN_HEIGHT_M` or more above it, and ``others`` (the other clusters) lower under less than
     :data:`RIM_MAX_UNDER_SHARE` of its footprint's cells."""
-    from gflab.pointcloud.clusters import WALL_PANEL_LENGTH_M, WALL_PANEL_THICKNESS_M, _table_box
+    from gflab.pointcloud.clusters import thin_and_long
 
     P = np.asarray(points, float).reshape(-1, 3)
-    if len(P) < 3:
-        return False
-    _, _, ext, _ = _table_box(P, plane)
-    if min(ext[0], ext[1]) > WALL_PANEL_THICKNESS_M or max(ext[0], ext[1]) < WALL_PANEL_LENGTH_M:
+    if len(P) < 3 or not thin_and_long(P, plane):
         return False
     low = float(np.percentile(plane.height(P), 5))
     if low < HANGING_MIN_HEIGHT_M:

@@ -385,7 +385,7 @@ def _clear_of(walls: list[SimObject], objects: list[SimObject], tol: float = 1e-
     lo, hi = np.concatenate([b[0] for b in boxes]), np.concatenate([b[1] for b in boxes])
     kept = []
     for w in walls:
-        wlo, whi = (a[0] for a in _aabbs(w))
+        wlo, whi = _aabbs(w)  # a wall is one box: rows (1, 3)
         if not np.any(np.all(np.minimum(whi, hi) - np.maximum(wlo, lo) > tol, axis=1)):
             kept.append(w)
     return kept

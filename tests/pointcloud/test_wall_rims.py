@@ -56,16 +56,14 @@ def test_the_rim_of_a_tote_in_a_generated_dense_scene_is_left_out(tmp_path) -> N
     from gflab.capture import load_capture
     from gflab.data.synth.captures import make_capture_scene
     from gflab.pointcloud import build_scene_cloud
-    from gflab.pointcloud.clusters import _table_box
+    from gflab.pointcloud.clusters import thin_and_long
 
     cap = load_capture(make_capture_scene(tmp_path / "dense", scene_seeds(110, 60)[17], split="test-dev",
                                           kind="dense"))
     ruled, unruled = build_scene_cloud(cap), build_scene_cloud(cap, drop_rims=False)
 
     def strip(c) -> bool:
-        _, _, ext, _ = _table_box(c.points, unruled.plane)
-        return min(ext[:2]) < 0.012 and max(ext[:2]) > 0.15 and float(np.percentile(
-            unruled.plane.height(c.points), 5)) > 0.04
+        return thin_and_long(c.points, unruled.plane) and float(np.percentile(unruled.plane.height(c.points), 5)) > 0.04
 
     rims = [c for c in unruled.clusters if strip(c)]
     assert len(rims) == 1
