@@ -34,6 +34,7 @@ from gflab.types import GraspPlan, PlanAttempt, ReplayResult
 if TYPE_CHECKING:  # pragma: no cover
     import numpy as np
 
+    from gflab.grasp.detector_process import DetectorProcess
     from gflab.grasp.protocol import Predictor
     from gflab.types import Grasp2D
     from gflab.sim.objects import ReplayScene
@@ -100,7 +101,8 @@ DETECT_MODULES = ("cv2", "open3d", "scipy.spatial", "gflab.capture", "gflab.poin
 #: what planning and writing the run import. Not Rerun (``gflab.record``): imported this early, it leaves a later
 #: Ctrl-C unanswered (the process ran to its end with exit 0 in the safe-outputs test), so it is imported when the
 #: recording is written, as before.
-PLAN_MODULES = ("pinocchio", "coal", "toppra", "toppra.algorithm", "gflab.robot.planning", "gflab.runs")
+#: trimesh: the replay's hulls and drawn meshes, the true meshes of a synthetic capture in ``geometry.npz``.
+PLAN_MODULES = ("pinocchio", "coal", "toppra", "toppra.algorithm", "gflab.robot.planning", "gflab.runs", "trimesh")
 #: the replay's modules (SAPIEN)
 REPLAY_MODULES = ("sapien", "gflab.sim.trials", "gflab.sim.replay", "gflab.sim.objects")
 
@@ -109,6 +111,8 @@ def prefetch_modules(names: Sequence[str], stop: "Callable[[], bool] | None" = N
     """Import ``names`` in order now: what a command does while its
     :class:`~gflab.grasp.detector_process.DetectorProcess` loads PyTorch and the weights on the other core, so the
     two loads run side by side. Importing is all it does: no file of the user's is read and nothing is computed.
+    A Ctrl-C (or SIGTERM, SIGHUP) during an import is raised once the import is over, even when the library
+    swallowed it (trimesh's optional imports catch ``BaseException``): :func:`signals_kept`.
 
     ``stop``: asked after each of the names past the ``first`` ones; once it says True the rest are left for later
     (the detector loaded first: the command goes on and imports them while the detector works). Returns the names
@@ -119,8 +123,40 @@ def prefetch_modules(names: Sequence[str], stop: "Callable[[], bool] | None" = N
     for i, name in enumerate(names):
         if stop is not None and i >= first and stop():
             return names[i:]
-        importlib.import_module(name)
+        with signals_kept():
+            importlib.import_module(name)
     return []
+
+
+@contextmanager
+def signals_kept() -> Iterator[None]:
+    """Run the body with SIGINT, SIGTERM and SIGHUP noted as well as handled: if one arrived, its handler is called
+    again when the body ends, so the interrupt is raised even when code in the body caught and dropped it (only in
+    the main thread, and only for signals that have a Python handler)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    got: list[tuple[Callable[[int, object], object], int]] = []
+    previous: dict[int, object] = {}
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        handler = signal.getsignal(sig)
+        if callable(handler):
+            def noted(signum: int, frame: object, handler: Callable[[int, object], object] = handler) -> object:
+                got.append((handler, signum))
+                return handler(signum, frame)
+
+            previous[sig] = signal.signal(sig, noted)
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    if got:
+        handler, signum = got[0]
+        handler(signum, None)
 
 
 def load_predictor(weights: str | Path | None = None):
@@ -177,7 +213,10 @@ def run_detect(scene_dir: str | Path, *, weights: str | Path | None = None, top_
         quality = pred.maps_original(("quality",))["quality"] if "quality" in (pred.maps or {}) else None
         coms = cluster_com_feet(cloud)  # once per capture: the analytic candidates and the refinement share them
         extra = axis_grasps(cap, cloud, quality, coms=coms) if analytic else []
-        ranked, rejected = refine_candidates(grasps, cap, cloud, analytic=extra, coms=coms)
+        from gflab.grasp.detector_process import DetectorProcess
+
+        helper = predictor if isinstance(predictor, DetectorProcess) else None  # idle now: it refines half the grasps
+        ranked, rejected = refine_candidates(grasps, cap, cloud, analytic=extra, coms=coms, helper=helper)
         ranked = ranked[:top_k]
         det = DetectResult(cap, cloud, pred, tuple(p for p, _ in ranked), tuple(f for _, f in ranked),
                            cap.T_base_camera, "capture" if cap.T_base_camera is not None else "none", weights_used,
@@ -345,8 +384,7 @@ def run_grasp(scene_dir: str | Path, *, out: str | Path | None = None, weights: 
         NoGraspError: no candidate lifted to a 6-DoF pose.
         NoFeasiblePlanError: every candidate failed planning (its ``attempts`` say why).
     """
-    from gflab.fileio import atomic_dir, claim_output_dir
-    from gflab.runs import write_run_files
+    from gflab.fileio import claim_output_dir
 
     st = Stages(verbose=verbose)
     scene_dir = Path(scene_dir)
@@ -367,60 +405,76 @@ def run_grasp(scene_dir: str | Path, *, out: str | Path | None = None, weights: 
                     worker.meanwhile(lambda: prefetch_modules(later))
             det = run_detect(scene_dir, weights=weights, top_k=top_k, stages=st, predictor=predictor,
                              analytic=analytic)
+            if worker is not None:  # idle from now on: it writes the recording at the end (write_run_files)
+                worker.prepare_recording()
+            return _plan_replay_record(det, scene_dir, out_dir, st, worker, weights_used, overwrite=overwrite,
+                                       verbose=verbose, sim=sim, trials=trials, seed=seed, render=render,
+                                       verify=verify, verify_trials=verify_trials, replay_config=replay_config,
+                                       stills=stills)
         finally:
             if worker is not None:
                 worker.close()
-        if weights_used is not None:
-            det = replace(det, weights=weights_used)
-        if verbose:
-            from gflab.capture import capture_notes
 
-            for note in capture_notes(det.capture):  # also in grasp.json's "notes"
-                st.console.print(f"[yellow]note[/] {note}")
-        if not det.poses:
-            if not det.cloud.clusters:
-                raise NoGraspError(f"{scene_dir}: no object to grasp: no object stands on the detected table")
-            from gflab.viz.overlay import counted_reasons
 
-            why = counted_reasons(r.reason for r in det.rejected) if det.rejected else "no detection"
-            raise NoGraspError(f"{scene_dir}: no feasible grasp: none of the {len(det.rejected)} detected grasps is "
-                               f"on an object that fits the gripper ({why})")
-        verification = None
-        if verify > 0:
-            from gflab.verify import verify_candidates
+def _plan_replay_record(det: DetectResult, scene_dir: Path, out_dir: Path, st: Stages,
+                        worker: "DetectorProcess | None", weights_used: str | None, *, overwrite: bool,
+                        verbose: bool, sim: bool, trials: int, seed: int, render: bool, verify: int,
+                        verify_trials: int, replay_config: ReplayConfig, stills: bool) -> GraspRun:
+    """The rest of :func:`run_grasp` after the detection: plan (or verify), replay, write the run folder."""
+    from gflab.fileio import atomic_dir
+    from gflab.runs import write_run_files
 
-            with st.stage("verify", f"the best {verify} candidates, {verify_trials} perturbed replays each, in the "
-                                    f"scene rebuilt from the capture"):
-                verification = verify_candidates(det, verify, verify_trials, seed, replay_config)
-            plan, rank, attempts, det = (verification.plan, verification.chosen_rank, verification.attempts,
-                                         verification.det)
-        else:
-            with st.stage("plan", "robot: pre-grasp, approach, close, lift (Pinocchio IK, TOPP-RA)"):
-                plan, rank, attempts, det = plan_candidates(det, replay_config)
-        if plan is None:
-            tried = _objects_tried(det, attempts)
-            if all(a.reason == "gripper collides" for a in attempts):
-                raise NoFeasiblePlanError(f"{scene_dir}: no feasible grasp: the gripper collides with the scene at "
-                                          f"every one of the {len(attempts)} candidates ({tried})", attempts)
-            why = "; ".join(f"#{a.rank}{_on(det, a.rank)}: {a.reason}" for a in attempts)
-            raise NoFeasiblePlanError(f"{scene_dir}: no feasible grasp: every candidate failed planning ({why}; "
-                                      f"{tried})", attempts)
-        result, outcomes = None, ()
-        if sim:
-            what = "SAPIEN physics replay of the plan" + (f" ({trials} trials, perturbed)" if trials > 1 else "")
-            with st.stage("replay", what):
-                results = replay_trials(det, plan, trials, seed, config=replay_config, render=render)
-            result, outcomes = results[0], tuple(bool(r.success) for r in results)
-        run = GraspRun(det, plan, rank, result, attempts, st.timings, trial_successes=outcomes, trial_seed=seed,
-                       verification=verification)
-        with atomic_dir(out_dir, overwrite=overwrite) as tmp:
-            with st.stage("record", f"writing {out_dir}"):
-                write_run_files(run, tmp, shown=out_dir)
-            if stills:
-                from gflab.stills import write_stills
+    if weights_used is not None:
+        det = replace(det, weights=weights_used)
+    if verbose:
+        from gflab.capture import capture_notes
 
-                with st.stage("stills", "pictures of the 3-D view (Rerun's headless viewer)"):
-                    write_stills(tmp / "run.rrd", tmp, plan.trajectory.phases)
+        for note in capture_notes(det.capture):  # also in grasp.json's "notes"
+            st.console.print(f"[yellow]note[/] {note}")
+    if not det.poses:
+        if not det.cloud.clusters:
+            raise NoGraspError(f"{scene_dir}: no object to grasp: no object stands on the detected table")
+        from gflab.viz.overlay import counted_reasons
+
+        why = counted_reasons(r.reason for r in det.rejected) if det.rejected else "no detection"
+        raise NoGraspError(f"{scene_dir}: no feasible grasp: none of the {len(det.rejected)} detected grasps is "
+                           f"on an object that fits the gripper ({why})")
+    verification = None
+    if verify > 0:
+        from gflab.verify import verify_candidates
+
+        with st.stage("verify", f"the best {verify} candidates, {verify_trials} perturbed replays each, in the "
+                                f"scene rebuilt from the capture"):
+            verification = verify_candidates(det, verify, verify_trials, seed, replay_config)
+        plan, rank, attempts, det = (verification.plan, verification.chosen_rank, verification.attempts,
+                                     verification.det)
+    else:
+        with st.stage("plan", "robot: pre-grasp, approach, close, lift (Pinocchio IK, TOPP-RA)"):
+            plan, rank, attempts, det = plan_candidates(det, replay_config)
+    if plan is None:
+        tried = _objects_tried(det, attempts)
+        if all(a.reason == "gripper collides" for a in attempts):
+            raise NoFeasiblePlanError(f"{scene_dir}: no feasible grasp: the gripper collides with the scene at "
+                                      f"every one of the {len(attempts)} candidates ({tried})", attempts)
+        why = "; ".join(f"#{a.rank}{_on(det, a.rank)}: {a.reason}" for a in attempts)
+        raise NoFeasiblePlanError(f"{scene_dir}: no feasible grasp: every candidate failed planning ({why}; "
+                                  f"{tried})", attempts)
+    result, outcomes = None, ()
+    if sim:
+        what = "SAPIEN physics replay of the plan" + (f" ({trials} trials, perturbed)" if trials > 1 else "")
+        with st.stage("replay", what):
+            results = replay_trials(det, plan, trials, seed, config=replay_config, render=render)
+        result, outcomes = results[0], tuple(bool(r.success) for r in results)
+    run = GraspRun(det, plan, rank, result, attempts, st.timings, trial_successes=outcomes, trial_seed=seed,
+                   verification=verification)
+    with atomic_dir(out_dir, overwrite=overwrite) as tmp:
+        with st.stage("record", f"writing {out_dir}"):
+            write_run_files(run, tmp, shown=out_dir, recorder=worker)
+        if stills:
+            from gflab.stills import write_stills
+
+            with st.stage("stills", "pictures of the 3-D view (Rerun's headless viewer)"):
+                write_stills(tmp / "run.rrd", tmp, plan.trajectory.phases)
     return replace(run, out_dir=str(out_dir))
 
 

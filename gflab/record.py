@@ -242,6 +242,17 @@ def _transform(T: np.ndarray) -> rr.Transform3D:
     return rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3])
 
 
+def mat3x3_column(R: np.ndarray) -> Any:
+    """(N, 3, 3) rotation matrices as the Arrow column of ``rr.Transform3D.columns(mat3x3=...)``: float32,
+    column-major, the very array Rerun's converter makes (it converts matrix by matrix in Python: about 3 ms per
+    600 samples, against 0.2 ms here)."""
+    import pyarrow as pa
+
+    R = np.asarray(R, np.float32).reshape(-1, 3, 3)
+    flat = np.ascontiguousarray(R.transpose(0, 2, 1)).reshape(-1)
+    return pa.FixedSizeListArray.from_arrays(flat, type=rr.components.TransformMat3x3Batch._ARROW_DATATYPE)
+
+
 def _quats(Rs: Sequence[np.ndarray]) -> list[rr.Quaternion]:
     return [rr.Quaternion(xyzw=R_to_quat_xyzw(R)) for R in Rs]
 
@@ -602,7 +613,7 @@ def log_replay(rec: RecLike, frames: ReplayFrames, *, object_height: np.ndarray 
                 raise ValueError(f"log_replay: non-finite pose of {name!r}")
             ent = f"{root}/{entity_name(name)}"
             s.send_columns(ent, indexes=idx,
-                           columns=rr.Transform3D.columns(translation=Tk[:, :3, 3], mat3x3=Tk[:, :3, :3]))
+                           columns=rr.Transform3D.columns(translation=Tk[:, :3, 3], mat3x3=mat3x3_column(Tk[:, :3, :3])))
             _log_geometry(s, ent, (boxes or {}).get(name), (meshes or {}).get(name), color)
 
     poses(frames.link_names, frames.link_T, robot_entity, link_geometry, link_meshes, (170, 170, 185))

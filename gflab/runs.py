@@ -49,6 +49,7 @@ from gflab.results import GraspRun
 from gflab.types import Grasp2D, GraspPlan, GraspPose, JointTrajectory, PlanAttempt, ReplayResult, SceneGeometry
 
 if TYPE_CHECKING:  # pragma: no cover
+    from gflab.grasp.detector_process import DetectorProcess
     from gflab.sim.objects import SimObject
 
 #: Version of the run folder's layout (``grasp.json`` and ``geometry.npz`` carry it; absent = 1).
@@ -450,13 +451,12 @@ def load_maps(run_dir: str | Path) -> dict[str, np.ndarray]:
     return out
 
 
-def write_recording(run: GraspRun, path: str | Path, geometry: SceneGeometry | None = None,
-                    sim_objects: "Sequence[SimObject] | None" = None) -> Path:
-    """The Rerun recording of a run (every stage; see :func:`gflab.record.record_run`), saved to ``path``
-    (``geometry``: the run's :meth:`~gflab.results.DetectResult.geometry` when already computed; ``sim_objects``:
-    the objects of the replay when already known)."""
+def recording_args(run: GraspRun, geometry: SceneGeometry | None = None,
+                   sim_objects: "Sequence[SimObject] | None" = None) -> dict[str, Any]:
+    """The keyword arguments of :func:`gflab.record.record_run` for a run, all but the path (``geometry``: the
+    run's :meth:`~gflab.results.DetectResult.geometry` when already computed; ``sim_objects``: the objects of the
+    replay when already known). Plain data: they can be sent to another process that writes the recording."""
     from gflab.console import summary_dict
-    from gflab.record import record_run
 
     det = run.detect
     geometry = det.geometry() if geometry is None else geometry
@@ -466,11 +466,20 @@ def write_recording(run: GraspRun, path: str | Path, geometry: SceneGeometry | N
         from gflab.sim.objects import objects_for_replay
 
         sim_objects = objects_for_replay(geometry, det.capture.path, calibrated=det.mounting == "capture").objects
-    return record_run(path, name=Path(str(det.capture.path)).name, geometry=geometry, capture=det.capture,
-                      T_base_camera=det.T_base_camera, candidates=det.poses, maps=det.prediction.maps, plan=run.plan,
-                      chosen=run.chosen_pose, replay=run.replay, summary=summary_dict(run),
-                      sim_objects=list(sim_objects) if sim_objects is not None else None,
-                      rejected=[r.grasp2d for r in det.rejected], legend=overlay_legend(run))
+    return dict(name=Path(str(det.capture.path)).name, geometry=geometry, capture=det.capture,
+                T_base_camera=det.T_base_camera, candidates=det.poses, maps=det.prediction.maps, plan=run.plan,
+                chosen=run.chosen_pose, replay=run.replay, summary=summary_dict(run),
+                sim_objects=list(sim_objects) if sim_objects is not None else None,
+                rejected=[r.grasp2d for r in det.rejected], legend=overlay_legend(run))
+
+
+def write_recording(run: GraspRun, path: str | Path, geometry: SceneGeometry | None = None,
+                    sim_objects: "Sequence[SimObject] | None" = None) -> Path:
+    """The Rerun recording of a run (every stage; see :func:`gflab.record.record_run`), saved to ``path``
+    (``geometry``, ``sim_objects``: as :func:`recording_args`)."""
+    from gflab.record import record_run
+
+    return record_run(path, **recording_args(run, geometry, sim_objects))
 
 
 def write_run(run: GraspRun, out_dir: str | Path, overwrite: bool = False) -> Path:
@@ -522,9 +531,13 @@ def overlay_picture(run: GraspRun) -> np.ndarray:
     return img
 
 
-def write_run_files(run: GraspRun, folder: str | Path, shown: str | Path | None = None) -> None:
+def write_run_files(run: GraspRun, folder: str | Path, shown: str | Path | None = None,
+                    recorder: "DetectorProcess | None" = None) -> None:
     """Write every file of a run into ``folder`` (normally the temporary folder of :func:`write_run`; ``shown``
-    names the final folder in messages)."""
+    names the final folder in messages). With ``recorder`` (the command's worker process, idle after the
+    detection) ``run.rrd`` is written there while this process writes the other files: the same recording
+    (:func:`recording_args`), in a process that imported Rerun while this one planned and replayed. A failure of
+    either stops the worker before the error goes on, so nothing writes into ``folder`` after this returns."""
     import time
 
     import cv2
@@ -539,17 +552,27 @@ def write_run_files(run: GraspRun, folder: str | Path, shown: str | Path | None 
     if det.mounting == "capture" and det.capture.path and (Path(det.capture.path) / "scene.json").exists():
         true_scene = objects_for_replay(geometry, det.capture.path, calibrated=True)
     sim_objects = true_scene.objects if true_scene is not None else None
-    write_recording(run, tmp / "run.rrd", geometry, sim_objects=sim_objects)
-    save_geometry(geometry, tmp / "geometry.npz", sim_objects=sim_objects,
-                  sim_table_z=true_scene.table_z if true_scene is not None else 0.0)
-    if run.plan is not None:
-        save_plan(run.plan, tmp / "trajectory.npz")
-    with atomic_path(tmp / "maps.npz") as mtmp, open(mtmp, "wb") as f:
-        np.savez_compressed(f, **{k: np.asarray(v, np.float16) for k, v in det.prediction.maps.items()})
-    img = overlay_picture(run)
-    with atomic_path(tmp / "overlay.png") as otmp:
-        if not cv2.imwrite(str(otmp), img[..., ::-1]):
-            raise GflabError(f"{shown or tmp}: could not write overlay.png")
+    if recorder is None:
+        write_recording(run, tmp / "run.rrd", geometry, sim_objects=sim_objects)
+    else:
+        recorder.start_recording(tmp / "run.rrd", recording_args(run, geometry, sim_objects))
+    try:
+        save_geometry(geometry, tmp / "geometry.npz", sim_objects=sim_objects,
+                      sim_table_z=true_scene.table_z if true_scene is not None else 0.0)
+        if run.plan is not None:
+            save_plan(run.plan, tmp / "trajectory.npz")
+        with atomic_path(tmp / "maps.npz") as mtmp, open(mtmp, "wb") as f:
+            np.savez_compressed(f, **{k: np.asarray(v, np.float16) for k, v in det.prediction.maps.items()})
+        img = overlay_picture(run)
+        with atomic_path(tmp / "overlay.png") as otmp:
+            if not cv2.imwrite(str(otmp), img[..., ::-1]):
+                raise GflabError(f"{shown or tmp}: could not write overlay.png")
+        if recorder is not None:
+            recorder.finish_recording()
+    except BaseException:
+        if recorder is not None:
+            recorder.abort()
+        raise
     doc = grasp_json(run)
     doc["timings_s"]["record"] = round(time.perf_counter() - t0, 3)
     atomic_write_json(tmp / "grasp.json", doc)

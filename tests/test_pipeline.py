@@ -257,3 +257,28 @@ def test_a_newer_schema_is_refused_naming_the_file(oracle_run, tmp_path):
             read(newer)
         msg = str(e.value)
         assert str(newer / "grasp.json") in msg and f"schema {SCHEMA + 1}" in msg and "newer gflab" in msg, msg
+
+
+def test_a_ctrl_c_during_an_import_that_swallows_it_is_raised_after(tmp_path, monkeypatch):
+    """A library whose import catches ``BaseException`` (trimesh's optional imports do) drops a Ctrl-C that
+    arrives meanwhile; the prefetch of ``gflab grasp`` raises it once the import is over (and a second Ctrl-C
+    handler is not left installed)."""
+    import signal
+
+    from gflab.pipeline import prefetch_modules
+
+    (tmp_path / "swallows_interrupts.py").write_text(
+        "import os, signal, time\n"
+        "try:\n"
+        "    os.kill(os.getpid(), signal.SIGINT)\n"
+        "    time.sleep(0.5)\n"
+        "except BaseException:\n"
+        "    DROPPED = True\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    before = signal.getsignal(signal.SIGINT)
+    with pytest.raises(KeyboardInterrupt):
+        prefetch_modules(["swallows_interrupts"])
+    assert sys.modules["swallows_interrupts"].DROPPED  # the library did drop it
+    assert signal.getsignal(signal.SIGINT) is before
+    assert prefetch_modules(["json"]) == []  # nothing pending afterwards
+    del sys.modules["swallows_interrupts"]

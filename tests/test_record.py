@@ -140,6 +140,20 @@ def test_transform_round_trip(run_rrd: Path) -> None:
     assert set(rb.column("stage").to_pylist()) == {record.STAGES["replay"]}
 
 
+def test_mat3x3_column_is_reruns_own_conversion() -> None:
+    """The replay's rotation column equals what Rerun's converter makes of the same (N, 3, 3) float64 matrices."""
+    from scipy.spatial.transform import Rotation
+
+    R = Rotation.random(50, random_state=3).as_matrix() * 1.000001  # not exactly float32: the cast matters
+    ours = rr.Transform3D.columns(mat3x3=record.mat3x3_column(R))
+    theirs = rr.Transform3D.columns(mat3x3=R)
+    assert [c.component_descriptor().component for c in ours] == ["Transform3D:mat3x3"]
+    (a,), (b,) = list(ours), list(theirs)
+    assert a.as_arrow_array().equals(b.as_arrow_array())
+    back = np.array(a.as_arrow_array().to_pylist()[7][0]).reshape(3, 3, order="F")
+    np.testing.assert_allclose(back, R[7], atol=1e-6)
+
+
 def test_rerun_cli_verifies(run_rrd: Path) -> None:
     exe = shutil.which("rerun", path=str(Path(sys.executable).parent)) or shutil.which("rerun")
     if exe is None:

@@ -12,6 +12,13 @@ pixel box (all the detector needs from the cloud); the child sends back the
 The child runs the very predictor :func:`gflab.pipeline.load_predictor` builds, so the result is the one the
 in-process predictor gives (the same network, the same decoding). It answers any number of captures and ends after
 :meth:`DetectorProcess.close`, or when the parent goes away (its pipe closes).
+
+After the detection the child is idle while the caller plans and replays on its one core, so ``gflab grasp`` has it
+write the run's Rerun recording: :meth:`DetectorProcess.prepare_recording` right after the detection (the child
+imports Rerun and builds the robot model meanwhile), :meth:`DetectorProcess.start_recording` with the arguments of
+:func:`gflab.record.record_run` when the run is complete, and :meth:`DetectorProcess.finish_recording` once the
+caller has written the other files (:func:`gflab.runs.write_run_files`). The recording is the one the caller would
+have written itself: the same function on the same (pickled) data.
 """
 
 from __future__ import annotations
@@ -34,9 +41,14 @@ if TYPE_CHECKING:
     from gflab.grasp.predictor import PredictionResult
     from gflab.pointcloud.scene import SceneCloud
 
-#: what the predictor imports on its first image (the crops' resizing, the peak search): the child imports them
-#: right after the weights load
-PREDICT_MODULES = ("cv2", "scipy.ndimage")
+#: what the predictor imports on its first image (the crops' resizing, the peak search) and what refining the
+#: caller's image grasps imports (:meth:`DetectorProcess.start_refine`): the child imports them right after the
+#: weights load
+PREDICT_MODULES = ("cv2", "scipy.ndimage", "gflab.pointcloud.scene", "gflab.lift.refine", "gflab.lift.candidates",
+                   "gflab.lift.gripper_model")
+
+#: what the child imports when told to prepare a recording (Rerun, the robot model's libraries, the meshes)
+RECORD_MODULES = ("gflab.record", "gflab.robot.kinematics", "gflab.sim.objects", "trimesh")
 
 #: seconds a dead child is waited for, to report its exit code
 EXIT_WAIT_S = 5.0
@@ -127,6 +139,56 @@ class DetectorProcess:
                   "sigma": float(sigma)}
         return self._ask("predict_objects", labels, kwargs)
 
+    def start_refine(self, items: Any, capture: "Capture", cloud: "SceneCloud", gripper: Any, settings: Any,
+                     behind: "np.ndarray", coms: Any) -> None:
+        """Have the child run :func:`gflab.lift.refine.refine_all` on these arguments and return at once
+        (:class:`gflab.lift.refine.LineHelper`); :meth:`finish_refine` waits for the result."""
+        self.wait_loaded()
+        self._send(("refine", (items, capture, cloud, gripper, settings, behind, coms), None))
+
+    def finish_refine(self) -> Any:
+        """The result of :meth:`start_refine`, or the child's error raised."""
+        status, value = self._receive()
+        if status == "error":
+            raise value
+        return value
+
+    def prepare_recording(self) -> None:
+        """Have the child import :data:`RECORD_MODULES` and build the robot model now, without waiting for it: a
+        later :meth:`start_recording` finds them loaded. A failure there is left for the recording to report."""
+        self.wait_loaded()
+        self._send(("prepare_recording", None, None))
+
+    def start_recording(self, path: str | Path, kwargs: dict[str, Any]) -> None:
+        """Have the child write ``path`` with :func:`gflab.record.record_run` (``kwargs``: its keyword arguments,
+        :func:`gflab.runs.recording_args`) and return at once; :meth:`finish_recording` waits for it."""
+        self.wait_loaded()
+        self._send(("record", (str(path), kwargs), None))
+
+    def finish_recording(self) -> Path:
+        """Wait for the recording of :meth:`start_recording`; returns its path, or raises the child's error (e.g.
+        a :class:`~gflab.errors.GflabError` naming the file it could not write)."""
+        status, value = self._receive()
+        if status == "error":
+            raise value
+        return Path(value)
+
+    def abort(self) -> None:
+        """End the child now (killed, and waited for) and close the pipes: after an error or Ctrl-C the caller
+        removes the folder the child may be writing into."""
+        try:
+            self._proc.kill()
+            self._proc.wait(EXIT_WAIT_S)
+        except (OSError, subprocess.TimeoutExpired):
+            pass
+        self.close()
+
+    def _send(self, message: tuple[str, Any, Any]) -> None:
+        try:
+            self._to_child.send(message)
+        except OSError:
+            self._ended()
+
     def _ask(self, what: str, payload: Any, kwargs: dict[str, Any]) -> Any:
         self.wait_loaded()
         try:
@@ -181,6 +243,21 @@ def _picklable(e: BaseException) -> BaseException:
         return GflabError(f"{type(e).__name__}: {e}")
 
 
+def _prepare_recording() -> None:
+    """Import :data:`RECORD_MODULES` and build the robot model (what :func:`gflab.record.record_run` needs first);
+    an error is left for the recording itself to raise."""
+    import importlib
+
+    try:
+        for name in RECORD_MODULES:
+            importlib.import_module(name)
+        from gflab.robot.kinematics import get_robot
+
+        get_robot()
+    except Exception:  # noqa: BLE001 - record_run imports and builds these again and reports the error
+        pass
+
+
 def _serve(conn_in: Connection, conn_out: Connection, weights: str) -> None:
     """The child: load the predictor and say so (or send the error and end), then answer ``predict`` requests until
     ``stop`` or the parent goes away."""
@@ -208,6 +285,18 @@ def _serve(conn_in: Connection, conn_out: Connection, weights: str) -> None:
                 answer = predictor.predict(**kwargs)
             elif what == "predict_objects":
                 answer = predictor.predict_objects(payload, **kwargs)
+            elif what == "refine":
+                from gflab.lift.refine import refine_all
+
+                answer = refine_all(*payload)
+            elif what == "prepare_recording":  # no answer: the caller goes on planning
+                _prepare_recording()
+                continue
+            elif what == "record":
+                from gflab.record import record_run
+
+                path, record_kwargs = payload
+                answer = str(record_run(path, **record_kwargs))
             else:  # "stop"
                 return
         except Exception as e:

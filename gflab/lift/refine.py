@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING, Protocol, Sequence
 
 import numpy as np
 
@@ -291,15 +291,58 @@ def spread_order(poses: Sequence[GraspPose], order: Sequence[int], place_m: floa
     return first + later
 
 
+class LineHelper(Protocol):
+    """Another process that refines image grasps while this one refines others
+    (:class:`~gflab.grasp.detector_process.DetectorProcess`, idle after the detection): :meth:`start_refine` sends
+    the arguments of :func:`refine_all` and returns at once, :meth:`finish_refine` waits for its result."""
+
+    def start_refine(self, items: Sequence[tuple[Grasp2D, str]], capture: Capture, cloud: "SceneCloud",
+                     gripper: "GripperModel", settings: RefineSettings, behind: np.ndarray,
+                     coms: Sequence[np.ndarray]) -> None: ...
+
+    def finish_refine(self) -> list[tuple[list[GraspPose], str]]: ...
+
+
+def refine_all(items: Sequence[tuple[Grasp2D, str]], capture: Capture, cloud: "SceneCloud",
+               gripper: "GripperModel", settings: RefineSettings, behind: np.ndarray,
+               coms: Sequence[np.ndarray]) -> list[tuple[list[GraspPose], str]]:
+    """:func:`refine_grasp_lines` of each ``(image grasp, source)`` of ``items``, in order (each on its own: no
+    grasp's refinement depends on another's)."""
+    return [refine_grasp_lines(gr, capture, cloud, gripper, settings, behind, source, coms) for gr, source in items]
+
+
+def _refine_shared(items: list[tuple[Grasp2D, str]], capture: Capture, cloud: "SceneCloud", gripper: "GripperModel",
+                   settings: RefineSettings, behind: np.ndarray, coms: Sequence[np.ndarray],
+                   helper: LineHelper | None) -> list[tuple[list[GraspPose], str]]:
+    """:func:`refine_all` of ``items``; with ``helper`` every other item is refined there, side by side with the
+    rest here (the same function on the same data: the same result, in about half the time on two cores)."""
+    if helper is None or len(items) < 2:
+        return refine_all(items, capture, cloud, gripper, settings, behind, coms)
+    helper.start_refine(items[0::2], capture, cloud, gripper, settings, behind, coms)
+    try:
+        ours = refine_all(items[1::2], capture, cloud, gripper, settings, behind, coms)
+    except BaseException:
+        try:
+            helper.finish_refine()  # its answer is taken off the pipe: the helper stays usable
+        except Exception:  # noqa: BLE001 - this process's error is the one raised
+            pass
+        raise
+    theirs = helper.finish_refine()
+    out: list[tuple[list[GraspPose], str]] = [([], "")] * len(items)
+    out[0::2], out[1::2] = theirs, ours
+    return out
+
+
 def refine_candidates(grasps: Sequence[Grasp2D], capture: Capture, cloud: "SceneCloud",
                       gripper: "GripperModel | None" = None, settings: RefineSettings = RefineSettings(),
-                      analytic: Sequence[Grasp2D] = (), coms: Sequence[np.ndarray] | None = None
-                      ) -> tuple[list[tuple[GraspPose, bool]], list[RejectedGrasp]]:
+                      analytic: Sequence[Grasp2D] = (), coms: Sequence[np.ndarray] | None = None,
+                      helper: LineHelper | None = None) -> tuple[list[tuple[GraspPose, bool]], list[RejectedGrasp]]:
     """Refine every image grasp (the detector's ``grasps`` in order, then the ``analytic`` ones of
     :func:`gflab.lift.analytic.axis_grasps`); returns ([(pose, collision_free)], rejected), ranked: collision-free
     first, then by descending robustness score (:func:`rank_key`), spread over places and objects
     (:func:`spread_order`); duplicates of an earlier refined pose are dropped. The flag is
-    :func:`~gflab.lift.gripper_model.check_collision` on the whole cloud."""
+    :func:`~gflab.lift.gripper_model.check_collision` on the whole cloud. ``helper``: a process that refines every
+    other grasp meanwhile (:class:`LineHelper`; the result is the same)."""
     from gflab.lift.gripper_model import GripperModel, check_collision
 
     g = gripper or GripperModel.default()
@@ -307,8 +350,9 @@ def refine_candidates(grasps: Sequence[Grasp2D], capture: Capture, cloud: "Scene
     rejected: list[RejectedGrasp] = []
     behind = occupied_behind(cloud)
     coms = cluster_com_feet(cloud) if coms is None else coms
-    for gr, source in [(gr, "network") for gr in grasps] + [(gr, "analytic") for gr in analytic]:
-        poses, why = refine_grasp_lines(gr, capture, cloud, g, settings, behind, source, coms)
+    items = [(gr, "network") for gr in grasps] + [(gr, "analytic") for gr in analytic]
+    for (gr, source), (poses, why) in zip(items, _refine_shared(items, capture, cloud, g, settings, behind, coms,
+                                                                helper)):
         if not poses:
             rejected.append(RejectedGrasp(gr, why))
             continue

@@ -20,7 +20,7 @@ import logging
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
@@ -383,14 +383,35 @@ def _is_box(pv: np.ndarray) -> bool:
     return bool(((pv == lo) | (pv == hi)).all() and np.bincount(codes, minlength=8).max() == 1 and (hi > lo).all())
 
 
+def pieces_mesh(pieces: Sequence[np.ndarray]) -> Any:
+    """One ``trimesh.Trimesh`` of a reconstruction's convex pieces (object frame): a box for each piece that is an
+    axis-aligned box (:func:`_is_box`), else the piece's hull. Pieces that are all boxes (a height-map
+    reconstruction: hundreds per scene) are built at once: the vertices, faces and face normals
+    ``trimesh.util.concatenate`` of ``trimesh.creation.box`` meshes gives, without making a mesh per piece."""
+    import trimesh
+
+    pieces = [np.asarray(pc, float) for pc in pieces]
+    if len(pieces) < 2 or not all(_is_box(pc) for pc in pieces):
+        return trimesh.util.concatenate([
+            trimesh.creation.box(bounds=np.stack([pc.min(axis=0), pc.max(axis=0)])) if _is_box(pc)
+            else trimesh.convex.convex_hull(pc) for pc in pieces])
+    unit = trimesh.creation.box(bounds=np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]]))
+    lo = np.stack([pc.min(axis=0) for pc in pieces])
+    hi = np.stack([pc.max(axis=0) for pc in pieces])
+    # trimesh.creation.box(bounds=...): the unit cube's corners times the extents (max - min), plus min
+    v = np.asarray(unit.vertices, float)[None] * (hi - lo)[:, None, :] + lo[:, None, :]
+    f = np.asarray(unit.faces, np.int64)[None] + (8 * np.arange(len(pieces), dtype=np.int64))[:, None, None]
+    fn = np.broadcast_to(np.asarray(unit.face_normals, float), (len(pieces), *unit.face_normals.shape))
+    return trimesh.Trimesh(vertices=v.reshape(-1, 3), faces=f.reshape(-1, 3), face_normals=fn.reshape(-1, 3),
+                           process=False)
+
+
 def _object_visual(obj: SimObject) -> Any:
     import sapien
     import trimesh
 
     if obj.pieces is not None:  # a reconstruction: draw its pieces, not their hull
-        mesh = trimesh.util.concatenate([
-            trimesh.creation.box(bounds=np.stack([pc.min(axis=0), pc.max(axis=0)])) if _is_box(pc)
-            else trimesh.convex.convex_hull(pc) for pc in obj.pieces])
+        mesh = pieces_mesh(obj.pieces)
     else:
         v, f = obj.load_mesh()
         if f is None:

@@ -153,3 +153,100 @@ def test_prefetch_leaves_the_later_names_once_told_to_stop():
     assert prefetch_modules(names, stop=stop, first=1) == ["fractions", "decimal"]
     assert "csv" in sys.modules and len(asked) == 2
     assert prefetch_modules(names) == []
+
+
+
+def test_the_worker_refines_and_records_what_this_process_would(tmp_path):
+    """After the detection the child refines image grasps (:meth:`start_refine`) to the very poses this process
+    computes, and writes a recording (:meth:`start_recording`) with the very data this process would log; a
+    recording it cannot write is its error, raised here, naming the file."""
+    from rerun.chunk import RrdReader
+
+    from gflab.capture import load_capture
+    from gflab.lift.gripper_model import GripperModel
+    from gflab.lift.refine import RefineSettings, occupied_behind, refine_all
+    from gflab.lift.robustness import cluster_com_feet
+    from gflab.pointcloud import build_scene_cloud
+    from gflab.record import record_run
+    from gflab.types import SceneGeometry
+
+    cap = load_capture(SCENE)
+    cloud = build_scene_cloud(cap)
+    with DetectorProcess(local_weights()) as worker:
+        worker.set_capture(cap, cloud)
+        grasps = worker.predict(top_k=10, threshold=0.1).grasps
+        assert len(grasps) >= 4
+        args = ([(g, "network") for g in grasps], cap, cloud, GripperModel.default(), RefineSettings(),
+                occupied_behind(cloud), cluster_com_feet(cloud))
+        worker.start_refine(*args)
+        theirs = worker.finish_refine()
+        ours = refine_all(*args)
+        assert [why for _, why in theirs] == [why for _, why in ours]
+        assert sum(len(p) for p, _ in ours) >= 2
+        for (pa, _), (pb, _) in zip(theirs, ours):
+            assert len(pa) == len(pb)
+            for a, b in zip(pa, pb):
+                np.testing.assert_array_equal(a.T_camera_tcp, b.T_camera_tcp)
+                assert (a.width_m, a.quality, a.object_id, a.robustness) == (b.width_m, b.quality, b.object_id,
+                                                                             b.robustness)
+        geometry = SceneGeometry(points=np.asarray(cloud.points), colors=np.asarray(cloud.colors),
+                                 table_normal=None, table_origin=None)
+        kwargs = dict(name="scene01", geometry=geometry, capture=cap, T_base_camera=None,
+                      candidates=[p for poses, _ in ours for p in poses], summary={"scene": "scene01"})
+        worker.prepare_recording()
+        worker.start_recording(tmp_path / "child.rrd", kwargs)
+        assert worker.finish_recording() == tmp_path / "child.rrd"
+        record_run(tmp_path / "here.rrd", **kwargs)
+
+        def content(path: Path) -> dict[str, list[int]]:
+            rows: dict[str, list[int]] = {}
+            for c in RrdReader(path).stream().to_chunks():
+                if c.entity_path != "/__properties":
+                    rows.setdefault(c.entity_path, []).append(c.num_rows)
+            return rows
+
+        assert content(tmp_path / "child.rrd") == content(tmp_path / "here.rrd")
+        assert len(content(tmp_path / "child.rrd")) > 5
+        (tmp_path / "a_file").write_text("not a folder")
+        worker.start_recording(tmp_path / "a_file" / "child.rrd", kwargs)
+        with pytest.raises(GflabError, match="a_file"):
+            worker.finish_recording()
+
+def test_aborting_the_worker_ends_it_at_once():
+    worker = DetectorProcess("geometric")
+    worker.wait_loaded()
+    worker.abort()
+    assert worker._proc.poll() is not None
+    worker.close()  # safe after abort
+
+
+def test_refining_with_a_helper_keeps_every_grasp_in_its_place():
+    """refine_candidates with a helper that refines every other grasp gives the candidates and the rejections it
+    gives alone (a helper in this process: the interleaving, not the pipe, is checked here)."""
+    from gflab.capture import load_capture
+    from gflab.grasp.baselines import load_baseline
+    from gflab.grasp.predictor import GraspPredictor
+    from gflab.lift.refine import refine_all, refine_candidates
+    from gflab.pointcloud import build_scene_cloud
+
+    class Here:
+        calls = 0
+
+        def start_refine(self, *args):
+            self.args = args
+            Here.calls += 1
+
+        def finish_refine(self):
+            return refine_all(*self.args)
+
+    cap = load_capture(SCENE)
+    cloud = build_scene_cloud(cap)
+    predictor = GraspPredictor(*load_baseline("geometric"), policy="center")
+    predictor.set_capture(cap, cloud)
+    grasps = list(predictor.predict(top_k=10).grasps)
+    alone = refine_candidates(grasps, cap, cloud)
+    shared = refine_candidates(grasps, cap, cloud, helper=Here())
+    assert Here.calls == 1
+    assert [(p.T_camera_tcp.tolist(), f) for p, f in alone[0]] == [(p.T_camera_tcp.tolist(), f) for p, f in shared[0]]
+    assert [(r.grasp2d, r.reason) for r in alone[1]] == [(r.grasp2d, r.reason) for r in shared[1]]
+    assert len(alone[0]) >= 2
