@@ -68,11 +68,15 @@ class TablePlane:
             c = h.mean(axis=0)
             r = np.linalg.norm(h - c, axis=1, keepdims=True)
             h = c + (h - c) * (1.0 + margin / np.maximum(r, 1e-9))
-        # inside a convex polygon (counter-clockwise vertices): left of every edge
+        # inside a convex polygon (counter-clockwise vertices): left of every edge. One edge at a time: an (N, M)
+        # array of every point against every edge is tens of MB of fresh memory on a full cloud (0.1 s and more of
+        # page faults per call), this is (N,) arrays, the same products and the same answer
         e0, e1 = h, np.roll(h, -1, axis=0)
-        cross = ((e1[:, 0] - e0[:, 0])[None] * (uv[:, 1:2] - e0[:, 1][None])
-                 - (e1[:, 1] - e0[:, 1])[None] * (uv[:, 0:1] - e0[:, 0][None]))
-        return np.all(cross >= -1e-12, axis=1)
+        u, v = uv[:, 0], uv[:, 1]
+        inside = np.ones(len(uv), bool)
+        for k in range(len(h)):
+            inside &= ((e1[k, 0] - e0[k, 0]) * (v - e0[k, 1]) - (e1[k, 1] - e0[k, 1]) * (u - e0[k, 0])) >= -1e-12
+        return inside
 
     def transformed(self, T_a_camera: np.ndarray) -> "TablePlane":
         """The same plane expressed in frame a (``p_a = T_a_camera @ p``); hull coordinates are unchanged."""

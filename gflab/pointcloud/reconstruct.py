@@ -23,8 +23,12 @@ Mass: the columns' volume times the nominal density, within the bounds of :mod:`
 
 from __future__ import annotations
 
+import copy
+import functools
+import hashlib
+import inspect
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Callable, TypeVar
 
 import numpy as np
 
@@ -35,6 +39,51 @@ from gflab.materials import MAX_MASS_KG, MIN_MASS_KG, NOMINAL_DENSITY, nominal_m
 if TYPE_CHECKING:  # pragma: no cover
     from gflab.pointcloud.plane import TablePlane
     from gflab.types import SceneGeometry
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def _digest(h: "hashlib._Hash", value: Any) -> None:
+    """Feed ``value`` (arrays, numbers, None, text, and lists or tuples of them) into ``h`` by content."""
+    if isinstance(value, np.ndarray):
+        a = np.ascontiguousarray(value)
+        h.update(f"a{a.dtype.str}{a.shape}|".encode() + a.tobytes())
+    elif isinstance(value, (list, tuple)):
+        h.update(f"l{len(value)}|".encode())
+        for v in value:
+            _digest(h, v)
+    else:
+        h.update(f"v{value!r}|".encode())
+
+
+def content_cached(ignore: tuple[str, ...] = ()) -> Callable[[_F], _F]:
+    """Remember a function's results by the content of its arguments (``ignore``: arguments that do not change the
+    result, e.g. names used only in error messages), a few at a time; each call gets its own copy. Planning and the
+    replay of one run rebuild the same scene from the same points: the second asks the first's answer."""
+    def wrap(fn: _F) -> _F:
+        sig = inspect.signature(fn)
+        cache: dict[str, Any] = {}
+
+        @functools.wraps(fn)
+        def cached(*args: Any, **kwargs: Any) -> Any:
+            bound = sig.bind(*args, **kwargs)
+            bound.apply_defaults()
+            h = hashlib.sha1()
+            for name, value in bound.arguments.items():
+                if name not in ignore:
+                    h.update(name.encode())
+                    _digest(h, value)
+            key = h.hexdigest()
+            if key not in cache:
+                if len(cache) >= 8:
+                    cache.clear()
+                cache[key] = fn(*args, **kwargs)
+            return copy.deepcopy(cache[key])
+
+        cached.cache_clear = cache.clear  # type: ignore[attr-defined]
+        return cached  # type: ignore[return-value]
+    return wrap
+
 
 MIN_BOX_M = 0.003
 """Thinnest box side, metres (a run of cells seen as one line of points)."""
@@ -200,6 +249,7 @@ STACK_MIN_BASE_M = 0.02
 """An object whose lowest visible point is at least this high above the table may stand on another, metres."""
 
 
+@content_cached()
 def stack_supports(clusters: list[np.ndarray], table_z: float = 0.0, min_base_m: float = STACK_MIN_BASE_M,
                    overlap: float = 0.5, reach_m: float = 0.01, tol_m: float = 0.01
                    ) -> list[tuple[float, int | None]]:
@@ -289,6 +339,7 @@ def _levels(supports: list[tuple[float, int | None]]) -> list[int]:
     return lv
 
 
+@content_cached(ignore=("names",))
 def scene_object_boxes(clusters: list[np.ndarray], table_z: float = 0.0, camera: np.ndarray | None = None,
                        min_height_m: float = MIN_OBJECT_HEIGHT_M, cell_m: float = 0.01,
                        names: list[str] | None = None,

@@ -109,7 +109,15 @@ class SimObject:
         return v * np.asarray(self.scale, dtype=np.float64), f
 
     def hull(self) -> tuple[np.ndarray, np.ndarray]:
-        """Convex hull of the object: vertices (H, 3) and outward triangles (T, 3), object frame."""
+        """Convex hull of the object: vertices (H, 3) and outward triangles (T, 3), object frame (computed once per
+        object: the replay asks for it to place the walls, to shape and to draw them; copies are returned)."""
+        cached = self.__dict__.get("_hull")
+        if cached is None:
+            cached = self._convex_hull()
+            object.__setattr__(self, "_hull", cached)  # frozen: the fields stay as they are; this is a cache
+        return cached[0].copy(), cached[1].copy()
+
+    def _convex_hull(self) -> tuple[np.ndarray, np.ndarray]:
         import trimesh
 
         v, _ = self.load_mesh()

@@ -119,3 +119,65 @@ def test_touching_objects_do_not_overlap_and_stay_still():
         sim.scene.step()
     moved = [float(np.linalg.norm(np.asarray(b.entity_pose.p, float) - p)) for b, p in zip(sim.object_bodies, p0)]
     assert max(moved) < 1e-3, moved
+
+
+def test_planning_and_the_replay_share_one_reconstruction():
+    """scene_object_boxes remembers its answer by the content of its arguments: the same points (another array, the
+    names aside) give an equal copy without a second reconstruction; moved points are rebuilt; a copy changed by
+    its caller leaves the remembered answer as it was."""
+    from gflab.pointcloud import reconstruct as rc
+
+    bowl = bowl_points()
+    box = np.stack(np.meshgrid(np.linspace(0.0, 0.04, 9), np.linspace(0.15, 0.19, 9), [0.03]), -1).reshape(-1, 3)
+    calls = []
+    original = rc.heightmap_boxes
+
+    def counted(*a, **k):
+        calls.append(1)
+        return original(*a, **k)
+
+    rc.scene_object_boxes.cache_clear()
+    try:
+        rc.heightmap_boxes = counted
+        first = rc.scene_object_boxes([bowl, box], 0.0)
+        n = len(calls)
+        again = rc.scene_object_boxes([bowl.copy(), box.copy()], table_z=0.0, names=["a", "b"])
+        assert len(calls) == n and n >= 2
+        assert len(first) == len(again) == 2
+        for a, b in zip(first, again):
+            assert len(a) == len(b) > 0
+            for (ca, ha), (cb, hb) in zip(a, b):
+                np.testing.assert_array_equal(ca, cb)
+                np.testing.assert_array_equal(ha, hb)
+        again[0][0][1][:] = 9.0  # the caller's copy
+        assert not np.any(rc.scene_object_boxes([bowl, box], 0.0)[0][0][1] == 9.0)
+        moved = bowl.copy()
+        moved[0, 2] += 0.01
+        rc.scene_object_boxes([moved, box], 0.0)
+        assert len(calls) > n
+    finally:
+        rc.heightmap_boxes = original
+        rc.scene_object_boxes.cache_clear()
+
+
+def test_the_table_hull_test_is_the_all_edges_test():
+    """TablePlane.contains (edge by edge) answers as the test of every point against every edge at once."""
+    from gflab.pointcloud.plane import plane_of
+
+    rng = np.random.default_rng(5)
+    table = np.column_stack([rng.uniform(-0.4, 0.4, 3000), rng.uniform(-0.3, 0.3, 3000), np.zeros(3000)])
+    plane = plane_of(table, np.array([0.0, 0.0, 1.0]), 0.0)
+    q = np.column_stack([rng.uniform(-0.6, 0.6, 5000), rng.uniform(-0.5, 0.5, 5000), rng.uniform(0, 0.2, 5000)])
+    for margin in (0.0, 0.05):
+        got = plane.contains(q, margin)
+        h = plane.hull
+        if margin:
+            c = h.mean(axis=0)
+            r = np.linalg.norm(h - c, axis=1, keepdims=True)
+            h = c + (h - c) * (1.0 + margin / np.maximum(r, 1e-9))
+        uv = plane.to_plane_coords(q)
+        e0, e1 = h, np.roll(h, -1, axis=0)
+        cross = ((e1[:, 0] - e0[:, 0])[None] * (uv[:, 1:2] - e0[:, 1][None])
+                 - (e1[:, 1] - e0[:, 1])[None] * (uv[:, 0:1] - e0[:, 0][None]))
+        np.testing.assert_array_equal(got, np.all(cross >= -1e-12, axis=1))
+        assert 0.2 < got.mean() < 0.8

@@ -194,3 +194,16 @@ def test_the_drawn_pieces_are_the_meshes_trimesh_concatenates():
     tet = np.array([[0, 0, 0], [0.02, 0, 0], [0, 0.02, 0], [0, 0, 0.02]], float)
     mixed = pieces_mesh([*objects[0].pieces[:3], tet])
     assert len(mixed.vertices) == 3 * 8 + 4 and len(mixed.faces) == 3 * 12 + 4
+
+
+def test_an_objects_hull_is_computed_once_and_handed_out_as_copies(monkeypatch):
+    v = np.array([[0, 0, 0], [0.03, 0, 0], [0, 0.04, 0], [0, 0, 0.05], [0.03, 0.04, 0.05]], float)
+    o = SimObject(name="box", T_base_object=np.eye(4), vertices=v, collision="hull")
+    calls = []
+    real = trimesh.convex.convex_hull
+    monkeypatch.setattr(trimesh.convex, "convex_hull", lambda *a, **k: calls.append(1) or real(*a, **k))
+    a, fa = o.hull()
+    a[:] = 7.0  # the caller's copy
+    b, fb = o.hull()
+    assert len(calls) == 1 and not np.any(b == 7.0) and np.array_equal(fa, fb)
+    assert {tuple(p) for p in b} == {tuple(p) for p in v}
