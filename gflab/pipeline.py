@@ -128,6 +128,17 @@ def prefetch_modules(names: Sequence[str], stop: "Callable[[], bool] | None" = N
     return []
 
 
+def _while_detecting(names: Sequence[str], warm_renderer: bool) -> None:
+    """What ``gflab grasp`` does while its detector process detects: import ``names`` (:func:`prefetch_modules`) and,
+    for a rendered replay, start the renderer (:func:`gflab.sim.scene.warm_up_renderer`; no data of the user's)."""
+    prefetch_modules(names)
+    if warm_renderer:
+        from gflab.sim.scene import warm_up_renderer
+
+        with signals_kept():
+            warm_up_renderer()
+
+
 @contextmanager
 def signals_kept() -> Iterator[None]:
     """Run the body with SIGINT, SIGTERM and SIGHUP noted as well as handled: if one arrived, its handler is called
@@ -401,8 +412,8 @@ def run_grasp(scene_dir: str | Path, *, out: str | Path | None = None, weights: 
                 later = prefetch_modules(DETECT_MODULES + PLAN_MODULES + (REPLAY_MODULES if sim else ()),
                                          stop=worker.poll_loaded, first=len(DETECT_MODULES))
                 worker.wait_loaded()  # a bad checkpoint stops here, before any compute
-                if later:  # what the child's loading left unimported: while the child detects
-                    worker.meanwhile(lambda: prefetch_modules(later))
+                # while the child detects: what its loading left unimported, and the replay's renderer started
+                worker.meanwhile(lambda: _while_detecting(later, warm_renderer=sim and render))
             det = run_detect(scene_dir, weights=weights, top_k=top_k, stages=st, predictor=predictor,
                              analytic=analytic)
             if worker is not None:  # idle from now on: it writes the recording at the end (write_run_files)

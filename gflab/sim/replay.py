@@ -280,6 +280,8 @@ class _Trial:
                                image_size=image_size, grip_force_n=config.grip_force_n,
                                robot_friction=config.robot_friction)
         self.s = schedule = _schedule(plan.trajectory, checked, config, self.sim.gripper_upper)
+        # the drive targets of every step as Python floats, once (the same values as float() of each entry)
+        self._targets = list(zip(schedule.q.tolist(), schedule.qd.tolist(), schedule.g.tolist()))
         self.target_body = self.sim.object_bodies[i_target]
         self.target_name = objects[i_target].name
         self._link_names = frozenset(self.sim.link_names)
@@ -351,21 +353,22 @@ class _Trial:
 
     def _drive(self, i: int) -> None:
         art = self.sim.robot
+        q, qd, g = self._targets[i]
         for k, j in enumerate(self.sim.arm_joints):
-            j.set_drive_target(float(self.s.q[i, k]))
-            j.set_drive_velocity_target(float(self.s.qd[i, k]))
-        self.sim.gripper_joint.set_drive_target(float(self.s.g[i]))
+            j.set_drive_target(q[k])
+            j.set_drive_velocity_target(qd[k])
+        self.sim.gripper_joint.set_drive_target(g)
         art.set_qf(art.compute_passive_force(gravity=True, coriolis_and_centrifugal=True))
 
     def _record(self, i: int) -> bool:
         """Record frame ``i``; False when the state is unstable (non-finite, too fast, or sunk into the table)."""
         sim, qpos = self.sim, self.sim.robot.get_qpos()
         h = float(self._com()[2]) - float(self.p_com0[2])
-        self.rec.add(i * self.config.timestep, qpos, [lk.entity_pose for lk in sim.links],
-                     [b.entity_pose for b in sim.object_bodies], h, _finger_gap(sim, qpos),
-                     float(np.max(np.abs(qpos[self.arm_idx] - self.s.q[i]))))
+        object_poses = [b.entity_pose for b in sim.object_bodies]
+        self.rec.add(i * self.config.timestep, qpos, [lk.entity_pose for lk in sim.links], object_poses, h,
+                     _finger_gap(sim, qpos), float(np.max(np.abs(qpos[self.arm_idx] - self.s.q[i]))))
         speed = float(np.linalg.norm(self.target_body.linear_velocity))
-        sunk = min(float(b.entity_pose.p[2]) for b in sim.object_bodies) < self.table_z - self.config.max_sink_m
+        sunk = min(float(pose.p[2]) for pose in object_poses) < self.table_z - self.config.max_sink_m
         if (not np.isfinite(h) or not np.all(np.isfinite(qpos)) or not np.isfinite(speed)
                 or speed > self.config.max_speed_m_s or sunk):
             return False

@@ -119,6 +119,25 @@ def vulkan_available() -> bool:
         return False
 
 
+def warm_up_renderer(image_size: tuple[int, int] = (160, 120), camera_shader: str = "trivial") -> bool:
+    """Start SAPIEN's renderer in this process now: the Vulkan device (:func:`vulkan_available`) and a first camera
+    of ``image_size`` with ``camera_shader``, in a scene of its own that is then dropped. The first camera of a
+    process costs about 0.1 s more than the next; a command calls this while it waits on its detector, so the
+    replay's own camera does not pay it. Returns whether a renderer exists (nothing is done without one)."""
+    if not vulkan_available():
+        return False
+    import sapien
+
+    scene = sapien.Scene([sapien.physx.PhysxCpuSystem(), sapien.render.RenderSystem()])
+    previous_shader = sapien.render.get_camera_shader_dir()
+    sapien.render.set_camera_shader_dir(camera_shader)
+    try:
+        scene.add_camera("warm_up", int(image_size[0]), int(image_size[1]), 1.0, 0.01, 5.0)
+    finally:
+        sapien.render.set_camera_shader_dir(previous_shader)
+    return True
+
+
 @dataclass
 class SimScene:
     """A built scene and the handles the replay loop needs (valid for one trial only)."""

@@ -148,6 +148,23 @@ def test_render_frames_when_vulkan_exists(good_plan, good_result):
     assert r.success == good_result.success
 
 
+@pytest.mark.skipif(not vulkan_available(), reason="no Vulkan device for SAPIEN cameras")
+def test_a_warmed_up_renderer_draws_the_same_frames(good_plan):
+    """The renderer started beforehand (what gflab grasp does while its detector works) changes no pixel of a
+    replay's frames, and leaves SAPIEN's camera shader setting as it was."""
+    import sapien
+
+    from gflab.sim.scene import warm_up_renderer
+
+    before = replay_plan(good_plan, [cube()], render=True, image_every=25, image_size=(96, 72)).frames.images
+    shader = sapien.render.get_camera_shader_dir()
+    assert warm_up_renderer((96, 72))
+    assert sapien.render.get_camera_shader_dir() == shader
+    after = replay_plan(good_plan, [cube()], render=True, image_every=25, image_size=(96, 72)).frames.images
+    assert len(before) == len(after) >= 3
+    assert all(np.array_equal(a, b) for a, b in zip(before, after))
+
+
 def test_bad_inputs_raise(good_plan):
     with pytest.raises(GflabError, match="at least one object"):
         replay_plan(good_plan, [])
