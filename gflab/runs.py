@@ -554,9 +554,9 @@ def write_run_files(run: GraspRun, folder: str | Path, shown: str | Path | None 
     sim_objects = true_scene.objects if true_scene is not None else None
     if recorder is None:
         write_recording(run, tmp / "run.rrd", geometry, sim_objects=sim_objects)
-    else:
-        recorder.start_recording(tmp / "run.rrd", recording_args(run, geometry, sim_objects))
     try:
+        if recorder is not None:  # inside: a Ctrl-C in the middle of sending the data also stops the child
+            recorder.start_recording(tmp / "run.rrd", recording_args(run, geometry, sim_objects))
         save_geometry(geometry, tmp / "geometry.npz", sim_objects=sim_objects,
                       sim_table_z=true_scene.table_z if true_scene is not None else 0.0)
         if run.plan is not None:

@@ -181,20 +181,21 @@ class DetectorProcess:
             self._proc.wait(EXIT_WAIT_S)
         except (OSError, subprocess.TimeoutExpired):
             pass
-        self.close()
+        self._to_child.close()  # no word to a killed child
+        self._from_child.close()
 
     def _send(self, message: tuple[str, Any, Any]) -> None:
         try:
             self._to_child.send(message)
         except OSError:
             self._ended()
+        except BaseException:  # e.g. Ctrl-C in the middle of a message: the child could only misread what follows
+            self.abort()
+            raise
 
     def _ask(self, what: str, payload: Any, kwargs: dict[str, Any]) -> Any:
         self.wait_loaded()
-        try:
-            self._to_child.send((what, payload, kwargs))
-        except OSError:
-            self._ended()
+        self._send((what, payload, kwargs))
         work, self._meanwhile = self._meanwhile, None
         if work is not None:
             work()
@@ -224,8 +225,9 @@ class DetectorProcess:
                 self._to_child.send(("stop", None, None))
             except OSError:
                 pass
-            self._to_child.close()
-            self._from_child.close()
+            finally:
+                self._to_child.close()
+                self._from_child.close()
 
     def __enter__(self) -> "DetectorProcess":
         return self

@@ -250,3 +250,19 @@ def test_refining_with_a_helper_keeps_every_grasp_in_its_place():
     assert [(p.T_camera_tcp.tolist(), f) for p, f in alone[0]] == [(p.T_camera_tcp.tolist(), f) for p, f in shared[0]]
     assert [(r.grasp2d, r.reason) for r in alone[1]] == [(r.grasp2d, r.reason) for r in shared[1]]
     assert len(alone[0]) >= 2
+
+
+def test_an_interrupted_request_ends_the_child():
+    """A Ctrl-C while a request is being sent (the pipe may hold half a message) ends the child at once, so it never
+    misreads what follows; the interrupt goes on."""
+    worker = DetectorProcess("geometric")
+    worker.wait_loaded()
+
+    def interrupted(message):
+        raise KeyboardInterrupt
+
+    worker._to_child.send = interrupted
+    with pytest.raises(KeyboardInterrupt):
+        worker.start_recording("unused.rrd", {})
+    assert worker._proc.poll() is not None
+    worker.close()
