@@ -98,9 +98,10 @@ def resolve_weights(weights: str | Path | None) -> Path:
 #: libraries): the point cloud, the refinement, the virtual mounting
 DETECT_MODULES = ("cv2", "open3d", "scipy.spatial", "gflab.capture", "gflab.pointcloud", "gflab.lift.refine",
                   "gflab.lift.analytic", "gflab.robot.mounting")
-#: what planning and writing the run import. Not Rerun (``gflab.record``): imported this early, it leaves a later
-#: Ctrl-C unanswered (the process ran to its end with exit 0 in the safe-outputs test), so it is imported when the
-#: recording is written, as before.
+#: what planning and writing the run import. Not Rerun (``gflab.record``): imported this early, it left a later
+#: Ctrl-C unanswered (the process ran to its end with exit 0 in the safe-outputs test); ``gflab grasp`` has the
+#: detector's process import it and write the recording, a predictor in this process imports it when the recording
+#: is written.
 #: trimesh: the replay's hulls and drawn meshes, the true meshes of a synthetic capture in ``geometry.npz``.
 PLAN_MODULES = ("pinocchio", "coal", "toppra", "toppra.algorithm", "gflab.robot.planning", "gflab.runs", "trimesh")
 #: the replay's modules (SAPIEN)
