@@ -148,10 +148,7 @@ class DetectorProcess:
 
     def finish_refine(self) -> Any:
         """The result of :meth:`start_refine`, or the child's error raised."""
-        status, value = self._receive()
-        if status == "error":
-            raise value
-        return value
+        return self._answer()
 
     def prepare_recording(self) -> None:
         """Have the child import :data:`RECORD_MODULES` and build the robot model now, without waiting for it: a
@@ -168,10 +165,7 @@ class DetectorProcess:
     def finish_recording(self) -> Path:
         """Wait for the recording of :meth:`start_recording`; returns its path, or raises the child's error (e.g.
         a :class:`~gflab.errors.GflabError` naming the file it could not write)."""
-        status, value = self._receive()
-        if status == "error":
-            raise value
-        return Path(value)
+        return Path(self._answer())
 
     def abort(self) -> None:
         """End the child now (killed, and waited for) and close the pipes: after an error or Ctrl-C the caller
@@ -199,6 +193,10 @@ class DetectorProcess:
         work, self._meanwhile = self._meanwhile, None
         if work is not None:
             work()
+        return self._answer()
+
+    def _answer(self) -> Any:
+        """The child's answer to the oldest request not yet answered, or its error raised."""
         status, value = self._receive()
         if status == "error":
             raise value
