@@ -171,6 +171,63 @@ def signals_kept() -> Iterator[None]:
         handler(signum, None)
 
 
+#: libraries whose import catches ``BaseException`` (trimesh's optional imports), so that a Ctrl-C during it is lost
+INTERRUPT_SWALLOWING_IMPORTS = ("trimesh",)
+
+
+class _KeptSignalsLoader:
+    """A module loader that runs another's ``exec_module`` under :func:`signals_kept`."""
+
+    def __init__(self, loader: object) -> None:
+        self._loader = loader
+
+    def __getattr__(self, name: str) -> object:  # resources, source, file names: the wrapped loader's
+        return getattr(self._loader, name)
+
+    def create_module(self, spec: object) -> object:
+        return self._loader.create_module(spec)  # type: ignore[attr-defined]
+
+    def exec_module(self, module: object) -> None:
+        with signals_kept():
+            self._loader.exec_module(module)  # type: ignore[attr-defined]
+
+
+class InterruptKeepingFinder:
+    """An import finder (``sys.meta_path``) for :data:`INTERRUPT_SWALLOWING_IMPORTS`: it finds them as the other
+    finders do and runs their import under :func:`signals_kept`, wherever a command imports them. The command line
+    installs it (:func:`keep_interrupts_in_imports`)."""
+
+    def __init__(self, names: Sequence[str] = INTERRUPT_SWALLOWING_IMPORTS) -> None:
+        self.names = frozenset(names)
+
+    def find_spec(self, fullname: str, path: object, target: object = None) -> object:
+        import sys
+
+        if fullname not in self.names:
+            return None
+        for finder in sys.meta_path:
+            if finder is self or not hasattr(finder, "find_spec"):
+                continue
+            spec = finder.find_spec(fullname, path, target)
+            if spec is not None:
+                if spec.loader is not None and hasattr(spec.loader, "exec_module"):
+                    spec.loader = _KeptSignalsLoader(spec.loader)
+                return spec
+        return None
+
+
+def keep_interrupts_in_imports(names: Sequence[str] = INTERRUPT_SWALLOWING_IMPORTS) -> InterruptKeepingFinder:
+    """Install an :class:`InterruptKeepingFinder` for ``names`` first in ``sys.meta_path`` (once per process)."""
+    import sys
+
+    for finder in sys.meta_path:
+        if isinstance(finder, InterruptKeepingFinder) and finder.names == frozenset(names):
+            return finder
+    finder = InterruptKeepingFinder(names)
+    sys.meta_path.insert(0, finder)
+    return finder
+
+
 def load_predictor(weights: str | Path | None = None):
     """The detector ``gflab grasp`` uses: :class:`~gflab.grasp.predictor.GraspPredictor` from ``weights`` (default:
     the shipped checkpoint; or a baseline's name) with the metric ``"tiles"`` crop policy. Benchmarks load it here so

@@ -99,8 +99,10 @@ def main() -> None:
     from typer.exceptions import TyperException
 
     import gflab.cli  # noqa: F401  (registers the commands)
+    from gflab.pipeline import keep_interrupts_in_imports
 
     install_signal_handlers()
+    keep_interrupts_in_imports()  # a Ctrl-C during trimesh's import is not lost, whichever command imports it
     cmd = typer.main.get_command(app)
     try:
         with cmd.make_context(_program_name(), sys.argv[1:]) as ctx:
