@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from gflab.pointcloud import build_scene_cloud  # noqa: E402
 from gflab.pointcloud.raycast import BoxSpec, box_table_capture, camera_pose  # noqa: E402
 from gflab.sim import ReplayConfig, SimObject, replay_plan  # noqa: E402
-from gflab.sim.objects import _REBUILT, objects_for_replay  # noqa: E402
+from gflab.sim.objects import objects_for_replay  # noqa: E402
 from gflab.types import CameraIntrinsics  # noqa: E402
 from tests.pointcloud.test_stacks_bins import geometry_of  # noqa: E402
 from gflab.geometry import inv_T, make_T, rot_z  # noqa: E402
@@ -47,7 +47,6 @@ def main() -> None:
                 yaw = np.radians(yaw_deg)
                 box = BoxSpec(size, (0.3, 0.0), yaw)
                 cap = box_table_capture([box], eye, K, depth_noise=0.001, seed=seed)
-                _REBUILT.clear()
                 rebuilt = objects_for_replay(geometry_of(cap, build_scene_cloud(cap))).objects
                 h = np.array(size) / 2
                 corners = np.array([[x, y, z] for x in (-h[0], h[0]) for y in (-h[1], h[1]) for z in (0, size[2])])

@@ -99,7 +99,7 @@ def main() -> None:
     from typer.exceptions import TyperException
 
     import gflab.cli  # noqa: F401  (registers the commands)
-    from gflab.pipeline import keep_interrupts_in_imports
+    from gflab.interrupts import keep_interrupts_in_imports
 
     install_signal_handlers()
     keep_interrupts_in_imports()  # a Ctrl-C during trimesh's import is not lost, whichever command imports it

@@ -23,15 +23,12 @@ Mass: the columns' volume times the nominal density, within the bounds of :mod:`
 
 from __future__ import annotations
 
-import copy
-import functools
-import hashlib
-import inspect
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Callable, TypeVar
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gflab.caching import content_cached, content_key
 from gflab.errors import GflabError
 
 from gflab.materials import MAX_MASS_KG, MIN_MASS_KG, NOMINAL_DENSITY, nominal_mass
@@ -39,51 +36,6 @@ from gflab.materials import MAX_MASS_KG, MIN_MASS_KG, NOMINAL_DENSITY, nominal_m
 if TYPE_CHECKING:  # pragma: no cover
     from gflab.pointcloud.plane import TablePlane
     from gflab.types import SceneGeometry
-
-_F = TypeVar("_F", bound=Callable[..., Any])
-
-
-def _digest(h: "hashlib._Hash", value: Any) -> None:
-    """Feed ``value`` (arrays, numbers, None, text, and lists or tuples of them) into ``h`` by content."""
-    if isinstance(value, np.ndarray):
-        a = np.ascontiguousarray(value)
-        h.update(f"a{a.dtype.str}{a.shape}|".encode() + a.tobytes())
-    elif isinstance(value, (list, tuple)):
-        h.update(f"l{len(value)}|".encode())
-        for v in value:
-            _digest(h, v)
-    else:
-        h.update(f"v{value!r}|".encode())
-
-
-def content_cached(ignore: tuple[str, ...] = ()) -> Callable[[_F], _F]:
-    """Remember a function's results by the content of its arguments (``ignore``: arguments that do not change the
-    result, e.g. names used only in error messages), a few at a time; each call gets its own copy. Planning and the
-    replay of one run rebuild the same scene from the same points: the second asks the first's answer."""
-    def wrap(fn: _F) -> _F:
-        sig = inspect.signature(fn)
-        cache: dict[str, Any] = {}
-
-        @functools.wraps(fn)
-        def cached(*args: Any, **kwargs: Any) -> Any:
-            bound = sig.bind(*args, **kwargs)
-            bound.apply_defaults()
-            h = hashlib.sha1()
-            for name, value in bound.arguments.items():
-                if name not in ignore:
-                    h.update(name.encode())
-                    _digest(h, value)
-            key = h.hexdigest()
-            if key not in cache:
-                if len(cache) >= 8:
-                    cache.clear()
-                cache[key] = fn(*args, **kwargs)
-            return copy.deepcopy(cache[key])
-
-        cached.cache_clear = cache.clear  # type: ignore[attr-defined]
-        return cached  # type: ignore[return-value]
-    return wrap
-
 
 MIN_BOX_M = 0.003
 """Thinnest box side, metres (a run of cells seen as one line of points)."""
@@ -567,7 +519,7 @@ def _split_at_gaps(idx: np.ndarray, x: np.ndarray, gap: float) -> list[np.ndarra
     return np.split(order, breaks)
 
 
-_WALL_CACHE: dict[tuple, list[WallBox]] = {}
+_WALL_CACHE: dict[str, list[WallBox]] = {}
 
 
 def scene_walls(geometry: "SceneGeometry") -> list[WallBox]:
@@ -587,10 +539,7 @@ def scene_walls(geometry: "SceneGeometry") -> list[WallBox]:
     n = np.asarray(geometry.table_normal, float)
     cam = None if geometry.camera_position is None else np.asarray(geometry.camera_position, float).reshape(3)
     objs = [np.asarray(o, float).reshape(-1, 3) for o in geometry.object_points]
-    import hashlib
-
-    key = (hashlib.sha1(P.tobytes()).hexdigest(), n.tobytes(), np.asarray(geometry.table_origin, float).tobytes(),
-           None if cam is None else cam.tobytes(), hashlib.sha1(b"".join(o.tobytes() for o in objs)).hexdigest())
+    key = content_key(P, n, np.asarray(geometry.table_origin, float), cam, objs)
     if key in _WALL_CACHE:
         return _WALL_CACHE[key]
     plane = plane_of(P, n, -float(n @ np.asarray(geometry.table_origin, float)),

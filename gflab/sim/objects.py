@@ -356,16 +356,11 @@ _REBUILT: dict[str, tuple[list[SimObject], float]] = {}
 
 
 def _geometry_key(geometry: "SceneGeometry") -> str:
-    """A digest of everything :func:`objects_for_replay` rebuilds a scene from."""
-    import hashlib
+    """A digest of everything :func:`objects_for_replay` rebuilds a scene from (:func:`gflab.caching.content_key`)."""
+    from gflab.caching import content_key
 
-    h = hashlib.sha1()
-    for a in (geometry.points, geometry.table_normal, geometry.table_origin, geometry.camera_position,
-              *geometry.object_points):
-        arr = None if a is None else np.ascontiguousarray(np.asarray(a, np.float64))
-        h.update(b"none|" if arr is None else f"{arr.shape}|".encode() + arr.tobytes())
-    h.update("\0".join(geometry.object_names).encode())
-    return h.hexdigest()
+    return content_key(geometry.points, geometry.table_normal, geometry.table_origin, geometry.camera_position,
+                       list(geometry.object_points), list(geometry.object_names))
 
 
 def has_true_meshes(capture_dir: str | Path | None, calibrated: bool) -> bool:
