@@ -114,3 +114,16 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.browser)
         if rel in SLOW_FILES or getattr(item, "originalname", item.name) in SLOW_TESTS:
             item.add_marker(pytest.mark.slow)
+
+
+@pytest.fixture
+def default_ctrl_c():
+    """Python's own Ctrl-C handler (KeyboardInterrupt) for the test, whatever an earlier test or library left, and
+    the previous handler back afterwards: the state a command starts in."""
+    import signal
+
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)

@@ -7,7 +7,7 @@ import sys
 import pytest
 
 
-def test_the_command_lines_import_guard_raises_a_swallowed_ctrl_c(tmp_path, monkeypatch):
+def test_the_command_lines_import_guard_raises_a_swallowed_ctrl_c(tmp_path, monkeypatch, default_ctrl_c):
     """The finder the command line installs (keep_interrupts_in_imports) keeps a Ctrl-C through the import of a
     library that drops it, wherever the library is imported from; other modules import as before."""
     import signal

@@ -259,7 +259,7 @@ def test_a_newer_schema_is_refused_naming_the_file(oracle_run, tmp_path):
         assert str(newer / "grasp.json") in msg and f"schema {SCHEMA + 1}" in msg and "newer gflab" in msg, msg
 
 
-def test_a_ctrl_c_during_an_import_that_swallows_it_is_raised_after(tmp_path, monkeypatch):
+def test_a_ctrl_c_during_an_import_that_swallows_it_is_raised_after(tmp_path, monkeypatch, default_ctrl_c):
     """A library whose import catches ``BaseException`` (trimesh's optional imports do) drops a Ctrl-C that
     arrives meanwhile; the prefetch of ``gflab grasp`` raises it once the import is over (and a second Ctrl-C
     handler is not left installed)."""
