@@ -40,15 +40,45 @@ if TYPE_CHECKING:  # pragma: no cover
 MIN_BOX_M = 0.003
 """Thinnest box side, metres (a run of cells seen as one line of points)."""
 
+OUTLINE_TOLERANCE_M = 0.001
+"""A column's outline is simplified to within this of the hull of its points, and left out (the column is its box)
+where no corner of the box stands out of it by more, metres: PhysX and coal work per vertex."""
+
 MIN_OBJECT_HEIGHT_M = 0.005
 """Points lower than this above the table are table noise, not object, in a reconstruction, metres."""
+
+
+Box = tuple[np.ndarray, np.ndarray]
+"""An axis-aligned box: ``(centre (3,), half extents (3,))``, base frame, metres."""
+
+Piece = tuple[np.ndarray, np.ndarray, "np.ndarray | None"]
+"""A column of a height map: its bounding box ``(centre (3,), half extents (3,))`` and its outline on the table,
+``(K, 2)`` xy (base frame, metres, counter-clockwise) or None where the column is the whole box: a vertical prism
+from the box's bottom to its top (:func:`piece_vertices`)."""
 
 
 def heightmap_boxes(points: np.ndarray, table_z: float = 0.0, cell_m: float = 0.01, merge_m: float = 0.005,
                     min_height_m: float = 0.004, grid_origin: np.ndarray | None = None,
                     blocked: np.ndarray | None = None, carries: np.ndarray | None = None,
-                    reach_m: float = 0.10) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Boxes ``(centre (3,), half extents (3,))`` (base frame, axis-aligned, metres) of a cluster's height map.
+                    reach_m: float = 0.10) -> list[Box]:
+    """The bounding boxes of :func:`heightmap_pieces` (same arguments)."""
+    return [(c, h) for c, h, _ in heightmap_pieces(points, table_z, cell_m, merge_m, min_height_m, grid_origin,
+                                                   blocked, carries, reach_m)]
+
+
+def heightmap_pieces(points: np.ndarray, table_z: float = 0.0, cell_m: float = 0.01, merge_m: float = 0.005,
+                     min_height_m: float = 0.004, grid_origin: np.ndarray | None = None,
+                     blocked: np.ndarray | None = None, carries: np.ndarray | None = None,
+                     reach_m: float = 0.10) -> list[Piece]:
+    """The columns (:data:`Piece`: bounding box and outline, base frame, metres) of a cluster's height map.
+
+    Each column is a run of cells of one row with similar tops. Its bounding box spans the run's points (or its cells
+    where a hole was filled); its outline is that box cut to the convex hull, in xy, of the object's points (and
+    filled cells) in and around the run (the rows to either side, a cell beyond either end): where the object's edge
+    runs askew to the grid (a can, a turned box) the box's corners stand out of what was seen by up to several
+    millimetres, the outline does not; inside the object nothing is cut. The outline is simplified to within
+    :data:`OUTLINE_TOLERANCE_M` and left out (None: the column is its box) where it would cut less; a thickened
+    (too thin) box keeps its box.
 
     Args:
         points: (M, 3) visible points of one object, base frame (z up, the table at ``table_z``).
@@ -138,7 +168,10 @@ def heightmap_boxes(points: np.ndarray, table_z: float = 0.0, cell_m: float = 0.
     lift = ~np.isnan(top) & ~np.isnan(cap) & (top < cap) & (cap - top <= reach_m)
     top[lift] = cap[lift]
     centroid = P[:, :2].mean(axis=0)
-    boxes: list[tuple[np.ndarray, np.ndarray]] = []
+    cell_pts = {(int(a), int(b)): (s0, e0) for a, b, s0, e0 in zip(ci, cj, starts, ends)}
+    boxes: list[Box] = []
+    runs: list[np.ndarray | None] = []
+    rects: list[tuple[float, float, float, float]] = []
     for i in range(shape[0]):
         j = 0
         while j < shape[1]:
@@ -170,9 +203,56 @@ def heightmap_boxes(points: np.ndarray, table_z: float = 0.0, cell_m: float = 0.
             b_lo = np.where((need > 0) & ~inward, b_lo - need, b_lo)
             half_xy = (b_hi - b_lo) / 2
             centre = np.array([*(b_lo + b_hi) / 2, table_z + hz / 2])
+            runs.append(None if (need > 0).any() else _run_points(i, j, k, cell_pts, top, xy_s, lo, cell_m))
+            rects.append((*b_lo, *b_hi))
             boxes.append((centre, np.array([half_xy[0], half_xy[1], hz / 2])))
             j = k
-    return boxes
+    return [(c, h, o) for (c, h), o in zip(boxes, _run_outlines(runs, np.array(rects, float).reshape(-1, 4)))]
+
+
+def _run_points(i: int, j: int, k: int, cell_pts: dict[tuple[int, int], tuple[int, int]], top: np.ndarray,
+                xy: np.ndarray, lo: np.ndarray, cell_m: float) -> np.ndarray:
+    """(M, 2) what the object covers around the run of cells ``(i, j..k-1)``: the points (``xy``, by the cell spans
+    ``cell_pts``) of the run's cells and of the cells around it, and the squares of the filled ones among them
+    (``top`` set, no points). The run's box cut to their hull loses only what stands out of the object at its edge,
+    never the space between two rows of points inside it."""
+    parts = []
+    for ii in (i - 1, i, i + 1):
+        if not 0 <= ii < top.shape[0]:
+            continue
+        for c in range(max(j - 1, 0), min(k + 1, top.shape[1])):
+            span = cell_pts.get((ii, c))
+            if span is not None:
+                parts.append(xy[span[0]:span[1]])
+            elif not np.isnan(top[ii, c]):
+                x0, y0 = lo + cell_m * np.array([ii, c], float)
+                parts.append(np.array([[x0, y0], [x0 + cell_m, y0], [x0, y0 + cell_m], [x0 + cell_m, y0 + cell_m]]))
+    return np.concatenate(parts)
+
+
+def _run_outlines(runs: list[np.ndarray | None], rects: np.ndarray) -> list[np.ndarray | None]:
+    """The outline of each run (:data:`Piece`): the convex hull of the points around it (``runs``, None: keep the
+    box; :func:`_run_points`) cut to its box (``rects`` (R, 4): x0, y0, x1, y1), simplified to within :data:`OUTLINE_TOLERANCE_M`; None where that
+    is no polygon with an area, or where no corner of the box stands out of it by more than the tolerance. All runs
+    at once (shapely's array functions)."""
+    import shapely
+
+    out: list[np.ndarray | None] = [None] * len(runs)
+    use = [r for r, pts in enumerate(runs) if pts is not None and len(pts) >= 3]
+    if not use:
+        return out
+    counts = [len(runs[r]) for r in use]
+    hulls = shapely.convex_hull(shapely.multipoints(np.concatenate([runs[r] for r in use]),
+                                                    indices=np.repeat(np.arange(len(use)), counts)))
+    boxes = shapely.box(*rects[use].T)
+    polys = shapely.simplify(shapely.intersection(hulls, boxes), OUTLINE_TOLERANCE_M)
+    keep = ((shapely.get_type_id(polys) == 3) & (shapely.area(polys) >= MIN_BOX_M ** 2)
+            & (shapely.hausdorff_distance(boxes, polys) > OUTLINE_TOLERANCE_M))
+    for r, poly in zip(np.asarray(use)[keep], polys[keep]):
+        ring = shapely.get_exterior_ring(poly)
+        xy = shapely.get_coordinates(ring)[:-1]
+        out[int(r)] = xy if shapely.is_ccw(ring) else xy[::-1]
+    return out
 
 
 def _with_hidden(points: np.ndarray, table_z: float, camera: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
@@ -291,14 +371,23 @@ def _levels(supports: list[tuple[float, int | None]]) -> list[int]:
     return lv
 
 
-@content_cached(ignore=("names",))
 def scene_object_boxes(clusters: list[np.ndarray], table_z: float = 0.0, camera: np.ndarray | None = None,
                        min_height_m: float = MIN_OBJECT_HEIGHT_M, cell_m: float = 0.01,
                        names: list[str] | None = None,
-                       supports: list[tuple[float, int | None]] | None = None
-                       ) -> list[list[tuple[np.ndarray, np.ndarray]]]:
-    """The reconstructions of all the objects of a scene, one list of boxes per cluster (same order) — the one model
-    the replay of a real capture simulates and the planner checks the fingers against.
+                       supports: list[tuple[float, int | None]] | None = None) -> list[list[Box]]:
+    """The bounding boxes of :func:`scene_object_pieces` (same arguments), one list per cluster."""
+    return [[(c, h) for c, h, _ in obj] for obj in scene_object_pieces(clusters, table_z, camera, min_height_m, cell_m,
+                                                                       names, supports)]
+
+
+@content_cached(ignore=("names",))
+def scene_object_pieces(clusters: list[np.ndarray], table_z: float = 0.0, camera: np.ndarray | None = None,
+                        min_height_m: float = MIN_OBJECT_HEIGHT_M, cell_m: float = 0.01,
+                        names: list[str] | None = None,
+                        supports: list[tuple[float, int | None]] | None = None) -> list[list[Piece]]:
+    """The reconstructions of all the objects of a scene, one list of :data:`Piece` columns (a box and its outline,
+    :func:`heightmap_pieces`) per cluster (same order) — the one model the replay of a real capture simulates and the
+    planner checks the fingers against.
 
     Each object is :func:`object_boxes` (its visible points and the space just behind them), but all are built on one
     grid of ``cell_m`` cells on the table and every cell belongs to one object only: the one with most visible points
@@ -385,10 +474,10 @@ def scene_object_boxes(clusters: list[np.ndarray], table_z: float = 0.0, camera:
         if len(mine) < 3:
             logging.getLogger(__name__).info("object %d: %d points in cells of its own; built from all its visible "
                                              "points", k, len(mine))
-            out.append(heightmap_boxes(parts[k][0], base[k], cell_m, min_height_m=min_height_m))
+            out.append(heightmap_pieces(parts[k][0], base[k], cell_m, min_height_m=min_height_m))
             continue
-        out.append(heightmap_boxes(mine, base[k], cell_m, min_height_m=min_height_m, grid_origin=origin,
-                                   blocked=blocked, carries=carries[k] - (base[k] - table_z)))
+        out.append(heightmap_pieces(mine, base[k], cell_m, min_height_m=min_height_m, grid_origin=origin,
+                                    blocked=blocked, carries=carries[k] - (base[k] - table_z)))
     return out
 
 
@@ -566,12 +655,33 @@ def box_vertices(centre: np.ndarray, half: np.ndarray) -> np.ndarray:
     return np.asarray(centre, float) + s * np.asarray(half, float)
 
 
-def reconstructed_mass(boxes: list[tuple[np.ndarray, np.ndarray]]) -> float:
-    """Mass (kg) of a height-map reconstruction (:func:`gflab.materials.nominal_mass` of its volume)."""
-    return nominal_mass(float(sum(np.prod(2 * h) for _, h in boxes)))
+def piece_vertices(centre: np.ndarray, half: np.ndarray, outline: np.ndarray | None = None) -> np.ndarray:
+    """Corners of a height-map column (:data:`Piece`): the outline (K, 2) at the box's bottom and top, (2K, 3); the
+    box's 8 corners (:func:`box_vertices`) without an outline."""
+    if outline is None:
+        return box_vertices(centre, half)
+    o = np.asarray(outline, float).reshape(-1, 2)
+    z0, z1 = float(centre[2] - half[2]), float(centre[2] + half[2])
+    return np.concatenate([np.column_stack([o, np.full(len(o), z0)]), np.column_stack([o, np.full(len(o), z1)])])
 
 
-__all__ = ["heightmap_boxes", "object_boxes", "scene_object_boxes", "stack_supports", "MIN_OBJECT_HEIGHT_M",
+def piece_volume(centre: np.ndarray, half: np.ndarray, outline: np.ndarray | None = None) -> float:
+    """Volume of a height-map column (:data:`Piece`), m³: its outline's area (the box's without one) × its height."""
+    if outline is None:
+        return float(np.prod(2 * np.asarray(half, float)))
+    x, y = np.asarray(outline, float).reshape(-1, 2).T
+    area = 0.5 * abs(float(x @ np.roll(y, -1) - y @ np.roll(x, -1)))
+    return area * 2 * float(half[2])
+
+
+def reconstructed_mass(pieces: list[Box] | list[Piece]) -> float:
+    """Mass (kg) of a height-map reconstruction (:func:`gflab.materials.nominal_mass` of its volume): boxes
+    ``(centre, half)`` or columns ``(centre, half, outline)``."""
+    return nominal_mass(float(sum(piece_volume(*p) for p in pieces)))
+
+
+__all__ = ["heightmap_boxes", "heightmap_pieces", "object_boxes", "scene_object_boxes", "scene_object_pieces",
+           "Box", "Piece", "piece_vertices", "piece_volume", "stack_supports", "MIN_OBJECT_HEIGHT_M",
            "STACK_MIN_BASE_M", "box_vertices", "WallBox", "wall_boxes", "scene_walls", "WALL_MASS_KG",
            "WALL_MIN_THICKNESS_M", "WALL_PIECE_M", "WALL_FACE_DEG", "WALL_GAP_M",
            "reconstructed_mass", "NOMINAL_DENSITY", "MIN_MASS_KG", "MAX_MASS_KG"]

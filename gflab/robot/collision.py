@@ -33,8 +33,11 @@ TABLE_SIZE_M = (4.0, 4.0, 0.2)
 
 TARGET_PIECE_TOLERANCE_M = 0.005
 """How far the robot may reach into the target's height-map pieces before it counts as a collision, metres: one
-voxel of the cloud they are built from (:class:`~gflab.pointcloud.scene.SceneCloudConfig` ``voxel_size``); the
-gripper check of the candidates (:mod:`gflab.lift.gripper_model`) tolerates a few cloud points likewise."""
+voxel of the cloud they are built from (:class:`~gflab.pointcloud.scene.SceneCloudConfig` ``voxel_size``), which
+makes a rebuilt object larger than the one seen by about that much (its points' noise); the gripper check of the
+candidates (:mod:`gflab.lift.gripper_model`) tolerates a few cloud points likewise. Without it, on synthetic
+development scenes, 11 grasps lifted with it were lost (the first candidate failing planning at the grasp pose and a
+worse one executed) and 2 gained (gate ``outline-pieces-standard.json``, failed)."""
 
 MODES = ("free", "grasp", "carry")
 
@@ -70,9 +73,8 @@ class PlanningScene:
         fingers_avoid_target: check the fingers against the target on the approach too (the target is an accurate
             model of the visible object, so only the region between the pads may hold it).
         target_tolerance_m: how far the robot may reach into the target before it counts as a collision, metres
-            (coal's ``security_margin`` of the robot–target pairs, negated): the pieces of a height-map
-            reconstruction are known to about a voxel, and their boxes on a grid stand out by up to that much where
-            the object's edge runs askew to the grid (:data:`TARGET_PIECE_TOLERANCE_M` in :meth:`from_geometry`).
+            (coal's ``security_margin`` of the robot–target pairs, negated; :data:`TARGET_PIECE_TOLERANCE_M` in
+            :meth:`from_geometry`).
     """
 
     table_normal: np.ndarray | None = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
@@ -114,15 +116,15 @@ class PlanningScene:
         another (:func:`gflab.pointcloud.reconstruct.stack_supports`, level tables only), onto the top of the one
         below: conservative for what the arm must avoid. The target — the object whose bounding box lies within
         ``target_radius_m`` of ``target_point`` (3,), the grasp's tcp — is instead its height-map reconstruction
-        (:func:`gflab.pointcloud.reconstruct.scene_object_boxes` of the visible points, on the grid its neighbours share —
-        the very boxes the replay of a real capture simulates), and the fingers are checked against it on the
+        (:func:`gflab.pointcloud.reconstruct.scene_object_pieces` of the visible points, on the grid its neighbours
+        share — the very pieces the replay of a real capture simulates), and the fingers are checked against it on the
         approach (``fingers_avoid_target``), the robot reaching into it by at most
         :data:`TARGET_PIECE_TOLERANCE_M`. The walls the wall filter left out of the objects (a tote's or a bin's
         sides, :func:`gflab.pointcloud.reconstruct.scene_walls`) are obstacles ``wall_<k>``, one box per straight
         piece, never a target.
         """
         from gflab.errors import GflabError
-        from gflab.pointcloud.reconstruct import box_vertices, scene_object_boxes, scene_walls, stack_supports
+        from gflab.pointcloud.reconstruct import piece_vertices, scene_object_pieces, scene_walls, stack_supports
 
         n = np.array([0.0, 0.0, 1.0]) if geometry.table_normal is None else np.asarray(geometry.table_normal, float)
         offset = geometry.table_offset
@@ -148,10 +150,10 @@ class PlanningScene:
         k = geometry.object_names.index(target)
         try:
             # the replay's own model of it: what the camera saw, on the grid its neighbours share
-            boxes = scene_object_boxes(points, table_z=offset, supports=supports)[k]
+            boxes = scene_object_pieces(points, table_z=offset, supports=supports)[k]
         except GflabError:  # too few points above the table for a height map: keep its hull
             return cls(table_normal=n, table_offset=offset, obstacles=obstacles + walls, target=target)
-        pieces = [Obstacle(f"{target}#{j}", box_vertices(c, h), group=target) for j, (c, h) in enumerate(boxes)]
+        pieces = [Obstacle(f"{target}#{j}", piece_vertices(*b), group=target) for j, b in enumerate(boxes)]
         others = [o for o in obstacles if o.name != target]
         return cls(table_normal=n, table_offset=offset, obstacles=others + walls + pieces, target=target,
                    fingers_avoid_target=True, target_tolerance_m=TARGET_PIECE_TOLERANCE_M)

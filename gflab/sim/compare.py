@@ -30,7 +30,12 @@ class ReconstructionCheck:
 
 
 def _top_face_samples(objects, step: float = 0.005) -> np.ndarray:
-    """Points on the upward faces of reconstructed objects' pieces (base frame), about ``step`` apart."""
+    """Points on the upward faces of reconstructed objects' pieces (base frame), about ``step`` apart: a grid over
+    each piece's top, kept inside its outline (the convex hull of its corners in xy; the middle of a piece too small
+    for the grid)."""
+    import shapely
+    from shapely.geometry import MultiPoint
+
     out = []
     for o in objects:
         for v in o.pieces or ():
@@ -39,7 +44,13 @@ def _top_face_samples(objects, step: float = 0.005) -> np.ndarray:
             xs = np.arange(lo[0], hi[0] + 1e-9, step) if hi[0] - lo[0] > step else np.array([(lo[0] + hi[0]) / 2])
             ys = np.arange(lo[1], hi[1] + 1e-9, step) if hi[1] - lo[1] > step else np.array([(lo[1] + hi[1]) / 2])
             X, Y = np.meshgrid(xs, ys)
-            out.append(np.stack([X.ravel(), Y.ravel(), np.full(X.size, hi[2])], axis=1))
+            X, Y = X.ravel(), Y.ravel()
+            inside = shapely.contains_xy(MultiPoint(vb[:, :2]).convex_hull.buffer(1e-9), X, Y)
+            if inside.any():
+                X, Y = X[inside], Y[inside]
+            else:
+                X, Y = np.array([(lo[0] + hi[0]) / 2]), np.array([(lo[1] + hi[1]) / 2])
+            out.append(np.stack([X, Y, np.full(X.size, hi[2])], axis=1))
     return np.concatenate(out) if out else np.zeros((0, 3))
 
 

@@ -259,7 +259,7 @@ def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float 
     """
     from scipy.spatial import ConvexHull, QhullError
 
-    from gflab.pointcloud.reconstruct import box_vertices, reconstructed_mass, scene_object_boxes, stack_supports
+    from gflab.pointcloud.reconstruct import piece_vertices, reconstructed_mass, scene_object_pieces, stack_supports
 
     clean: list[np.ndarray] = []
     all_names = [names[i] if names is not None else f"cluster_{i}" for i in range(len(cluster_points_base))]
@@ -270,17 +270,17 @@ def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float 
             raise GflabError(f"cluster {name!r}: needs at least 3 finite points, got {len(p)}")
         clean.append(p)
     supports = stack_supports(clean, table_z) if method == "heightmap" else None
-    scene_boxes = scene_object_boxes(clean, table_z, camera=camera, min_height_m=min_height, names=all_names,
-                                     supports=supports) if method == "heightmap" else None
+    scene_boxes = scene_object_pieces(clean, table_z, camera=camera, min_height_m=min_height, names=all_names,
+                                      supports=supports) if method == "heightmap" else None
     out: list[SimObject] = []
     for i, (name, p) in enumerate(zip(all_names, clean)):
         n_pts = int(len(p))
         if scene_boxes is not None and supports is not None:
             boxes = scene_boxes[i]
             base_z, under = supports[i]
-            allv = np.concatenate([box_vertices(c, h) for c, h in boxes])
+            allv = np.concatenate([piece_vertices(*b) for b in boxes])
             origin = np.array([allv[:, 0].mean(), allv[:, 1].mean(), base_z])
-            pieces = tuple(box_vertices(c, h) - origin for c, h in boxes)
+            pieces = tuple(piece_vertices(*b) - origin for b in boxes)
             mass = reconstructed_mass(boxes) if density is None else None
             T = np.eye(4)
             T[:3, 3] = origin

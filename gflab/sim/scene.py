@@ -389,7 +389,39 @@ def _piece_volume(pv: np.ndarray) -> float:
     pv = np.asarray(pv, float)
     if _is_box(pv):
         return float(np.prod(pv.max(axis=0) - pv.min(axis=0)))
+    if _is_prism(pv):
+        from gflab.pointcloud.reconstruct import piece_volume
+
+        k = len(pv) // 2
+        return piece_volume(np.array([0.0, 0.0, (pv[0, 2] + pv[k, 2]) / 2]),
+                            np.array([0.0, 0.0, abs(pv[k, 2] - pv[0, 2]) / 2]), pv[:k, :2])
     return float(trimesh.convex.convex_hull(pv).volume)
+
+
+def _is_prism(pv: np.ndarray) -> bool:
+    """Whether the points (2K, 3) are a vertical prism as :func:`gflab.pointcloud.reconstruct.piece_vertices` lays
+    it out: an outline (K ≥ 3, counter-clockwise) at one height, then the same outline at a greater height."""
+    pv = np.asarray(pv, float)
+    if pv.ndim != 2 or pv.shape[1] != 3 or len(pv) < 6 or len(pv) % 2:
+        return False
+    k = len(pv) // 2
+    lo, hi = pv[:k], pv[k:]
+    if not (np.array_equal(lo[:, :2], hi[:, :2]) and (lo[:, 2] == lo[0, 2]).all() and (hi[:, 2] == hi[0, 2]).all()
+            and hi[0, 2] > lo[0, 2]):
+        return False
+    x, y = lo[:, 0], lo[:, 1]
+    return float(x @ np.roll(y, -1) - y @ np.roll(x, -1)) > 0
+
+
+def _prism_faces(k: int) -> np.ndarray:
+    """(4K − 4, 3) outward triangles of a :func:`_is_prism` layout of 2K vertices: fans on the bottom (0..K−1) and
+    the top (K..2K−1), two triangles per side."""
+    fan = np.array([[0, i, i + 1] for i in range(1, k - 1)], np.int64)
+    sides = []
+    for i in range(k):
+        j = (i + 1) % k
+        sides += [[i, j, k + j], [i, k + j, k + i]]
+    return np.concatenate([fan[:, ::-1], fan + k, np.array(sides, np.int64)])
 
 
 def _is_box(pv: np.ndarray) -> bool:
@@ -410,7 +442,10 @@ def pieces_mesh(pieces: Sequence[np.ndarray]) -> Any:
     import trimesh
 
     pieces = [np.asarray(pc, float) for pc in pieces]
-    if len(pieces) < 2 or not all(_is_box(pc) for pc in pieces):
+    boxes = [_is_box(pc) for pc in pieces]
+    if len(pieces) >= 2 and not all(boxes) and all(b or _is_prism(pc) for b, pc in zip(boxes, pieces)):
+        return _columns_mesh(pieces, boxes)
+    if len(pieces) < 2 or not all(boxes):
         return trimesh.util.concatenate([
             trimesh.creation.box(bounds=np.stack([pc.min(axis=0), pc.max(axis=0)])) if _is_box(pc)
             else trimesh.convex.convex_hull(pc) for pc in pieces])
@@ -423,6 +458,26 @@ def pieces_mesh(pieces: Sequence[np.ndarray]) -> Any:
     fn = np.broadcast_to(np.asarray(unit.face_normals, float), (len(pieces), *unit.face_normals.shape))
     return trimesh.Trimesh(vertices=v.reshape(-1, 3), faces=f.reshape(-1, 3), face_normals=fn.reshape(-1, 3),
                            process=False)
+
+
+def _columns_mesh(pieces: list[np.ndarray], boxes: list[bool]) -> Any:
+    """One ``trimesh.Trimesh`` of height-map columns, each an axis-aligned box (``boxes``) or a prism
+    (:func:`_is_prism`), its vertices as they are and its faces laid out at once (no mesh per piece)."""
+    import trimesh
+
+    unit = trimesh.creation.box(bounds=np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]]))
+    uv, uf = np.asarray(unit.vertices, float), np.asarray(unit.faces, np.int64)
+    verts, faces, n = [], [], 0
+    for pc, is_box in zip(pieces, boxes):
+        if is_box:
+            lo, hi = pc.min(axis=0), pc.max(axis=0)
+            v, f = uv * (hi - lo) + lo, uf
+        else:
+            v, f = pc, _prism_faces(len(pc) // 2)
+        verts.append(v)
+        faces.append(f + n)
+        n += len(v)
+    return trimesh.Trimesh(vertices=np.concatenate(verts), faces=np.concatenate(faces), process=False)
 
 
 def _object_visual(obj: SimObject) -> Any:

@@ -122,23 +122,23 @@ def test_touching_objects_do_not_overlap_and_stay_still():
 
 
 def test_planning_and_the_replay_share_one_reconstruction():
-    """scene_object_boxes remembers its answer by the content of its arguments: the same points (another array, the
-    names aside) give an equal copy without a second reconstruction; moved points are rebuilt; a copy changed by
-    its caller leaves the remembered answer as it was."""
+    """scene_object_pieces (and scene_object_boxes through it) remembers its answer by the content of its arguments:
+    the same points (another array, the names aside) give an equal copy without a second reconstruction; moved
+    points are rebuilt; a copy changed by its caller leaves the remembered answer as it was."""
     from gflab.pointcloud import reconstruct as rc
 
     bowl = bowl_points()
     box = np.stack(np.meshgrid(np.linspace(0.0, 0.04, 9), np.linspace(0.15, 0.19, 9), [0.03]), -1).reshape(-1, 3)
     calls = []
-    original = rc.heightmap_boxes
+    original = rc.heightmap_pieces
 
     def counted(*a, **k):
         calls.append(1)
         return original(*a, **k)
 
-    rc.scene_object_boxes.cache_clear()
+    rc.scene_object_pieces.cache_clear()
     try:
-        rc.heightmap_boxes = counted
+        rc.heightmap_pieces = counted
         first = rc.scene_object_boxes([bowl, box], 0.0)
         n = len(calls)
         again = rc.scene_object_boxes([bowl.copy(), box.copy()], table_z=0.0, names=["a", "b"])
@@ -156,8 +156,8 @@ def test_planning_and_the_replay_share_one_reconstruction():
         rc.scene_object_boxes([moved, box], 0.0)
         assert len(calls) > n
     finally:
-        rc.heightmap_boxes = original
-        rc.scene_object_boxes.cache_clear()
+        rc.heightmap_pieces = original
+        rc.scene_object_pieces.cache_clear()
 
 
 def test_the_table_hull_test_is_the_all_edges_test():

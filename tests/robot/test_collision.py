@@ -58,9 +58,9 @@ def test_table_and_obstacles():
     assert not c.collides(q_ok, 0.06)
 
 
-def test_target_pieces_tolerate_a_voxel_of_penetration():
-    """A 5 cm box as the target's own pieces (fingers checked against it, as for a height-map reconstruction):
-    pads opened to 44 mm reach 3 mm into it on each side, tolerated within 5 mm, a collision without the tolerance;
+def test_target_tolerance_lets_the_robot_into_its_target_only():
+    """A 5 cm box as the target's own pieces (fingers checked against it, as for a height-map reconstruction): within
+    the 5 mm tolerance, pads opened to 44 mm reach 3 mm into it on each side and are free, a collision without it;
     opened to 36 mm they reach 7 mm in, a collision either way; the same box as another object is never tolerated."""
     from gflab.robot.collision import TARGET_PIECE_TOLERANCE_M
 

@@ -169,30 +169,38 @@ def test_the_rebuilt_scene_is_rebuilt_once_per_geometry():
 
 
 def test_the_drawn_pieces_are_the_meshes_trimesh_concatenates():
-    """The replay camera's mesh of a height-map reconstruction (all pieces boxes, built at once) has exactly the
-    vertices, faces and vertex normals of ``trimesh.util.concatenate`` of one ``trimesh.creation.box`` per piece; a
-    reconstruction with a piece that is not a box is concatenated by trimesh itself."""
+    """The replay camera's mesh of a height-map reconstruction: pieces that are all boxes (built at once) give exactly
+    the vertices, faces and vertex normals of ``trimesh.util.concatenate`` of one ``trimesh.creation.box`` per piece;
+    columns that are boxes and prisms (a box turned against the grid) give one watertight mesh whose volume is the sum
+    of the pieces' hulls; a piece that is neither is concatenated by trimesh itself."""
     from gflab.pointcloud import build_scene_cloud
     from gflab.pointcloud.raycast import BoxSpec, box_table_capture, camera_pose
+    from gflab.pointcloud.reconstruct import box_vertices
     from gflab.sim import objects as sim_objects
-    from gflab.sim.scene import _is_box, pieces_mesh
+    from gflab.sim.scene import _is_box, _is_prism, pieces_mesh
     from gflab.types import CameraIntrinsics
     from tests.pointcloud.test_stacks_bins import geometry_of
 
+    boxes = [box_vertices(np.array([0.01 * k, 0.0, 0.02]), np.array([0.005, 0.01 + 0.002 * k, 0.02]))
+             for k in range(5)]
+    ours = pieces_mesh(boxes)
+    theirs = trimesh.util.concatenate([trimesh.creation.box(bounds=np.stack([p.min(axis=0), p.max(axis=0)]))
+                                       for p in boxes])
+    np.testing.assert_array_equal(ours.vertices, theirs.vertices)
+    np.testing.assert_array_equal(ours.faces, theirs.faces)
+    np.testing.assert_array_equal(ours.vertex_normals, theirs.vertex_normals)
+
     K = CameraIntrinsics(640, 480, 600.0, 600.0, 319.5, 239.5)
-    boxes = [BoxSpec((0.06, 0.04, 0.05), (0.35, 0.0), 0.3), BoxSpec((0.05, 0.05, 0.08), (0.35, 0.12), 0.0)]
-    cap = box_table_capture(boxes, camera_pose((0.05, -0.2, 0.6), (0.35, 0.05, 0.0)), K, depth_noise=0.001, seed=3)
-    objects = sim_objects.objects_for_replay(geometry_of(cap, build_scene_cloud(cap))).objects
-    for o in objects:
-        assert len(o.pieces) > 3 and all(_is_box(p) for p in o.pieces)
-        ours = pieces_mesh(o.pieces)
-        theirs = trimesh.util.concatenate([trimesh.creation.box(bounds=np.stack([p.min(axis=0), p.max(axis=0)]))
-                                           for p in o.pieces])
-        np.testing.assert_array_equal(ours.vertices, theirs.vertices)
-        np.testing.assert_array_equal(ours.faces, theirs.faces)
-        np.testing.assert_array_equal(ours.vertex_normals, theirs.vertex_normals)
+    turned = [BoxSpec((0.06, 0.04, 0.05), (0.35, 0.0), 0.3)]
+    cap = box_table_capture(turned, camera_pose((0.05, -0.2, 0.6), (0.35, 0.05, 0.0)), K, depth_noise=0.001, seed=3)
+    (o,) = sim_objects.objects_for_replay(geometry_of(cap, build_scene_cloud(cap))).objects
+    kinds = [_is_box(p) or _is_prism(p) for p in o.pieces]
+    assert all(kinds) and sum(_is_prism(p) for p in o.pieces) >= 2
+    mesh = pieces_mesh(o.pieces)
+    assert mesh.is_watertight
+    assert mesh.volume == pytest.approx(sum(trimesh.convex.convex_hull(p).volume for p in o.pieces), rel=1e-9)
     tet = np.array([[0, 0, 0], [0.02, 0, 0], [0, 0.02, 0], [0, 0, 0.02]], float)
-    mixed = pieces_mesh([*objects[0].pieces[:3], tet])
+    mixed = pieces_mesh([*boxes[:3], tet])
     assert len(mixed.vertices) == 3 * 8 + 4 and len(mixed.faces) == 3 * 12 + 4
 
 
