@@ -231,10 +231,10 @@ def _run_points(i: int, j: int, k: int, cell_pts: dict[tuple[int, int], tuple[in
 
 
 def _run_outlines(runs: list[np.ndarray | None], rects: np.ndarray) -> list[np.ndarray | None]:
-    """The outline of each run (:data:`Piece`): the convex hull of the points around it (``runs``, None: keep the
-    box; :func:`_run_points`) cut to its box (``rects`` (R, 4): x0, y0, x1, y1), simplified to within :data:`OUTLINE_TOLERANCE_M`; None where that
-    is no polygon with an area, or where no corner of the box stands out of it by more than the tolerance. All runs
-    at once (shapely's array functions)."""
+    """The outline of each run (:data:`Piece`): its box (``rects`` (R, 4): x0, y0, x1, y1) cut to the convex hull of
+    the points around it (``runs``, :func:`_run_points`; None: keep the box), simplified to within
+    :data:`OUTLINE_TOLERANCE_M`; None where that is no polygon with an area, or where no corner of the box stands out
+    of it by more than the tolerance. All runs at once (shapely's array functions)."""
     import shapely
 
     out: list[np.ndarray | None] = [None] * len(runs)

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gflab.pointcloud.reconstruct import (MIN_BOX_M, OUTLINE_TOLERANCE_M, box_vertices, heightmap_boxes, heightmap_pieces,
-                                          piece_vertices, piece_volume, reconstructed_mass)
+from gflab.pointcloud.reconstruct import (MIN_BOX_M, OUTLINE_TOLERANCE_M, box_vertices, heightmap_boxes,
+                                          heightmap_pieces, piece_vertices, piece_volume, reconstructed_mass)
 
 
 def can_points(r: float = 0.026, h: float = 0.12, step: float = 0.004, centre=(0.3, 0.05)) -> np.ndarray:
