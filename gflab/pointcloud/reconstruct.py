@@ -11,7 +11,7 @@ neighbouring column, so a hole never becomes a tall pillar. Adjacent cells of a 
 the points it was made from (never the whole cell: the footprint is not inflated by the grid).
 
 Stacks: an object standing on another (:func:`stack_supports`) is extruded down to the top of the one below, not to
-the table, and the one below reaches up under it (:func:`scene_object_boxes`), so a tower is several bodies and the
+the table, and the one below reaches up under it (:func:`scene_object_pieces`), so a tower is several bodies and the
 top one can be lifted off.
 
 Walls: the container walls the wall filter keeps out of the objects (:func:`gflab.pointcloud.clusters.find_walls`)
@@ -272,7 +272,7 @@ def object_boxes(points: np.ndarray, table_z: float = 0.0, camera: np.ndarray | 
     """The reconstruction of one object on its own (:func:`heightmap_boxes`) from its visible points (base frame),
     covering also the space just behind them as seen from ``camera`` (3,)
     (:func:`gflab.pointcloud.occlusion.hidden_points`). In a scene of several objects use
-    :func:`scene_object_boxes`, which keeps neighbours from overlapping."""
+    :func:`scene_object_pieces`, which keeps neighbours from overlapping."""
     P, H = _with_hidden(points, table_z, camera)
     return heightmap_boxes(np.concatenate([P, H]), table_z=table_z, min_height_m=min_height_m)
 
@@ -369,15 +369,6 @@ def _levels(supports: list[tuple[float, int | None]]) -> list[int]:
             n, k = n + 1, supports[k][1]
         lv.append(n)
     return lv
-
-
-def scene_object_boxes(clusters: list[np.ndarray], table_z: float = 0.0, camera: np.ndarray | None = None,
-                       min_height_m: float = MIN_OBJECT_HEIGHT_M, cell_m: float = 0.01,
-                       names: list[str] | None = None,
-                       supports: list[tuple[float, int | None]] | None = None) -> list[list[Box]]:
-    """The bounding boxes of :func:`scene_object_pieces` (same arguments), one list per cluster."""
-    return [[(c, h) for c, h, _ in obj] for obj in scene_object_pieces(clusters, table_z, camera, min_height_m, cell_m,
-                                                                       names, supports)]
 
 
 @content_cached(ignore=("names",))
@@ -665,13 +656,17 @@ def piece_vertices(centre: np.ndarray, half: np.ndarray, outline: np.ndarray | N
     return np.concatenate([np.column_stack([o, np.full(len(o), z0)]), np.column_stack([o, np.full(len(o), z1)])])
 
 
+def outline_area(outline: np.ndarray) -> float:
+    """Area (m²) of a polygon (K, 2), either orientation (the shoelace formula)."""
+    x, y = np.asarray(outline, float).reshape(-1, 2).T
+    return 0.5 * abs(float(x @ np.roll(y, -1) - y @ np.roll(x, -1)))
+
+
 def piece_volume(centre: np.ndarray, half: np.ndarray, outline: np.ndarray | None = None) -> float:
     """Volume of a height-map column (:data:`Piece`), m³: its outline's area (the box's without one) × its height."""
     if outline is None:
         return float(np.prod(2 * np.asarray(half, float)))
-    x, y = np.asarray(outline, float).reshape(-1, 2).T
-    area = 0.5 * abs(float(x @ np.roll(y, -1) - y @ np.roll(x, -1)))
-    return area * 2 * float(half[2])
+    return outline_area(outline) * 2 * float(half[2])
 
 
 def reconstructed_mass(pieces: list[Box] | list[Piece]) -> float:
@@ -680,8 +675,8 @@ def reconstructed_mass(pieces: list[Box] | list[Piece]) -> float:
     return nominal_mass(float(sum(piece_volume(*p) for p in pieces)))
 
 
-__all__ = ["heightmap_boxes", "heightmap_pieces", "object_boxes", "scene_object_boxes", "scene_object_pieces",
-           "Box", "Piece", "piece_vertices", "piece_volume", "stack_supports", "MIN_OBJECT_HEIGHT_M",
+__all__ = ["heightmap_boxes", "heightmap_pieces", "object_boxes", "scene_object_pieces",
+           "Box", "Piece", "piece_vertices", "piece_volume", "outline_area", "stack_supports", "MIN_OBJECT_HEIGHT_M",
            "STACK_MIN_BASE_M", "box_vertices", "WallBox", "wall_boxes", "scene_walls", "WALL_MASS_KG",
            "WALL_MIN_THICKNESS_M", "WALL_PIECE_M", "WALL_FACE_DEG", "WALL_GAP_M",
            "reconstructed_mass", "NOMINAL_DENSITY", "MIN_MASS_KG", "MAX_MASS_KG"]

@@ -249,7 +249,7 @@ def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float 
 
     With ``camera`` (3,) (the camera's position, base frame) the height map also covers the space just behind the
     visible surface (:func:`gflab.pointcloud.occlusion.hidden_points`), as the gripper check does. The height maps
-    share one grid and no two objects overlap (:func:`gflab.pointcloud.reconstruct.scene_object_boxes`).
+    share one grid and no two objects overlap (:func:`gflab.pointcloud.reconstruct.scene_object_pieces`).
 
     The object frame is axis-aligned with the base frame, origin at the cluster's centroid in xy and on the table (on
     the object below, for a stacked one).
@@ -270,24 +270,25 @@ def objects_from_clusters(cluster_points_base: list[np.ndarray], table_z: float 
             raise GflabError(f"cluster {name!r}: needs at least 3 finite points, got {len(p)}")
         clean.append(p)
     supports = stack_supports(clean, table_z) if method == "heightmap" else None
-    scene_boxes = scene_object_pieces(clean, table_z, camera=camera, min_height_m=min_height, names=all_names,
-                                      supports=supports) if method == "heightmap" else None
+    scene_columns = scene_object_pieces(clean, table_z, camera=camera, min_height_m=min_height, names=all_names,
+                                        supports=supports) if method == "heightmap" else None
     out: list[SimObject] = []
     for i, (name, p) in enumerate(zip(all_names, clean)):
         n_pts = int(len(p))
-        if scene_boxes is not None and supports is not None:
-            boxes = scene_boxes[i]
+        if scene_columns is not None and supports is not None:
+            columns = scene_columns[i]
             base_z, under = supports[i]
-            allv = np.concatenate([piece_vertices(*b) for b in boxes])
+            corners = [piece_vertices(*c) for c in columns]
+            allv = np.concatenate(corners)
             origin = np.array([allv[:, 0].mean(), allv[:, 1].mean(), base_z])
-            pieces = tuple(piece_vertices(*b) - origin for b in boxes)
-            mass = reconstructed_mass(boxes) if density is None else None
+            pieces = tuple(v - origin for v in corners)
+            mass = reconstructed_mass(columns) if density is None else None
             T = np.eye(4)
             T[:3, 3] = origin
             out.append(SimObject(name=name, T_base_object=T, vertices=allv - origin, pieces=pieces, mass=mass,
                                  density=density or DEFAULT_DENSITY, friction=friction,
                                  meta={"source": "cluster", "reconstruction": "heightmap", "n_points": n_pts,
-                                       "n_boxes": len(boxes),
+                                       "n_boxes": len(columns),
                                        "stands_on": None if under is None else all_names[under]}))
             continue
         p[:, 2] = np.maximum(p[:, 2], table_z)

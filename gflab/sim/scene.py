@@ -390,11 +390,10 @@ def _piece_volume(pv: np.ndarray) -> float:
     if _is_box(pv):
         return float(np.prod(pv.max(axis=0) - pv.min(axis=0)))
     if _is_prism(pv):
-        from gflab.pointcloud.reconstruct import piece_volume
+        from gflab.pointcloud.reconstruct import outline_area
 
         k = len(pv) // 2
-        return piece_volume(np.array([0.0, 0.0, (pv[0, 2] + pv[k, 2]) / 2]),
-                            np.array([0.0, 0.0, abs(pv[k, 2] - pv[0, 2]) / 2]), pv[:k, :2])
+        return outline_area(pv[:k, :2]) * float(pv[k, 2] - pv[0, 2])
     return float(trimesh.convex.convex_hull(pv).volume)
 
 
@@ -413,6 +412,7 @@ def _is_prism(pv: np.ndarray) -> bool:
     return float(x @ np.roll(y, -1) - y @ np.roll(x, -1)) > 0
 
 
+@functools.lru_cache(maxsize=64)
 def _prism_faces(k: int) -> np.ndarray:
     """(4K − 4, 3) outward triangles of a :func:`_is_prism` layout of 2K vertices: fans on the bottom (0..K−1) and
     the top (K..2K−1), two triangles per side."""
@@ -421,7 +421,9 @@ def _prism_faces(k: int) -> np.ndarray:
     for i in range(k):
         j = (i + 1) % k
         sides += [[i, j, k + j], [i, k + j, k + i]]
-    return np.concatenate([fan[:, ::-1], fan + k, np.array(sides, np.int64)])
+    faces = np.concatenate([fan[:, ::-1], fan + k, np.array(sides, np.int64)])
+    faces.flags.writeable = False  # shared by every prism of k corners
+    return faces
 
 
 def _is_box(pv: np.ndarray) -> bool:

@@ -94,7 +94,7 @@ def test_touching_objects_do_not_overlap_and_stay_still():
     reaches over the low one; rebuilt on one shared grid, neither overlaps the other, so PhysX has nothing to push
     apart and the still scene stays still."""
     from gflab.robot.spec import robot_spec
-    from gflab.pointcloud.reconstruct import object_boxes, scene_object_boxes
+    from gflab.pointcloud.reconstruct import object_boxes, scene_object_pieces
     from gflab.sim.scene import SimRobot, build_scene
 
     camera = np.array([-0.15, 0.02, 0.45])
@@ -102,7 +102,7 @@ def test_touching_objects_do_not_overlap_and_stay_still():
     low = box_seen_from([0.26, -0.03, 0.0], [0.32, 0.03, 0.05], camera)
     alone = [object_boxes(p, camera=camera) for p in (tall, low)]
     assert _overlap_m3(*alone) > 1e-7  # each rebuilt on its own: the hidden space of the tall one enters the low one
-    shared = scene_object_boxes([tall, low], camera=camera)
+    shared = [[(c, h) for c, h, _ in obj] for obj in scene_object_pieces([tall, low], camera=camera)]
     assert _overlap_m3(*shared) == 0.0
     for boxes, pts in zip(shared, (tall, low)):  # each still covers its own visible top
         lo = np.min([c - h for c, h in boxes], axis=0)
@@ -122,9 +122,9 @@ def test_touching_objects_do_not_overlap_and_stay_still():
 
 
 def test_planning_and_the_replay_share_one_reconstruction():
-    """scene_object_pieces (and scene_object_boxes through it) remembers its answer by the content of its arguments:
-    the same points (another array, the names aside) give an equal copy without a second reconstruction; moved
-    points are rebuilt; a copy changed by its caller leaves the remembered answer as it was."""
+    """scene_object_pieces remembers its answer by the content of its arguments: the same points (another array, the
+    names aside) give an equal copy without a second reconstruction; moved points are rebuilt; a copy changed by
+    its caller leaves the remembered answer as it was."""
     from gflab.pointcloud import reconstruct as rc
 
     bowl = bowl_points()
@@ -139,21 +139,21 @@ def test_planning_and_the_replay_share_one_reconstruction():
     rc.scene_object_pieces.cache_clear()
     try:
         rc.heightmap_pieces = counted
-        first = rc.scene_object_boxes([bowl, box], 0.0)
+        first = rc.scene_object_pieces([bowl, box], 0.0)
         n = len(calls)
-        again = rc.scene_object_boxes([bowl.copy(), box.copy()], table_z=0.0, names=["a", "b"])
+        again = rc.scene_object_pieces([bowl.copy(), box.copy()], table_z=0.0, names=["a", "b"])
         assert len(calls) == n and n >= 2
         assert len(first) == len(again) == 2
         for a, b in zip(first, again):
             assert len(a) == len(b) > 0
-            for (ca, ha), (cb, hb) in zip(a, b):
+            for (ca, ha, _), (cb, hb, _) in zip(a, b):
                 np.testing.assert_array_equal(ca, cb)
                 np.testing.assert_array_equal(ha, hb)
         again[0][0][1][:] = 9.0  # the caller's copy
-        assert not np.any(rc.scene_object_boxes([bowl, box], 0.0)[0][0][1] == 9.0)
+        assert not np.any(rc.scene_object_pieces([bowl, box], 0.0)[0][0][1] == 9.0)
         moved = bowl.copy()
         moved[0, 2] += 0.01
-        rc.scene_object_boxes([moved, box], 0.0)
+        rc.scene_object_pieces([moved, box], 0.0)
         assert len(calls) > n
     finally:
         rc.heightmap_pieces = original

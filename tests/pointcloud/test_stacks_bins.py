@@ -2,7 +2,7 @@
 
 Stacks: a 4 × 4 × 4 cm box standing on a 10 × 8 × 5 cm box is split off it (gflab.pointcloud.clusters.split_stacked)
 and rebuilt down to the lower box's top, not to the table, in the replay's bodies and the planner's boxes
-(gflab.pointcloud.reconstruct.stack_supports / scene_object_boxes). Bins: a tote (its floor is the capture's table,
+(gflab.pointcloud.reconstruct.stack_supports / scene_object_pieces). Bins: a tote (its floor is the capture's table,
 four walls around it) keeps its walls out of the objects and as obstacles of the planning scene and the replay
 (gflab.pointcloud.reconstruct.scene_walls); the objects inside stay objects; an empty tote has none; the shared
 ARC totes still give objects and none.
