@@ -1,6 +1,7 @@
 """Results remembered by the content of their inputs (arrays by their bytes), for work one run asks for twice.
 
 :func:`content_key` is the digest, :func:`content_cached` a function's memory of its last few answers under it.
+:func:`cache_root` is the folder of what is kept on disk between runs (convex decompositions, exported networks).
 """
 
 from __future__ import annotations
@@ -9,9 +10,14 @@ import copy
 import functools
 import hashlib
 import inspect
+from pathlib import Path
 from typing import Any, Callable, TypeVar
 
 import numpy as np
+
+CACHE_ENV = "GFLAB_CACHE_DIR"
+"""Environment variable: the cache folder (convex decompositions go to ``<it>/convex``, exported networks to
+``<it>/onnx``); ``off`` disables the disk cache. Default ``$XDG_CACHE_HOME/gflab`` or ``~/.cache/gflab``."""
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 
@@ -59,3 +65,16 @@ def content_key(*values: Any) -> str:
     h = hashlib.sha1()
     _digest(h, values)
     return h.hexdigest()
+
+
+def cache_root() -> Path | None:
+    """The folder of gflab's disk cache (:data:`CACHE_ENV`), or None when it is disabled."""
+    import os
+
+    env = os.environ.get(CACHE_ENV)
+    if env is not None and env.strip().lower() in ("", "0", "off", "none", "false"):
+        return None
+    if env:
+        return Path(env).expanduser()
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg).expanduser() if xdg else Path.home() / ".cache") / "gflab"

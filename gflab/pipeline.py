@@ -103,7 +103,8 @@ DETECT_MODULES = ("cv2", "open3d", "scipy.spatial", "gflab.capture", "gflab.poin
 #: detector's process import it and write the recording, a predictor in this process imports it when the recording
 #: is written.
 #: trimesh: the replay's hulls and drawn meshes, the true meshes of a synthetic capture in ``geometry.npz``.
-PLAN_MODULES = ("pinocchio", "coal", "toppra", "toppra.algorithm", "gflab.robot.planning", "gflab.runs", "trimesh")
+#: TOPP-RA through :mod:`gflab.robot.toppra_loader` (without matplotlib).
+PLAN_MODULES = ("pinocchio", "coal", "gflab.robot.toppra_loader", "gflab.robot.planning", "gflab.runs", "trimesh")
 #: the replay's modules (SAPIEN)
 REPLAY_MODULES = ("sapien", "gflab.sim.trials", "gflab.sim.replay", "gflab.sim.objects")
 
@@ -141,17 +142,27 @@ def _while_detecting(names: Sequence[str], warm_renderer: bool) -> None:
         warm_up_renderer()
 
 
-def load_predictor(weights: str | Path | None = None):
+def load_predictor(weights: str | Path | None = None, exported: bool = False):
     """The detector ``gflab grasp`` uses: :class:`~gflab.grasp.predictor.GraspPredictor` from ``weights`` (default:
     the shipped checkpoint; or a baseline's name) with the metric ``"tiles"`` crop policy. Benchmarks load it here so
-    they measure exactly what the command does."""
+    they measure exactly what the command does.
+
+    ``exported``: run the checkpoint's cached ONNX export when there is one (:mod:`gflab.grasp.exported`; its
+    maps are PyTorch's within 1e-4), without importing PyTorch; otherwise, and for a baseline, PyTorch."""
     from gflab.grasp.baseline_names import is_baseline_name
-    from gflab.grasp.baselines import load_baseline
     from gflab.grasp.predictor import GraspPredictor
 
     path = resolve_weights(weights)
     if is_baseline_name(path):
+        from gflab.grasp.baselines import load_baseline
+
         return GraspPredictor(*load_baseline(str(path)), policy="tiles")
+    if exported:
+        from gflab.grasp.exported import load_exported
+
+        found = load_exported(path)
+        if found is not None:
+            return GraspPredictor(found[0], found[1], policy="tiles")
     return GraspPredictor.from_checkpoint(path, policy="tiles")
 
 

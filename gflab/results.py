@@ -88,7 +88,14 @@ class DetectResult:
                              object_names=tuple(f"cluster_{c.id}" for c in self.cloud.clusters),
                              object_points=tuple(transform_points(T, np.asarray(c.points, float))
                                                  for c in self.cloud.clusters),
-                             camera_position=T[:3, 3].copy())
+                             camera_position=T[:3, 3].copy(), normals=self._base_normals(T))
+
+    def _base_normals(self, T: np.ndarray) -> np.ndarray | None:
+        """The cloud's normals turned into the base frame ``T`` (4×4), None when the cloud has none (all zero)."""
+        N = np.asarray(self.cloud.normals, float).reshape(-1, 3)
+        if len(N) != len(np.asarray(self.cloud.points).reshape(-1, 3)) or (len(N) and not N.any()):
+            return None
+        return N @ T[:3, :3].T
 
 
 @dataclass(frozen=True, eq=False)

@@ -372,6 +372,8 @@ class SceneGeometry:
         object_points: per object, (M_i, 3) its visible points, base frame.
         camera_position: (3,) the camera's optical centre, base frame (what was hidden lies behind the points as
             seen from there), or None.
+        normals: (N, 3) unit normals of ``points``, base frame, turned towards the camera (the scene cloud's own,
+            :func:`gflab.pointcloud.build_scene_cloud`), or None (estimated again where needed).
     """
 
     points: np.ndarray
@@ -381,10 +383,13 @@ class SceneGeometry:
     object_names: tuple[str, ...] = ()
     object_points: tuple[np.ndarray, ...] = ()
     camera_position: np.ndarray | None = None
+    normals: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if len(self.object_names) != len(self.object_points):
             raise ValueError("SceneGeometry: one name per object point set")
+        if self.normals is not None and np.shape(self.normals) != np.shape(self.points):
+            raise ValueError("SceneGeometry: one normal per point")
 
     @property
     def table_offset(self) -> float:

@@ -17,8 +17,9 @@ set and the rule::
      "items": "seeds of the trial set 1000 (see gflab.bench.sim.scene_seeds)",
      "rule": {"min_difference_items": 2, "max_p": 0.1}, "decides": "what is adopted when it passes"}
 
-``min_difference_items``: b_only − a_only must reach it; ``max_p``: McNemar's p must not exceed it. Only the standard
-library is used (the binomial tail is summed exactly).
+``min_difference_items``: b_only − a_only must reach it; ``max_p``: McNemar's p must not exceed it;
+``max_discordant_items``: a_only + b_only must not exceed it (0: a change that claims no effect, e.g. a faster way to
+the same answer, changes no item's outcome). Only the standard library is used (the binomial tail is summed exactly).
 """
 
 from __future__ import annotations
@@ -140,6 +141,9 @@ def check_gate(result: dict[str, Any], gate: dict[str, Any], a: dict[str, Any], 
         reasons.append(f"difference {result['difference_items']:+d} items < {rule['min_difference_items']:+d}")
     if "max_p" in rule and result["mcnemar_exact_p"] > rule["max_p"]:
         reasons.append(f"McNemar p {result['mcnemar_exact_p']:.3g} > {rule['max_p']}")
+    discordant = result["a_only"] + result["b_only"]
+    if "max_discordant_items" in rule and discordant > rule["max_discordant_items"]:
+        reasons.append(f"{discordant} items changed outcome > {rule['max_discordant_items']}")
     return not reasons, reasons
 
 

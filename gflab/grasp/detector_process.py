@@ -92,6 +92,8 @@ class DetectorProcess:
         self._from_child = Connection(from_child_r, writable=False)
         self._pending: tuple[Any, ...] | None = None
         self._loaded = False
+        #: what runs the network once loaded: "onnx" (the checkpoint's cached export) or "torch"
+        self.backend: str | None = None
         self._meanwhile: Callable[[], None] | None = None
 
     def set_capture(self, capture: "Capture", cloud: "SceneCloud | None" = None, policy: str | None = None) -> None:
@@ -110,6 +112,7 @@ class DetectorProcess:
         if status == "error":
             raise value
         self._loaded = True
+        self.backend = value
 
     def poll_loaded(self) -> bool:
         """Whether the child has loaded the weights, without waiting; raises its error as :meth:`wait_loaded` does
@@ -262,13 +265,15 @@ def _serve(conn_in: Connection, conn_out: Connection, weights: str) -> None:
     """The child: load the predictor and say so (or send the error and end), then answer ``predict`` requests until
     ``stop`` or the parent goes away."""
     try:
+        from gflab.grasp.exported import ExportedNetwork
         from gflab.pipeline import load_predictor
 
-        predictor = load_predictor(weights)
+        predictor = load_predictor(weights, exported=True)
     except Exception as e:
         conn_out.send(("error", _picklable(e)))
         return
-    conn_out.send(("loaded", None))
+    backend = "onnx" if isinstance(predictor.model, ExportedNetwork) else "torch"
+    conn_out.send(("loaded", backend))
     import importlib
 
     for name in PREDICT_MODULES:  # while the parent builds the point cloud, not in the first request's time
@@ -290,6 +295,11 @@ def _serve(conn_in: Connection, conn_out: Connection, weights: str) -> None:
 
                 answer = refine_all(*payload)
             elif what == "prepare_recording":  # no answer: the caller goes on planning
+                if backend == "torch" and Path(weights).is_file():  # the next command loads without PyTorch
+                    from gflab.grasp.exported import export_checkpoint
+
+                    export_checkpoint(predictor.model, predictor.config, weights)
+                    backend = "exported"
                 _prepare_recording()
                 continue
             elif what == "record":

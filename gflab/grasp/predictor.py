@@ -234,7 +234,8 @@ class GraspPredictor:
     """Full RGB-D image → ranked :class:`Grasp2D` in original pixels.
 
     Args:
-        model: a gflab grasp network (B×C×h×w → dict of four B×1×h×w maps, see :mod:`gflab.grasp.registry`).
+        model: a gflab grasp network (B×C×h×w → dict of four B×1×h×w maps, see :mod:`gflab.grasp.registry`): a
+            PyTorch module, or its export run by ONNX Runtime (:class:`gflab.grasp.exported.ExportedNetwork`).
         config: the checkpoint's config: ``"width_norm"`` (px of the model input, required by decoding),
             ``"size"`` (model input side for the crop policies, default 224), ``"input_norm"`` (must equal
             :data:`gflab.grasp.preprocess.INPUT_NORM` when present), ``"in_chans"`` (4 = D,R,G,B;
@@ -263,7 +264,9 @@ class GraspPredictor:
             raise ValueError(f"model input size must be a multiple of 32, got {self.size}")
         self.config = cfg
         self.device = device
-        self.model = model.to(device).eval()
+        from gflab.grasp.exported import ExportedNetwork
+
+        self.model = model if isinstance(model, ExportedNetwork) else model.to(device).eval()
         self.policy: Policy = policy
         self.pad = float(pad)
         self.min_side_frac = float(min_side_frac)
@@ -330,8 +333,6 @@ class GraspPredictor:
             roi: inclusive (u0, v0, u1, v1) pixel box the crop must cover (``"workspace"`` policy); None → centre.
             policy: overrides the predictor's default policy.
         """
-        import torch
-
         rgb = np.asarray(rgb)
         depth = np.asarray(depth, np.float32)
         if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
@@ -345,9 +346,7 @@ class GraspPredictor:
         tf = self.crop_for(depth.shape, roi, policy)
         x = self._channels(model_input(rgb, depth, tf))
         self.input = x
-        with torch.inference_mode():
-            out = self.model(torch.from_numpy(np.ascontiguousarray(x))[None].to(self.device))
-        self._maps = outputs_to_maps(out)
+        self._maps = outputs_to_maps(self._forward(x[None]))
         self._transform = tf
 
     def tiles_for(self, capture: Capture, roi: tuple[int, int, int, int] | None, tile_m: float | None = None,
@@ -387,18 +386,25 @@ class GraspPredictor:
         ys = starts((v0 + v1 + 1) / 2 - padh / 2, padh, H)
         return [ImageTransform.for_crop(x, y, side, self.size, (H, W)) for y in ys for x in xs]
 
+    def _forward(self, x: np.ndarray) -> Any:
+        """The network's output (dict of B×1×h×w maps) on a B×C×h×w float32 batch."""
+        from gflab.grasp.exported import ExportedNetwork
+
+        if isinstance(self.model, ExportedNetwork):
+            return self.model(x)
+        import torch
+
+        with torch.inference_mode():
+            return self.model(torch.from_numpy(np.ascontiguousarray(x)).to(self.device))
+
     def _channels(self, x: np.ndarray) -> np.ndarray:
         """The channels of a 4×h×w (D, R, G, B) input that this model takes (``in_chans`` 4, 1 = D or 3 = RGB)."""
         return {4: x, 1: x[:1], 3: x[1:]}[self.in_chans]
 
     def _run_tiles(self, rgb: np.ndarray, depth: np.ndarray, tfs: list[ImageTransform]) -> None:
         """Run the network on every tile in one batch; keeps per-tile maps for :meth:`predict`."""
-        import torch
-
         xs = [self._channels(model_input(rgb, depth, tf)) for tf in tfs]
-        batch = torch.from_numpy(np.ascontiguousarray(np.stack(xs))).to(self.device)
-        with torch.inference_mode():
-            out = self.model(batch)
+        out = self._forward(np.stack(xs))
         self._tiles = []
         for b, tf in enumerate(tfs):
             ob = {k: v[b:b + 1] for k, v in out.items()} if isinstance(out, dict) else out[b:b + 1]

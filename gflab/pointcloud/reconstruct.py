@@ -605,10 +605,10 @@ _WALL_CACHE: dict[str, list[WallBox]] = {}
 def scene_walls(geometry: "SceneGeometry") -> list[WallBox]:
     """The container walls of a captured scene as static boxes (base frame): what the wall filter of
     :func:`gflab.pointcloud.clusters.cluster_objects` left out of the objects, found again from the scene's cloud
-    (``geometry.points``; its table plane, normals estimated as the scene cloud does, towards
-    ``geometry.camera_position``) by :func:`gflab.pointcloud.clusters.find_walls`, less any point of an object, and
-    boxed by :func:`wall_boxes`. Empty without a table. The same geometry gives the same walls (cached: the planner
-    asks once per candidate)."""
+    (``geometry.points``; its table plane; the scene cloud's normals, ``geometry.normals``, or without them normals
+    estimated as the scene cloud does, towards ``geometry.camera_position``) by
+    :func:`gflab.pointcloud.clusters.find_walls`, less any point of an object, and boxed by :func:`wall_boxes`.
+    Empty without a table. The same geometry gives the same walls (cached: the planner asks once per candidate)."""
     from gflab.pointcloud.clusters import find_walls
     from gflab.pointcloud.convert import estimate_normals, to_open3d
     from gflab.pointcloud.plane import plane_of
@@ -619,19 +619,22 @@ def scene_walls(geometry: "SceneGeometry") -> list[WallBox]:
     n = np.asarray(geometry.table_normal, float)
     cam = None if geometry.camera_position is None else np.asarray(geometry.camera_position, float).reshape(3)
     objs = [np.asarray(o, float).reshape(-1, 3) for o in geometry.object_points]
-    key = content_key(P, n, np.asarray(geometry.table_origin, float), cam, objs)
+    key = content_key(P, n, np.asarray(geometry.table_origin, float), cam, objs, geometry.normals)
     if key in _WALL_CACHE:
         return _WALL_CACHE[key]
     plane = plane_of(P, n, -float(n @ np.asarray(geometry.table_origin, float)),
                      camera_location=cam if cam is not None else P.mean(axis=0) + n)
-    pcd = estimate_normals(to_open3d(P), camera_location=cam if cam is not None else P.mean(axis=0) + n)
-    walls = find_walls(P, plane, normals=np.asarray(pcd.normals))
+    if geometry.normals is not None:
+        normals = np.asarray(geometry.normals, np.float64).reshape(-1, 3)
+    else:
+        normals = np.asarray(estimate_normals(to_open3d(P), camera_location=cam if cam is not None
+                                              else P.mean(axis=0) + n).normals)
+    walls = find_walls(P, plane, normals=normals)
     if objs and walls:
         from scipy.spatial import cKDTree
 
         tree = cKDTree(np.concatenate(objs))
         walls = [w[tree.query(P[w], distance_upper_bound=1e-6)[0] > 1e-6] for w in walls]
-    normals = np.asarray(pcd.normals)
     kept = [w for w in walls if len(w) >= 10]
     boxes = wall_boxes([P[w] for w in kept], plane, [normals[w] for w in kept])
     if len(_WALL_CACHE) > 8:

@@ -75,7 +75,7 @@ def evaluate(traj, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def make_path(qs: np.ndarray, ss: np.ndarray | None = None):
     """A ``toppra.SplineInterpolator`` through waypoints (M, D) at parameters ``ss`` (M,) (default 0..1)."""
-    import toppra as ta
+    from gflab.robot.toppra_loader import toppra as ta
 
     qs = np.asarray(qs, float)
     if ss is None:
@@ -107,7 +107,7 @@ def time_path(
     Raises:
         PlanningError: TOPP-RA found no feasible parametrisation (reason "ik").
     """
-    import toppra as ta
+    from gflab.robot.toppra_loader import toppra as ta
 
     qs = np.asarray(qs, float)
     ss = np.linspace(0.0, 1.0, len(qs)) if ss is None else np.asarray(ss, float)
@@ -150,9 +150,9 @@ def time_path(
 
 def _toppra(path, ss: np.ndarray, vlim: np.ndarray, alim: np.ndarray, n_grid: int):
     """One TOPP-RA run (ParametrizeConstAccel) from rest to rest; None when infeasible."""
-    import toppra.algorithm as algo
-    import toppra.constraint as constraint
+    from gflab.robot.toppra_loader import toppra
 
+    algo, constraint = toppra.algorithm, toppra.constraint
     grid = np.linspace(ss[0], ss[-1], n_grid)
     pc_vel = constraint.JointVelocityConstraint(np.stack([-vlim, vlim], axis=1))
     pc_acc = constraint.JointAccelerationConstraint(np.stack([-alim, alim], axis=1),

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
+from gflab.caching import CACHE_ENV  # noqa: F401 - the cache's environment variable, also named here
 from gflab.errors import GflabError
 from gflab.geometry import T_to_pq_wxyz, look_at, make_T
 from gflab.materials import ROBOT_FRICTION, TABLE_FRICTION
@@ -180,25 +181,16 @@ MIN_COVERAGE = 0.9
 """A decomposition whose pieces hold less than this fraction of the mesh's volume, or whose bounding box misses
 more than :data:`COVERAGE_TOL_M` of the mesh's, is rejected (the component's hull is used instead)."""
 COVERAGE_TOL_M = 2e-3
-CACHE_ENV = "GFLAB_CACHE_DIR"
-"""Environment variable: the cache folder (convex decompositions go to ``<it>/convex``); ``off`` disables the disk
-cache. Default ``$XDG_CACHE_HOME/gflab`` or ``~/.cache/gflab``."""
 _CACHE_FORMAT = 1
 
 
 def cache_dir() -> Path | None:
-    """Folder of the on-disk decomposition cache, or None when disabled (``GFLAB_CACHE_DIR=off``)."""
-    import os
+    """Folder of the on-disk decomposition cache (``<cache_root()>/convex``, :func:`gflab.caching.cache_root`), or
+    None when disabled (``GFLAB_CACHE_DIR=off``)."""
+    from gflab.caching import cache_root
 
-    env = os.environ.get(CACHE_ENV)
-    if env is not None and env.strip().lower() in ("", "0", "off", "none", "false"):
-        return None
-    if env:
-        root = Path(env).expanduser()
-    else:
-        xdg = os.environ.get("XDG_CACHE_HOME")
-        root = (Path(xdg).expanduser() if xdg else Path.home() / ".cache") / "gflab"
-    return root / "convex"
+    root = cache_root()
+    return None if root is None else root / "convex"
 
 
 def _version(dist: str) -> str:

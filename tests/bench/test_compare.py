@@ -121,6 +121,9 @@ def test_gate_rules_and_refusals():
     assert check_gate(r, gate, a, b) == (True, [])
     passed, why = check_gate(r, dict(gate, rule={"min_difference_items": 2, "max_p": 0.1}), a, b)
     assert not passed and "McNemar p 0.125" in why[0]  # 4 discordant pairs all one way: p = 2 / 16
+    passed, why = check_gate(r, dict(gate, rule={"max_discordant_items": 3}), a, b)  # a no-effect change: 4 changed
+    assert not passed and why == ["4 items changed outcome > 3"]
+    assert check_gate(compare_runs(a, a), dict(gate, rule={"max_discordant_items": 0}), a, a) == (True, [])
     with pytest.raises(GflabError, match="the gate asks for"):
         check_gate(r, dict(gate, command="gflab bench sim --n 200 --seed 1000"), a, b)
     with pytest.raises(GflabError, match="gate is for bench captures"):
@@ -206,6 +209,7 @@ def test_every_committed_gate_is_well_formed():
         assert set(gate) >= {"benchmark", "command", "items", "rule", "decides"}, path.name
         assert gate["benchmark"] in ("bench sim", "bench captures", "eval"), path.name
         assert gate["command"].startswith(f"gflab {gate['benchmark']} "), path.name
-        assert gate["rule"] and set(gate["rule"]) <= {"min_difference_items", "max_p"}, path.name
+        assert gate["rule"] and set(gate["rule"]) <= {"min_difference_items", "max_p", "max_discordant_items"}, \
+            path.name
         seed = re.search(r"--seed (\d+)", gate["command"])
         assert seed is None or int(seed.group(1)) < 1000, f"{path.name}: a reporting seed in a gate"
