@@ -88,7 +88,8 @@ class DetectResult:
                              object_names=tuple(f"cluster_{c.id}" for c in self.cloud.clusters),
                              object_points=tuple(transform_points(T, np.asarray(c.points, float))
                                                  for c in self.cloud.clusters),
-                             camera_position=T[:3, 3].copy(), normals=self._base_normals(T))
+                             camera_position=T[:3, 3].copy(), normals=self._base_normals(T),
+                             walls=getattr(self.cloud, "walls", None))
 
     def _base_normals(self, T: np.ndarray) -> np.ndarray | None:
         """The cloud's normals turned into the base frame ``T`` (4×4), None when the cloud has none (all zero)."""

@@ -374,6 +374,9 @@ class SceneGeometry:
             seen from there), or None.
         normals: (N, 3) unit normals of ``points``, base frame, turned towards the camera (the scene cloud's own,
             :func:`gflab.pointcloud.build_scene_cloud`), or None (estimated again where needed).
+        walls: index arrays into ``points`` of the container walls the scene cloud's clustering left out of the
+            objects (:attr:`gflab.pointcloud.scene.SceneCloud.walls`), or None (searched again where needed:
+            :func:`gflab.pointcloud.reconstruct.scene_walls`).
     """
 
     points: np.ndarray
@@ -384,12 +387,16 @@ class SceneGeometry:
     object_points: tuple[np.ndarray, ...] = ()
     camera_position: np.ndarray | None = None
     normals: np.ndarray | None = None
+    walls: tuple[np.ndarray, ...] | None = None
 
     def __post_init__(self) -> None:
         if len(self.object_names) != len(self.object_points):
             raise ValueError("SceneGeometry: one name per object point set")
         if self.normals is not None and np.shape(self.normals) != np.shape(self.points):
             raise ValueError("SceneGeometry: one normal per point")
+        n = len(np.asarray(self.points).reshape(-1, 3))
+        if self.walls is not None and any(len(w) and (np.min(w) < 0 or np.max(w) >= n) for w in self.walls):
+            raise ValueError("SceneGeometry: a wall index outside the points")
 
     @property
     def table_offset(self) -> float:

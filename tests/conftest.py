@@ -16,6 +16,21 @@ os.environ.setdefault("OMP_NUM_THREADS", "2")
 os.environ.setdefault("GFLAB_NO_PROGRESS", "1")
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _isolated_disk_cache(tmp_path_factory):
+    """Keep the tests' disk cache (convex decompositions, the detector's ONNX exports) out of the user's ~/.cache:
+    one temporary folder per session, which the commands the tests start inherit."""
+    from gflab.caching import CACHE_ENV
+
+    old = os.environ.get(CACHE_ENV)
+    os.environ[CACHE_ENV] = str(tmp_path_factory.mktemp("gflab_cache"))
+    yield
+    if old is None:
+        os.environ.pop(CACHE_ENV, None)
+    else:
+        os.environ[CACHE_ENV] = old
+
+
 def shared_path(*parts: str) -> Path:
     """A path under ../shared, or skip the test with a reason when it is absent."""
     p = SHARED.joinpath(*parts)

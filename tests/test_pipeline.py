@@ -95,6 +95,18 @@ def test_top_k_bounds_the_candidates(oracle_run, tmp_path):
     assert len(run.detect.poses) <= 5 and all(a.rank <= 5 for a in run.attempts)
 
 
+def test_the_geometry_carries_the_clouds_normals_into_the_base_frame():
+    """DetectResult.geometry(): one unit normal per point, the cloud's own turned by the mounting's rotation."""
+    from gflab.pipeline import run_detect
+
+    det = run_detect(SCENE, predictor=ReferencePredictor(per_object=5), top_k=2)
+    g = det.geometry()
+    R = np.asarray(det.T_base_camera, float)[:3, :3]
+    assert g.normals is not None and g.normals.shape == g.points.shape
+    np.testing.assert_allclose(g.normals, np.asarray(det.cloud.normals) @ R.T, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(g.normals, axis=1), 1.0, atol=1e-6)
+
+
 def test_replay_needs_only_the_run_folder(oracle_run, tmp_path):
     """`gflab replay` rebuilds the scene from geometry.npz and the plan from trajectory.npz: it runs with the capture
     folder gone and no weights, and gives the same verdict as the chain (a replay is deterministic)."""

@@ -1,16 +1,20 @@
 """The detector in a worker process, so that loading it overlaps with the other start-up work.
 
-``gflab grasp`` spends its first seconds loading libraries: PyTorch and the checkpoint for the detector (about 2 s),
-Open3D, Pinocchio, TOPP-RA, SAPIEN and Rerun for the later stages (about 3 s more). One process loads them one
-after the other. :class:`DetectorProcess` starts a child process that imports PyTorch and loads the checkpoint at
-once, while the calling process imports what its own stages need (:func:`gflab.pipeline.prefetch_modules`);
-on two cores the two run side by side. The caller then waits for the child's word that the weights loaded (a bad
-checkpoint is raised there, before any compute), builds the point cloud, and sends the capture with the objects'
-pixel box (all the detector needs from the cloud); the child sends back the
+``gflab grasp`` spends its first seconds loading libraries: the detector (PyTorch and the checkpoint, about 2 s on
+two cores, or about 0.3 s for the checkpoint's cached ONNX export run by ONNX Runtime, :mod:`gflab.grasp.exported`),
+Open3D, Pinocchio, TOPP-RA, SAPIEN and Rerun for the later stages (about 2 s more). One process loads them one after
+the other. :class:`DetectorProcess` starts a child process that loads the detector at once, while the calling
+process imports what its own stages need (:func:`gflab.pipeline.prefetch_modules`); on two cores the two run side by
+side. The caller then waits for the child's word that the weights loaded (a bad checkpoint is raised there, before
+any compute: a checkpoint is only ever exported after PyTorch loaded it with every check), builds the point cloud,
+and sends the capture with the objects' pixel box (all the detector needs from the cloud); the child sends back the
 :class:`~gflab.grasp.predictor.PredictionResult`.
 
-The child runs the very predictor :func:`gflab.pipeline.load_predictor` builds, so the result is the one the
-in-process predictor gives (the same network, the same decoding). It answers any number of captures and ends after
+The child runs the predictor :func:`gflab.pipeline.load_predictor` builds with ``exported=True``: the cached export
+when there is one (its maps are PyTorch's within 1e-4; the decoded grasps agree to 1e-5 px on the sample scene and
+the shared captures), else the PyTorch module — then the in-process predictor's answer bit for bit — which the child
+exports into the cache while the caller plans (:meth:`DetectorProcess.prepare_recording`), for the next command.
+:attr:`DetectorProcess.backend` says which ran. It answers any number of captures and ends after
 :meth:`DetectorProcess.close`, or when the parent goes away (its pipe closes).
 
 After the detection the child is idle while the caller plans and replays on its one core, so ``gflab grasp`` has it
@@ -155,7 +159,8 @@ class DetectorProcess:
 
     def prepare_recording(self) -> None:
         """Have the child import :data:`RECORD_MODULES` and build the robot model now, without waiting for it: a
-        later :meth:`start_recording` finds them loaded. A failure there is left for the recording to report."""
+        later :meth:`start_recording` finds them loaded. A failure there is left for the recording to report. A
+        child serving a checkpoint with PyTorch first exports it into the cache (:mod:`gflab.grasp.exported`)."""
         self.wait_loaded()
         self._send(("prepare_recording", None, None))
 

@@ -509,9 +509,20 @@ def cluster_objects(points: np.ndarray, plane: TablePlane, eps: float = 0.01, mi
         clusters sorted by size (largest first), ids 0..; ``bbox_px`` / ``n_pixels`` are filled by
         :func:`label_image` (here -1 / 0).
     """
+    return cluster_objects_and_walls(points, plane, eps, min_points, min_cluster_points, min_height, max_height,
+                                     table_margin, normals, drop_walls, split_stacks)[0]
+
+
+def cluster_objects_and_walls(points: np.ndarray, plane: TablePlane, eps: float = 0.01, min_points: int = 10,
+                              min_cluster_points: int = 50, min_height: float = 0.01, max_height: float = 0.40,
+                              table_margin: float = 0.0, normals: np.ndarray | None = None,
+                              drop_walls: bool = True, split_stacks: bool = True
+                              ) -> tuple[list[ObjectCluster], list[np.ndarray]]:
+    """(the clusters of :func:`cluster_objects`, the walls it left out of them: :func:`find_walls`'s index arrays
+    into ``points``, largest first), from one clustering (same arguments as :func:`cluster_objects`)."""
     P = np.asarray(points, np.float64).reshape(-1, 3)
-    groups, _ = _groups(P, plane, eps, min_points, min_cluster_points, min_height, max_height, table_margin,
-                        normals, drop_walls, split_stacks)
+    groups, walls = _groups(P, plane, eps, min_points, min_cluster_points, min_height, max_height, table_margin,
+                            normals, drop_walls, split_stacks)
     groups.sort(key=len, reverse=True)
     out: list[ObjectCluster] = []
     for idx in groups:
@@ -519,7 +530,7 @@ def cluster_objects(points: np.ndarray, plane: TablePlane, eps: float = 0.01, mi
         center, R, ext, top = _table_box(pts, plane)
         out.append(ObjectCluster(len(out), idx, pts, pts.mean(axis=0), pts.min(axis=0), pts.max(axis=0),
                                  center, R, ext, top, (-1, -1, -1, -1), 0))
-    return out
+    return out, sorted(walls, key=len, reverse=True)
 
 
 def find_walls(points: np.ndarray, plane: TablePlane, eps: float = 0.01, min_points: int = 10,

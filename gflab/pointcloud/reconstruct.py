@@ -607,8 +607,10 @@ def scene_walls(geometry: "SceneGeometry") -> list[WallBox]:
     :func:`gflab.pointcloud.clusters.cluster_objects` left out of the objects, found again from the scene's cloud
     (``geometry.points``; its table plane; the scene cloud's normals, ``geometry.normals``, or without them normals
     estimated as the scene cloud does, towards ``geometry.camera_position``) by
-    :func:`gflab.pointcloud.clusters.find_walls`, less any point of an object, and boxed by :func:`wall_boxes`.
-    Empty without a table. The same geometry gives the same walls (cached: the planner asks once per candidate)."""
+    :func:`gflab.pointcloud.clusters.find_walls` — or the walls the scene cloud's clustering left out,
+    ``geometry.walls``, when the geometry carries them —, less any point of an object, and boxed by
+    :func:`wall_boxes`. Empty without a table. The same geometry gives the same walls (cached: the planner asks once
+    per candidate)."""
     from gflab.pointcloud.clusters import find_walls
     from gflab.pointcloud.convert import estimate_normals, to_open3d
     from gflab.pointcloud.plane import plane_of
@@ -619,7 +621,8 @@ def scene_walls(geometry: "SceneGeometry") -> list[WallBox]:
     n = np.asarray(geometry.table_normal, float)
     cam = None if geometry.camera_position is None else np.asarray(geometry.camera_position, float).reshape(3)
     objs = [np.asarray(o, float).reshape(-1, 3) for o in geometry.object_points]
-    key = content_key(P, n, np.asarray(geometry.table_origin, float), cam, objs, geometry.normals)
+    carried = None if geometry.walls is None else [np.asarray(w, np.int64).reshape(-1) for w in geometry.walls]
+    key = content_key(P, n, np.asarray(geometry.table_origin, float), cam, objs, geometry.normals, carried)
     if key in _WALL_CACHE:
         return _WALL_CACHE[key]
     plane = plane_of(P, n, -float(n @ np.asarray(geometry.table_origin, float)),
@@ -629,7 +632,7 @@ def scene_walls(geometry: "SceneGeometry") -> list[WallBox]:
     else:
         normals = np.asarray(estimate_normals(to_open3d(P), camera_location=cam if cam is not None
                                               else P.mean(axis=0) + n).normals)
-    walls = find_walls(P, plane, normals=normals)
+    walls = find_walls(P, plane, normals=normals) if carried is None else carried
     if objs and walls:
         from scipy.spatial import cKDTree
 

@@ -89,6 +89,8 @@ class SceneCloud:
         points_image: H×W×3 float32 camera-frame point per pixel (NaN invalid/truncated/cropped), full resolution.
         T_base_camera: 4×4 camera pose in the base frame, or None.
         config: the parameters used.
+        walls: index arrays into ``points`` of the container walls the clustering left out of the objects, largest
+            first (:func:`gflab.pointcloud.clusters.cluster_objects_and_walls`); None when not known (no table).
     """
 
     points: np.ndarray
@@ -100,6 +102,7 @@ class SceneCloud:
     points_image: np.ndarray
     T_base_camera: np.ndarray | None = None
     config: SceneCloudConfig = field(default_factory=SceneCloudConfig)
+    walls: tuple[np.ndarray, ...] | None = None
 
 
     @property
@@ -131,7 +134,7 @@ def build_scene_cloud(capture: Capture, config: SceneCloudConfig | None = None, 
             e.g. ``build_scene_cloud(cap, voxel_size=0.004)``.
     """
     from gflab.geometry import transform_points
-    from gflab.pointcloud.clusters import cluster_objects, label_image
+    from gflab.pointcloud.clusters import cluster_objects_and_walls, label_image
     from gflab.pointcloud.convert import crop_indices, estimate_normals, pixel_pointcloud, to_open3d, voxel_downsample
     from gflab.pointcloud.plane import segment_support_plane
 
@@ -166,14 +169,16 @@ def build_scene_cloud(capture: Capture, config: SceneCloudConfig | None = None, 
                                      min_points=cfg.min_cluster_points)
     labels = np.full((H, W), -1, np.int32)
     clusters: list[ObjectCluster] = []
+    walls = None
     if plane is not None:
-        clusters = cluster_objects(points, plane, cfg.dbscan_eps, cfg.dbscan_min_points, cfg.min_cluster_points,
-                                   cfg.min_height, cfg.max_height, cfg.table_margin,
-                                   normals=normals if cfg.split_touching else None)
+        clusters, walls = cluster_objects_and_walls(points, plane, cfg.dbscan_eps, cfg.dbscan_min_points,
+                                                    cfg.min_cluster_points, cfg.min_height, cfg.max_height,
+                                                    cfg.table_margin, normals=normals if cfg.split_touching else None)
         if cfg.drop_hanging:
             from gflab.pointcloud.hanging import standing_clusters
 
             clusters = standing_clusters(clusters, plane, capture.intrinsics, P_img, rims=cfg.drop_rims)
         labels, clusters = label_image(P_img, plane, clusters, cfg.label_radius, cfg.min_height, cfg.max_height,
                                        cfg.table_margin)
-    return SceneCloud(points, colors, normals, plane, clusters, labels, P_img, T_bc, cfg)
+    return SceneCloud(points, colors, normals, plane, clusters, labels, P_img, T_bc, cfg,
+                      None if walls is None else tuple(walls))

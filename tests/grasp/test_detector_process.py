@@ -19,7 +19,9 @@ ROOT = Path(__file__).resolve().parents[2]
 SCENE = ROOT / "samples" / "scene01"
 
 
-def test_the_worker_answers_as_the_in_process_predictor():
+def test_the_worker_answers_as_the_in_process_predictor(monkeypatch):
+    """Bit for bit, with PyTorch in both (no cached ONNX export: the cache is off)."""
+    monkeypatch.setenv("GFLAB_CACHE_DIR", "off")
     from gflab.capture import load_capture
     from gflab.pipeline import DECODE_FACTOR, DEFAULT_TOP_K, QUALITY_THRESHOLD, load_predictor
     from gflab.pointcloud import build_scene_cloud
@@ -47,6 +49,7 @@ def test_the_worker_answers_as_the_in_process_predictor():
         worker.set_capture(cap, cloud)  # a second capture on the same child
         again = worker.predict(**kwargs)
         own = worker.predict_objects(cloud.labels, 2, QUALITY_THRESHOLD)
+    assert worker.backend == "torch"
     assert own == expected_own and len(own) >= 2
     assert len(expected.grasps) > 0
     for res in (got, again):
@@ -62,6 +65,37 @@ def local_weights() -> Path:
     from gflab.weights import default_weights
 
     return default_weights()
+
+
+def test_the_worker_exports_the_network_once_and_then_serves_the_export(tmp_path, monkeypatch):
+    """A first command loads PyTorch and, while the caller plans (prepare_recording), exports the network into the
+    cache; the next one runs the export (its grasps are PyTorch's: tests/grasp/test_exported.py)."""
+    import time
+
+    from gflab.capture import load_capture
+    from gflab.grasp.exported import export_path
+    from gflab.pointcloud import build_scene_cloud
+
+    monkeypatch.setenv("GFLAB_CACHE_DIR", str(tmp_path))
+    entry = export_path(local_weights())
+    cap = load_capture(SCENE)
+    cloud = build_scene_cloud(cap)
+    answers = []
+    for _ in range(2):
+        with DetectorProcess(local_weights()) as worker:
+            worker.wait_loaded()
+            worker.set_capture(cap, cloud)
+            answers.append((worker.backend, worker.predict(top_k=8, threshold=0.05)))
+            worker.prepare_recording()
+            deadline = time.monotonic() + 120
+            while not entry.is_file() and time.monotonic() < deadline:
+                time.sleep(0.2)
+        assert entry.is_file()
+    (first, a), (second, b) = answers
+    assert (first, second) == ("torch", "onnx")
+    assert len(a.grasps) == len(b.grasps) > 0
+    for ga, gb in zip(a.grasps, b.grasps):
+        assert np.allclose(ga.center, gb.center, atol=1e-3) and abs(ga.angle - gb.angle) < 1e-5
 
 
 def test_a_bad_checkpoint_is_the_loaders_error(tmp_path):

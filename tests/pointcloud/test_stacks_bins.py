@@ -233,6 +233,34 @@ def test_tote_walls_are_obstacles_and_the_objects_inside_stay_objects() -> None:
     assert scene.objects[k].name in g.object_names
 
 
+@pytest.mark.parametrize("eye", [(0.15, -0.45, 0.75), (-0.3, 0.35, 0.6)])
+def test_the_scene_clouds_normals_and_walls_give_the_walls_searching_again_gives(eye) -> None:
+    """The walls found with the scene cloud's own normals turned into the base frame (SceneGeometry.normals, as a
+    detection hands them on) are the walls found with normals estimated again from the base-frame points: the same
+    count, every corner within 0.01 mm; and the walls its clustering left out (SceneGeometry.walls) are the walls
+    found again in the base frame."""
+    from dataclasses import replace
+
+    from gflab.pointcloud.reconstruct import scene_walls
+
+    cap = tote_capture(IN_TOTE, eye, seed=2)
+    cloud = build_scene_cloud(cap)
+    g = geometry_of(cap, cloud)
+    R = np.asarray(cap.T_base_camera, float)[:3, :3]
+    carried = scene_walls(replace(g, normals=np.asarray(cloud.normals) @ R.T))
+    again = scene_walls(g)
+    assert len(carried) == len(again) >= 3
+    for a, b in zip(carried, again):
+        assert np.abs(a.vertices() - b.vertices()).max() < 1e-5
+    # the walls the scene cloud's clustering left out (SceneCloud.walls) are the ones find_walls finds in the base
+    # frame with the same plane turned there (plane_of would draw the table's hull on a grid of other in-plane axes)
+    from gflab.pointcloud.clusters import find_walls
+
+    again = find_walls(g.points, cloud.plane_base, normals=np.asarray(cloud.normals) @ R.T)
+    assert cloud.walls and [w.tolist() for w in cloud.walls] == [w.tolist() for w in again]
+    assert len(scene_walls(replace(g, normals=np.asarray(cloud.normals) @ R.T, walls=cloud.walls))) >= 3
+
+
 def test_the_gripper_cannot_pass_through_a_tote_wall() -> None:
     """Fingers lowered into the far wall (no object there): a wall obstacle is hit; the planning scene of the
     objects alone lets them through, as before walls were kept."""
