@@ -35,8 +35,10 @@ if TYPE_CHECKING:  # pragma: no cover
     import numpy as np
 
     from gflab.grasp.detector_process import DetectorProcess
+    from gflab.grasp.predictor import PredictionResult
     from gflab.grasp.protocol import Predictor
-    from gflab.types import Grasp2D
+    from gflab.pointcloud.scene import SceneCloud
+    from gflab.types import Capture, Grasp2D
     from gflab.sim.objects import ReplayScene
 
 #: Candidates kept and planned by default.
@@ -178,8 +180,6 @@ def run_detect(scene_dir: str | Path, *, weights: str | Path | None = None, top_
     With a virtual mounting the detection is based on a robot placed for the first candidate.
     """
     from gflab.capture import load_capture
-    from gflab.lift.analytic import axis_grasps
-    from gflab.lift.robustness import cluster_com_feet
     from gflab.lift.refine import refine_candidates
     from gflab.pointcloud import build_scene_cloud
     from gflab.robot.mounting import place_virtual_robot
@@ -192,24 +192,24 @@ def run_detect(scene_dir: str | Path, *, weights: str | Path | None = None, top_
     with st.stage("pointcloud", "RGB-D → cloud, table plane, object clusters"):
         cloud = build_scene_cloud(cap)
     weights_used = "<in-memory>"
+    from gflab.grasp.detector_process import DetectorProcess
+
+    refined = None
     with st.stage("detect", "grasp maps → ranked image grasps"):
         if predictor is None:
             weights_used = str(resolve_weights(weights))
             predictor = load_predictor(weights_used)
         predictor.set_capture(cap, cloud, policy=policy)
-        pred = predictor.predict(top_k=DECODE_FACTOR * top_k, threshold=QUALITY_THRESHOLD)
-        grasps = list(pred.grasps)
-        if OBJECT_GRASPS > 0 and hasattr(predictor, "predict_objects") and cloud.clusters:
-            grasps = with_object_grasps(grasps, predictor.predict_objects(cloud.labels, OBJECT_GRASPS,
-                                                                          QUALITY_THRESHOLD), cloud.labels)
+        if isinstance(predictor, DetectorProcess):  # the child also refines them all, while this process imports
+            pred, grasps, extra, refined = predictor.detect_and_refine(cloud, top_k, analytic)
+        else:
+            pred, grasps = detect_grasps(predictor, cloud, top_k)
     with st.stage("lift", "image grasps → refined 6-DoF candidates, gripper collision check"):
-        quality = pred.maps_original(("quality",))["quality"] if "quality" in (pred.maps or {}) else None
-        coms = cluster_com_feet(cloud)  # once per capture: the analytic candidates and the refinement share them
-        extra = axis_grasps(cap, cloud, quality, coms=coms) if analytic else []
-        from gflab.grasp.detector_process import DetectorProcess
-
-        helper = predictor if isinstance(predictor, DetectorProcess) else None  # idle now: it refines half the grasps
-        ranked, rejected = refine_candidates(grasps, cap, cloud, analytic=extra, coms=coms, helper=helper)
+        if refined is None:
+            extra, coms = analytic_grasps(cap, cloud, pred, analytic)
+            ranked, rejected = refine_candidates(grasps, cap, cloud, analytic=extra, coms=coms)
+        else:
+            ranked, rejected = refine_candidates(grasps, cap, cloud, analytic=extra, refined=refined)
         ranked = ranked[:top_k]
         det = DetectResult(cap, cloud, pred, tuple(p for p, _ in ranked), tuple(f for _, f in ranked),
                            cap.T_base_camera, "capture" if cap.T_base_camera is not None else "none", weights_used,
@@ -219,6 +219,45 @@ def run_detect(scene_dir: str | Path, *, weights: str | Path | None = None, top_
         elif det.poses:
             det = replace(det.rebased(place_virtual_robot(cloud, det.poses[0].T_camera_tcp[:3, 3])), mounting="virtual")
     return replace(det, timings=dict(st.timings))
+
+
+def detect_grasps(predictor: "Predictor", cloud: "SceneCloud", top_k: int = DEFAULT_TOP_K
+                  ) -> tuple["PredictionResult", list["Grasp2D"]]:
+    """The detector's image grasps on the capture last set (``predictor.set_capture``): its global list of
+    ``DECODE_FACTOR * top_k`` and, when it can, each object's own (:func:`with_object_grasps`). Returns (the
+    prediction, the grasps in order)."""
+    pred = predictor.predict(top_k=DECODE_FACTOR * top_k, threshold=QUALITY_THRESHOLD)
+    grasps = list(pred.grasps)
+    if OBJECT_GRASPS > 0 and hasattr(predictor, "predict_objects") and cloud.clusters:
+        grasps = with_object_grasps(grasps, predictor.predict_objects(cloud.labels, OBJECT_GRASPS, QUALITY_THRESHOLD),
+                                    cloud.labels)
+    return pred, grasps
+
+
+def analytic_grasps(capture: "Capture", cloud: "SceneCloud", pred: "PredictionResult", analytic: bool = True
+                    ) -> tuple[list["Grasp2D"], list[np.ndarray]]:
+    """(the analytic image grasps through each object's centre of mass, :func:`gflab.lift.analytic.axis_grasps`,
+    ranked by the detector's quality map; none when ``analytic`` is off, the objects' centres of mass
+    :func:`gflab.lift.robustness.cluster_com_feet`)."""
+    from gflab.lift.analytic import axis_grasps
+    from gflab.lift.robustness import cluster_com_feet
+
+    quality = pred.maps_original(("quality",))["quality"] if "quality" in (pred.maps or {}) else None
+    coms = cluster_com_feet(cloud)  # once per capture: the analytic candidates and the refinement share them
+    return (axis_grasps(capture, cloud, quality, coms=coms) if analytic else []), coms
+
+
+def detect_and_refine(predictor: "Predictor", capture: "Capture", cloud: "SceneCloud", top_k: int = DEFAULT_TOP_K,
+                      analytic: bool = True) -> tuple["PredictionResult", list["Grasp2D"], list["Grasp2D"], list]:
+    """:func:`detect_grasps`, :func:`analytic_grasps` and :func:`gflab.lift.refine.refine_all` of them all (the
+    detector's first, in order), as :func:`gflab.lift.refine.refine_candidates` would: what ``gflab grasp``'s
+    detector process does in one request (:meth:`~gflab.grasp.detector_process.DetectorProcess.detect_and_refine`)
+    while the command imports its later stages. Returns (prediction, detector grasps, analytic grasps, refined)."""
+    from gflab.lift.refine import refine_items
+
+    pred, grasps = detect_grasps(predictor, cloud, top_k)
+    extra, coms = analytic_grasps(capture, cloud, pred, analytic)
+    return pred, grasps, extra, refine_items(grasps, extra, capture, cloud, coms)
 
 
 def with_object_grasps(grasps: Sequence["Grasp2D"], object_grasps: Sequence["Grasp2D"], labels: np.ndarray,

@@ -8,7 +8,10 @@ process imports what its own stages need (:func:`gflab.pipeline.prefetch_modules
 side. The caller then waits for the child's word that the weights loaded (a bad checkpoint is raised there, before
 any compute: a checkpoint is only ever exported after PyTorch loaded it with every check), builds the point cloud,
 and sends the capture with the objects' pixel box (all the detector needs from the cloud); the child sends back the
-:class:`~gflab.grasp.predictor.PredictionResult`.
+:class:`~gflab.grasp.predictor.PredictionResult`. ``gflab grasp`` sends the cloud too
+(:meth:`DetectorProcess.detect_and_refine`): the child then also decodes each object's own grasps, the analytic
+grasps, and refines them all into 6-DoF poses while the caller imports its later stages' libraries, and the caller
+only checks the gripper against the cloud and ranks (:func:`gflab.lift.refine.refine_candidates` with ``refined``).
 
 The child runs the predictor :func:`gflab.pipeline.load_predictor` builds with ``exported=True``: the cached export
 when there is one (its maps are PyTorch's within 1e-4; the decoded grasps agree to 1e-5 px on the sample scene and
@@ -46,10 +49,10 @@ if TYPE_CHECKING:
     from gflab.pointcloud.scene import SceneCloud
 
 #: what the predictor imports on its first image (the crops' resizing, the peak search) and what refining the
-#: caller's image grasps imports (:meth:`DetectorProcess.start_refine`): the child imports them right after the
-#: weights load
+#: image grasps imports (:meth:`DetectorProcess.detect_and_refine`): the child imports them right after the weights
+#: load
 PREDICT_MODULES = ("cv2", "scipy.ndimage", "gflab.pointcloud.scene", "gflab.lift.refine", "gflab.lift.candidates",
-                   "gflab.lift.gripper_model")
+                   "gflab.lift.gripper_model", "gflab.lift.analytic", "gflab.lift.robustness")
 
 #: what the child imports when told to prepare a recording (Rerun, the robot model's libraries, the meshes)
 RECORD_MODULES = ("gflab.record", "gflab.robot.kinematics", "gflab.sim.objects", "trimesh")
@@ -146,16 +149,13 @@ class DetectorProcess:
                   "sigma": float(sigma)}
         return self._ask("predict_objects", labels, kwargs)
 
-    def start_refine(self, items: Any, capture: "Capture", cloud: "SceneCloud", gripper: Any, settings: Any,
-                     behind: "np.ndarray", coms: Any) -> None:
-        """Have the child run :func:`gflab.lift.refine.refine_all` on these arguments and return at once
-        (:class:`gflab.lift.refine.LineHelper`); :meth:`finish_refine` waits for the result."""
-        self.wait_loaded()
-        self._send(("refine", (items, capture, cloud, gripper, settings, behind, coms), None))
-
-    def finish_refine(self) -> Any:
-        """The result of :meth:`start_refine`, or the child's error raised."""
-        return self._answer()
+    def detect_and_refine(self, cloud: "SceneCloud", top_k: int, analytic: bool = True) -> tuple[Any, ...]:
+        """:func:`gflab.pipeline.detect_and_refine` in the child, on the capture last set and ``cloud``: the
+        detection, each object's own grasps, the analytic grasps and the refinement of them all, in one request
+        while this process does the :meth:`meanwhile` work. Returns what that function returns."""
+        if self._pending is None:
+            raise RuntimeError("call set_capture before detect_and_refine")
+        return self._ask("detect_refine", (self._pending, cloud), {"top_k": int(top_k), "analytic": bool(analytic)})
 
     def prepare_recording(self) -> None:
         """Have the child import :data:`RECORD_MODULES` and build the robot model now, without waiting for it: a
@@ -295,10 +295,12 @@ def _serve(conn_in: Connection, conn_out: Connection, weights: str) -> None:
                 answer = predictor.predict(**kwargs)
             elif what == "predict_objects":
                 answer = predictor.predict_objects(payload, **kwargs)
-            elif what == "refine":
-                from gflab.lift.refine import refine_all
+            elif what == "detect_refine":
+                from gflab.pipeline import detect_and_refine
 
-                answer = refine_all(*payload)
+                (capture, roi, policy), cloud = payload
+                predictor.set_capture_roi(capture, roi, policy=policy)
+                answer = detect_and_refine(predictor, capture, cloud, **kwargs)
             elif what == "prepare_recording":  # no answer: the caller goes on planning
                 if backend == "torch" and Path(weights).is_file():  # the next command loads without PyTorch
                     from gflab.grasp.exported import export_checkpoint

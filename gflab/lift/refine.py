@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol, Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
@@ -291,18 +291,6 @@ def spread_order(poses: Sequence[GraspPose], order: Sequence[int], place_m: floa
     return first + later
 
 
-class LineHelper(Protocol):
-    """Another process that refines image grasps while this one refines others
-    (:class:`~gflab.grasp.detector_process.DetectorProcess`, idle after the detection): :meth:`start_refine` sends
-    the arguments of :func:`refine_all` and returns at once, :meth:`finish_refine` waits for its result."""
-
-    def start_refine(self, items: Sequence[tuple[Grasp2D, str]], capture: Capture, cloud: "SceneCloud",
-                     gripper: "GripperModel", settings: RefineSettings, behind: np.ndarray,
-                     coms: Sequence[np.ndarray]) -> None: ...
-
-    def finish_refine(self) -> list[tuple[list[GraspPose], str]]: ...
-
-
 def refine_all(items: Sequence[tuple[Grasp2D, str]], capture: Capture, cloud: "SceneCloud",
                gripper: "GripperModel", settings: RefineSettings, behind: np.ndarray,
                coms: Sequence[np.ndarray]) -> list[tuple[list[GraspPose], str]]:
@@ -311,38 +299,30 @@ def refine_all(items: Sequence[tuple[Grasp2D, str]], capture: Capture, cloud: "S
     return [refine_grasp_lines(gr, capture, cloud, gripper, settings, behind, source, coms) for gr, source in items]
 
 
-def _refine_shared(items: list[tuple[Grasp2D, str]], capture: Capture, cloud: "SceneCloud", gripper: "GripperModel",
-                   settings: RefineSettings, behind: np.ndarray, coms: Sequence[np.ndarray],
-                   helper: LineHelper | None) -> list[tuple[list[GraspPose], str]]:
-    """:func:`refine_all` of ``items``; with ``helper`` every other item is refined there, side by side with the
-    rest here (the same function on the same data: the same result, in about half the time on two cores)."""
-    if helper is None or len(items) < 2:
-        return refine_all(items, capture, cloud, gripper, settings, behind, coms)
-    helper.start_refine(items[0::2], capture, cloud, gripper, settings, behind, coms)
-    try:
-        ours = refine_all(items[1::2], capture, cloud, gripper, settings, behind, coms)
-    except BaseException:
-        try:
-            helper.finish_refine()  # its answer is taken off the pipe: the helper stays usable
-        except Exception:  # noqa: BLE001 - this process's error is the one raised
-            pass
-        raise
-    theirs = helper.finish_refine()
-    out: list[tuple[list[GraspPose], str]] = [([], "")] * len(items)
-    out[0::2], out[1::2] = theirs, ours
-    return out
+def refine_items(grasps: Sequence[Grasp2D], analytic: Sequence[Grasp2D], capture: Capture, cloud: "SceneCloud",
+                 coms: Sequence[np.ndarray] | None = None) -> list[tuple[list[GraspPose], str]]:
+    """What :func:`refine_candidates` refines (the default gripper and settings): :func:`refine_all` of the detector's
+    ``grasps`` in order, then the ``analytic`` ones; a process that has the capture and the cloud can do it for
+    another (``refine_candidates(refined=...)``)."""
+    from gflab.lift.gripper_model import GripperModel
+
+    coms = cluster_com_feet(cloud) if coms is None else coms
+    items = [(gr, "network") for gr in grasps] + [(gr, "analytic") for gr in analytic]
+    return refine_all(items, capture, cloud, GripperModel.default(), RefineSettings(), occupied_behind(cloud), coms)
 
 
 def refine_candidates(grasps: Sequence[Grasp2D], capture: Capture, cloud: "SceneCloud",
                       gripper: "GripperModel | None" = None, settings: RefineSettings = RefineSettings(),
                       analytic: Sequence[Grasp2D] = (), coms: Sequence[np.ndarray] | None = None,
-                      helper: LineHelper | None = None) -> tuple[list[tuple[GraspPose, bool]], list[RejectedGrasp]]:
+                      refined: Sequence[tuple[list[GraspPose], str]] | None = None
+                      ) -> tuple[list[tuple[GraspPose, bool]], list[RejectedGrasp]]:
     """Refine every image grasp (the detector's ``grasps`` in order, then the ``analytic`` ones of
     :func:`gflab.lift.analytic.axis_grasps`); returns ([(pose, collision_free)], rejected), ranked: collision-free
     first, then by descending robustness score (:func:`rank_key`), spread over places and objects
     (:func:`spread_order`); duplicates of an earlier refined pose are dropped. The flag is
-    :func:`~gflab.lift.gripper_model.check_collision` on the whole cloud. ``helper``: a process that refines every
-    other grasp meanwhile (:class:`LineHelper`; the result is the same)."""
+    :func:`~gflab.lift.gripper_model.check_collision` on the whole cloud. ``refined``: the refinement of those grasps
+    done already (:func:`refine_items`, with the default gripper and settings; ``gflab grasp``'s detector process
+    does it)."""
     from gflab.lift.gripper_model import GripperModel, check_collision
 
     g = gripper or GripperModel.default()
@@ -351,8 +331,11 @@ def refine_candidates(grasps: Sequence[Grasp2D], capture: Capture, cloud: "Scene
     behind = occupied_behind(cloud)
     coms = cluster_com_feet(cloud) if coms is None else coms
     items = [(gr, "network") for gr in grasps] + [(gr, "analytic") for gr in analytic]
-    for (gr, source), (poses, why) in zip(items, _refine_shared(items, capture, cloud, g, settings, behind, coms,
-                                                                helper)):
+    if refined is None:
+        refined = refine_all(items, capture, cloud, g, settings, behind, coms)
+    elif len(refined) != len(items):
+        raise ValueError(f"{len(refined)} refined grasps for {len(items)} image grasps")
+    for (gr, source), (poses, why) in zip(items, refined):
         if not poses:
             rejected.append(RejectedGrasp(gr, why))
             continue

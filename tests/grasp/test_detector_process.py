@@ -190,31 +190,38 @@ def test_prefetch_leaves_the_later_names_once_told_to_stop():
 
 
 
-def test_the_worker_refines_and_records_what_this_process_would(tmp_path):
-    """After the detection the child refines image grasps (:meth:`start_refine`) to the very poses this process
-    computes, and writes a recording (:meth:`start_recording`) with the very data this process would log; a
-    recording it cannot write is its error, raised here, naming the file."""
+def test_the_worker_refines_and_records_what_this_process_would(tmp_path, monkeypatch):
+    """With the detection the child refines every image grasp (:meth:`detect_and_refine`) to the very poses this
+    process computes from the same detection, and writes a recording (:meth:`start_recording`) with the very data
+    this process would log; a recording it cannot write is its error, raised here, naming the file."""
     from rerun.chunk import RrdReader
 
     from gflab.capture import load_capture
-    from gflab.lift.gripper_model import GripperModel
-    from gflab.lift.refine import RefineSettings, occupied_behind, refine_all
-    from gflab.lift.robustness import cluster_com_feet
+    from gflab.pipeline import analytic_grasps, detect_grasps, load_predictor
+    from gflab.lift.refine import refine_items
     from gflab.pointcloud import build_scene_cloud
     from gflab.record import record_run
     from gflab.types import SceneGeometry
 
+    monkeypatch.setenv("GFLAB_CACHE_DIR", "off")  # PyTorch in both processes: the same maps bit for bit
     cap = load_capture(SCENE)
     cloud = build_scene_cloud(cap)
+    local = load_predictor(None)
+    fresh = int(subprocess.run([sys.executable, "-c", "import torch; print(torch.get_num_threads())"],
+                               capture_output=True, text=True, check=True).stdout)
+    before = torch.get_num_threads()
+    torch.set_num_threads(fresh)  # the child's thread count (the last bits of PyTorch's sums follow it)
+    try:
+        local.set_capture(cap, cloud)
+        pred, grasps = detect_grasps(local, cloud, 8)
+    finally:
+        torch.set_num_threads(before)
+    extra, coms = analytic_grasps(cap, cloud, pred)
+    ours = refine_items(grasps, extra, cap, cloud, coms)
     with DetectorProcess(local_weights()) as worker:
         worker.set_capture(cap, cloud)
-        grasps = worker.predict(top_k=10, threshold=0.1).grasps
-        assert len(grasps) >= 4
-        args = ([(g, "network") for g in grasps], cap, cloud, GripperModel.default(), RefineSettings(),
-                occupied_behind(cloud), cluster_com_feet(cloud))
-        worker.start_refine(*args)
-        theirs = worker.finish_refine()
-        ours = refine_all(*args)
+        pred_c, grasps_c, extra_c, theirs = worker.detect_and_refine(cloud, 8)
+        assert grasps_c == grasps and extra_c == extra and len(grasps) >= 4
         assert [why for _, why in theirs] == [why for _, why in ours]
         assert sum(len(p) for p, _ in ours) >= 2
         for (pa, _), (pb, _) in zip(theirs, ours):
@@ -254,24 +261,14 @@ def test_aborting_the_worker_ends_it_at_once():
     worker.close()  # safe after abort
 
 
-def test_refining_with_a_helper_keeps_every_grasp_in_its_place():
-    """refine_candidates with a helper that refines every other grasp gives the candidates and the rejections it
-    gives alone (a helper in this process: the interleaving, not the pipe, is checked here)."""
+def test_refining_done_elsewhere_ranks_as_refining_here():
+    """refine_candidates given the refinement done already (refine_items, as the detector's process does it) gives
+    the candidates and the rejections it gives refining itself; a refinement of other grasps is refused."""
     from gflab.capture import load_capture
     from gflab.grasp.baselines import load_baseline
     from gflab.grasp.predictor import GraspPredictor
-    from gflab.lift.refine import refine_all, refine_candidates
+    from gflab.lift.refine import refine_candidates, refine_items
     from gflab.pointcloud import build_scene_cloud
-
-    class Here:
-        calls = 0
-
-        def start_refine(self, *args):
-            self.args = args
-            Here.calls += 1
-
-        def finish_refine(self):
-            return refine_all(*self.args)
 
     cap = load_capture(SCENE)
     cloud = build_scene_cloud(cap)
@@ -279,11 +276,12 @@ def test_refining_with_a_helper_keeps_every_grasp_in_its_place():
     predictor.set_capture(cap, cloud)
     grasps = list(predictor.predict(top_k=10).grasps)
     alone = refine_candidates(grasps, cap, cloud)
-    shared = refine_candidates(grasps, cap, cloud, helper=Here())
-    assert Here.calls == 1
-    assert [(p.T_camera_tcp.tolist(), f) for p, f in alone[0]] == [(p.T_camera_tcp.tolist(), f) for p, f in shared[0]]
-    assert [(r.grasp2d, r.reason) for r in alone[1]] == [(r.grasp2d, r.reason) for r in shared[1]]
+    given = refine_candidates(grasps, cap, cloud, refined=refine_items(grasps, (), cap, cloud))
+    assert [(p.T_camera_tcp.tolist(), f) for p, f in alone[0]] == [(p.T_camera_tcp.tolist(), f) for p, f in given[0]]
+    assert [(r.grasp2d, r.reason) for r in alone[1]] == [(r.grasp2d, r.reason) for r in given[1]]
     assert len(alone[0]) >= 2
+    with pytest.raises(ValueError, match="refined grasps for"):
+        refine_candidates(grasps, cap, cloud, refined=refine_items(grasps[:-1], (), cap, cloud))
 
 
 def test_an_interrupted_request_ends_the_child():
