@@ -89,7 +89,7 @@ class DetectResult:
                              object_points=tuple(transform_points(T, np.asarray(c.points, float))
                                                  for c in self.cloud.clusters),
                              camera_position=T[:3, 3].copy(), normals=self._base_normals(T),
-                             walls=getattr(self.cloud, "walls", None))
+                             walls=self.cloud.walls)
 
     def _base_normals(self, T: np.ndarray) -> np.ndarray | None:
         """The cloud's normals turned into the base frame ``T`` (4×4), None when the cloud has none (all zero)."""

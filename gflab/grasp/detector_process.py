@@ -279,6 +279,7 @@ def _serve(conn_in: Connection, conn_out: Connection, weights: str) -> None:
         return
     backend = "onnx" if isinstance(predictor.model, ExportedNetwork) else "torch"
     conn_out.send(("loaded", backend))
+    to_export = backend == "torch" and Path(weights).is_file()  # a checkpoint (not a baseline) PyTorch serves
     import importlib
 
     for name in PREDICT_MODULES:  # while the parent builds the point cloud, not in the first request's time
@@ -302,11 +303,11 @@ def _serve(conn_in: Connection, conn_out: Connection, weights: str) -> None:
                 predictor.set_capture_roi(capture, roi, policy=policy)
                 answer = detect_and_refine(predictor, capture, cloud, **kwargs)
             elif what == "prepare_recording":  # no answer: the caller goes on planning
-                if backend == "torch" and Path(weights).is_file():  # the next command loads without PyTorch
+                if to_export:  # once: the next command loads without PyTorch
                     from gflab.grasp.exported import export_checkpoint
 
                     export_checkpoint(predictor.model, predictor.config, weights)
-                    backend = "exported"
+                    to_export = False
                 _prepare_recording()
                 continue
             elif what == "record":

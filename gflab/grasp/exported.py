@@ -26,6 +26,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from gflab.grasp.maps import MAP_KEYS
+
 if TYPE_CHECKING:
     import torch
 
@@ -39,7 +41,6 @@ MAX_ABS_DIFF = 1e-4
 OPSET = 17
 #: Batch sizes of the probe inputs the export is checked on (the detector runs 1 to ~20 tiles at once).
 PROBE_BATCHES = (1, 3)
-_OUTPUTS = ("quality", "cos", "sin", "width")
 
 
 def checkpoint_digest(path: str | Path) -> str:
@@ -92,8 +93,8 @@ class ExportedNetwork:
         self.session = ort.InferenceSession(str(self.path), opts, providers=["CPUExecutionProvider"])
         self.metadata = dict(self.session.get_modelmeta().custom_metadata_map)
         names = tuple(o.name for o in self.session.get_outputs())
-        if sorted(names) != sorted(_OUTPUTS):
-            raise ValueError(f"{self.path}: outputs {names}, expected {_OUTPUTS}")
+        if sorted(names) != sorted(MAP_KEYS):
+            raise ValueError(f"{self.path}: outputs {names}, expected {MAP_KEYS}")
         self._input = self.session.get_inputs()[0].name
 
     def __call__(self, x: np.ndarray) -> dict[str, np.ndarray]:
@@ -159,12 +160,12 @@ def export_checkpoint(model: "torch.nn.Module", config: dict[str, Any], path: st
             with warnings.catch_warnings():  # the tracer's notes on shape checks the fixed input side makes constant
                 warnings.simplefilter("ignore")
                 torch.onnx.export(model, (probes[0],), str(tmp), dynamo=False, input_names=["x"],
-                                  output_names=list(_OUTPUTS), dynamic_axes={"x": {0: "batch"}}, opset_version=OPSET)
+                                  output_names=list(MAP_KEYS), dynamic_axes={"x": {0: "batch"}}, opset_version=OPSET)
             _set_metadata(tmp, meta)
             net = ExportedNetwork(tmp)
             for x, ref in zip(probes, expected):
                 got = net(x.numpy())
-                diff = max(float(np.max(np.abs(got[k] - ref[k].numpy()))) for k in _OUTPUTS)
+                diff = max(float(np.max(np.abs(got[k] - ref[k].numpy()))) for k in MAP_KEYS)
                 if not diff <= MAX_ABS_DIFF:
                     raise ValueError(f"exported maps differ from PyTorch's by {diff:.2e} (batch {len(x)})")
     except Exception as e:  # noqa: BLE001 - the export is an optimisation only: PyTorch keeps serving

@@ -44,6 +44,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 
 from gflab.errors import CheckpointError
+from gflab.grasp.exported import ExportedNetwork
 from gflab.grasp.maps import DEFAULT_WIDTH_NORM, MAP_KEYS, decode_maps, decode_objects, maps_to_angle
 from gflab.grasp.preprocess import check_input_norm, prepare_input
 from gflab.types import Capture, Grasp2D
@@ -264,8 +265,6 @@ class GraspPredictor:
             raise ValueError(f"model input size must be a multiple of 32, got {self.size}")
         self.config = cfg
         self.device = device
-        from gflab.grasp.exported import ExportedNetwork
-
         self.model = model if isinstance(model, ExportedNetwork) else model.to(device).eval()
         self.policy: Policy = policy
         self.pad = float(pad)
@@ -388,8 +387,6 @@ class GraspPredictor:
 
     def _forward(self, x: np.ndarray) -> Any:
         """The network's output (dict of B×1×h×w maps) on a B×C×h×w float32 batch."""
-        from gflab.grasp.exported import ExportedNetwork
-
         if isinstance(self.model, ExportedNetwork):
             return self.model(x)
         import torch

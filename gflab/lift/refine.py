@@ -300,15 +300,18 @@ def refine_all(items: Sequence[tuple[Grasp2D, str]], capture: Capture, cloud: "S
 
 
 def refine_items(grasps: Sequence[Grasp2D], analytic: Sequence[Grasp2D], capture: Capture, cloud: "SceneCloud",
-                 coms: Sequence[np.ndarray] | None = None) -> list[tuple[list[GraspPose], str]]:
-    """What :func:`refine_candidates` refines (the default gripper and settings): :func:`refine_all` of the detector's
-    ``grasps`` in order, then the ``analytic`` ones; a process that has the capture and the cloud can do it for
-    another (``refine_candidates(refined=...)``)."""
+                 coms: Sequence[np.ndarray] | None = None, gripper: "GripperModel | None" = None,
+                 settings: RefineSettings = RefineSettings(), behind: np.ndarray | None = None
+                 ) -> list[tuple[list[GraspPose], str]]:
+    """What :func:`refine_candidates` refines: :func:`refine_all` of the detector's ``grasps`` in order, then the
+    ``analytic`` ones (defaults: the default gripper, the objects' centres of mass, the space behind them); a process
+    that has the capture and the cloud can do it for another (``refine_candidates(refined=...)``)."""
     from gflab.lift.gripper_model import GripperModel
 
     coms = cluster_com_feet(cloud) if coms is None else coms
+    behind = occupied_behind(cloud) if behind is None else behind
     items = [(gr, "network") for gr in grasps] + [(gr, "analytic") for gr in analytic]
-    return refine_all(items, capture, cloud, GripperModel.default(), RefineSettings(), occupied_behind(cloud), coms)
+    return refine_all(items, capture, cloud, gripper or GripperModel.default(), settings, behind, coms)
 
 
 def refine_candidates(grasps: Sequence[Grasp2D], capture: Capture, cloud: "SceneCloud",
@@ -329,13 +332,12 @@ def refine_candidates(grasps: Sequence[Grasp2D], capture: Capture, cloud: "Scene
     kept: list[GraspPose] = []
     rejected: list[RejectedGrasp] = []
     behind = occupied_behind(cloud)
-    coms = cluster_com_feet(cloud) if coms is None else coms
-    items = [(gr, "network") for gr in grasps] + [(gr, "analytic") for gr in analytic]
+    items = list(grasps) + list(analytic)
     if refined is None:
-        refined = refine_all(items, capture, cloud, g, settings, behind, coms)
+        refined = refine_items(grasps, analytic, capture, cloud, coms, g, settings, behind)
     elif len(refined) != len(items):
         raise ValueError(f"{len(refined)} refined grasps for {len(items)} image grasps")
-    for (gr, source), (poses, why) in zip(items, refined):
+    for gr, (poses, why) in zip(items, refined):
         if not poses:
             rejected.append(RejectedGrasp(gr, why))
             continue
